@@ -1,0 +1,94 @@
+"""One experiment of the paper: simulate the truth, run a filter, score it.
+
+A run is a pure function of (setup, scenario, method, ensemble size, seed). The seed makes two
+independent streams: the truth's (process and measurement noise), shared by every method and
+ensemble size, so comparisons are paired on common random numbers; and the filter's (first
+guess and the filter's own noise), shared by both methods at the same ensemble size.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from armlib import metrics
+from armlib.filters import Assimilation, assimilate
+from armlib.params import Setup
+from armlib.scenario import Scenario, Truth, first_guess, simulate
+
+__all__ = ["Outcome", "generators", "run", "run_batch", "score"]
+
+STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
+
+
+def generators(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """The truth's and the filter's Generators of a seed (independent streams)."""
+    truth_seq, filter_seq = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(truth_seq), np.random.default_rng(filter_seq)
+
+
+@dataclass(frozen=True, eq=False)
+class Outcome:
+    """A run (or a batch of runs, leading axis S): truth, filter result, scores, wall time.
+
+    scores: name -> (..., 4) per state; filter_seconds: wall time around ``assimilate`` alone.
+    """
+
+    scenario: Scenario
+    truth: Truth
+    result: Assimilation
+    scores: dict[str, np.ndarray]
+    filter_seconds: float
+
+
+def score(truth: Truth, result: Assimilation) -> dict[str, np.ndarray]:
+    """RMSE, accuracy, spread and consistency ratio per state, over the analysis steps 1..T."""
+    x = truth.x[..., 1:, :]
+    return {
+        "rmse": metrics.rmse(result.mean, x),
+        "rms_truth": metrics.rms(x),
+        "accuracy": metrics.accuracy(result.mean, x),
+        "spread": metrics.mean_spread(result.spread),
+        "consistency": metrics.consistency_ratio(result.mean, x, result.spread),
+    }
+
+
+def _filter_options(setup: Setup) -> dict:
+    return {"exact_obs_cov": setup.options["filter"]["sr_obs_cov"] == "exact"}
+
+
+def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int, *,
+        duration: float | None = None, keep_ensembles: bool = False) -> Outcome:
+    """One run. duration overrides the horizon (s), e.g. for quick tests."""
+    sc = setup.scenario(scenario, duration)
+    truth_rng, filter_rng = generators(seed)
+    truth = simulate(sc, setup.noise, truth_rng)
+    ensemble = first_guess(truth.z[0], setup.noise, ensemble_size, filter_rng)
+    noise = setup.noise
+    start = time.perf_counter()
+    result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble, truth.z[1:],
+                        filter_rng, keep_ensembles=keep_ensembles, **_filter_options(setup))
+    seconds = time.perf_counter() - start
+    return Outcome(sc, truth, result, score(truth, result), seconds)
+
+
+def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
+              seeds: Sequence[int], *, duration: float | None = None) -> Outcome:
+    """Many seeds at once, as one leading array axis (S,) through the filter.
+
+    Seed by seed, the numbers equal those of ``run`` with that seed.
+    """
+    sc = setup.scenario(scenario, duration)
+    pairs = [generators(s) for s in seeds]
+    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
+    ensemble = np.stack([first_guess(truth.z[i, 0], setup.noise, ensemble_size, p[1])
+                         for i, p in enumerate(pairs)])
+    noise = setup.noise
+    start = time.perf_counter()
+    result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
+                        truth.z[:, 1:], [p[1] for p in pairs], **_filter_options(setup))
+    seconds = time.perf_counter() - start
+    return Outcome(sc, truth, result, score(truth, result), seconds)

@@ -1,0 +1,329 @@
+"""Ensemble Kalman filters (the paper's sections 3 and 4) and the exact Kalman filter.
+
+Conventions (as in DAPPER): an ensemble is an array (..., N, n), members in rows, with any
+leading batch shape (e.g. Monte Carlo seeds); H is (m, n), Q (n, n), R (m, m).
+
+Public entry point::
+
+    result = assimilate(method, transition, H, Q, R, ensemble, observations, rng)
+
+``method`` is ``"enkf"`` (stochastic EnKF, eqs. 7-16) or ``"enkf_sr"`` (Evensen's square-root
+analysis, eqs. 17-34 as corrected in design.md section 2). Each step k = 0 .. T-1 is the time
+update (eqs. 9 / 23) ``x_i <- transition(x, k)_i + w_i`` with ``w_i ~ N(0, Q)``, then the
+measurement update with ``observations[..., k, :]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "METHODS",
+    "Assimilation",
+    "FilterError",
+    "analysis_enkf",
+    "analysis_enkf_sr",
+    "assimilate",
+    "kalman_filter",
+    "noise_factor",
+]
+
+METHODS = ("enkf", "enkf_sr")
+
+#: Noise is drawn this many steps at a time (the draws do not depend on it being chunked, only
+#: on its value, which is fixed so that a seed always gives the same numbers).
+NOISE_CHUNK = 64
+
+Transition = Callable[[np.ndarray, int], np.ndarray]
+
+
+class FilterError(RuntimeError):
+    """A numerical fault in a filter: names the method, the step and the cause."""
+
+    def __init__(self, method: str, step: int, cause: str):
+        self.method, self.step, self.cause = method, step, cause
+        super().__init__(f"{method}: step {step}: {cause}")
+
+
+@dataclass(frozen=True)
+class Assimilation:
+    """What ``assimilate`` returns. Shapes for a batch (...), T analyses, N members, n states.
+
+    mean: (..., T, n) ensemble mean after each analysis;
+    spread: (..., T, n) ensemble standard deviation (ddof=1) after each analysis;
+    ensembles: (..., T, N, n) the analysed ensembles, or None unless ``keep_ensembles``.
+    """
+
+    method: str
+    mean: np.ndarray
+    spread: np.ndarray
+    ensembles: np.ndarray | None = None
+
+
+def noise_factor(cov: np.ndarray) -> np.ndarray:
+    """A factor L (n, r) with L L^T = cov for a symmetric PSD cov (n, n), r = rank (may be 0).
+
+    Zero eigenvalues are dropped, so a singular (or zero) Q costs no random draws.
+    """
+    cov = np.asarray(cov, dtype=float)
+    if cov.ndim != 2 or cov.shape[0] != cov.shape[1]:
+        raise ValueError(f"covariance must be square, got shape {cov.shape}")
+    if not np.allclose(cov, cov.T, rtol=0, atol=1e-12 * max(1.0, np.abs(cov).max())):
+        raise ValueError("covariance must be symmetric")
+    if not np.any(cov):
+        return np.zeros((cov.shape[0], 0))
+    if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:  # diagonal: exact, no eigh rounding
+        d = np.diag(cov)
+        if np.any(d < 0):
+            raise ValueError("covariance must be positive semidefinite")
+        keep = np.flatnonzero(d > 0)
+        factor = np.zeros((cov.shape[0], keep.size))
+        factor[keep, np.arange(keep.size)] = np.sqrt(d[keep])
+        return factor
+    lam, vec = np.linalg.eigh(cov)
+    tol = 1e-12 * lam.max()
+    if lam.min() < -tol:
+        raise ValueError("covariance must be positive semidefinite")
+    keep = lam > tol
+    return vec[:, keep] * np.sqrt(lam[keep])
+
+
+def _anomalies(ensemble: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ensemble mean (..., 1, n) and anomalies A = x (I - 1_N) (..., N, n) (eqs. 21-22, 24-26)."""
+    mean = ensemble.mean(axis=-2, keepdims=True)
+    return mean, ensemble - mean
+
+
+def _check_innovation_cov(c: np.ndarray, method: str, step: int) -> None:
+    """Raise FilterError if any innovation covariance (..., m, m) is singular or not finite."""
+    if not np.all(np.isfinite(c)):
+        raise FilterError(method, step, "innovation covariance is not finite")
+    lam = np.linalg.eigvalsh(c)
+    if np.any(lam[..., 0] <= 1e-13 * np.abs(lam[..., -1])):
+        raise FilterError(method, step, "innovation covariance is singular")
+
+
+def analysis_enkf(
+    ensemble: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    z: np.ndarray,
+    perturbations: np.ndarray,
+    *,
+    step: int = 0,
+) -> np.ndarray:
+    """Stochastic EnKF analysis with perturbed observations (eqs. 11-14).
+
+    ensemble: (..., N, n) forecast; H: (m, n); R: (m, m); z: (..., m) the observation;
+    perturbations: (..., N, m) draws v_i ~ N(0, R). Returns the analysed ensemble (..., N, n).
+
+        P = A^T A / (N - 1)                       (eq. 11, A the anomalies)
+        K = P H^T (H P H^T + R)^-1                (eq. 13)
+        x_i <- x_i + K (z + v_i - H x_i)          (eqs. 12, 14)
+    """
+    n_members = ensemble.shape[-2]
+    _, a = _anomalies(ensemble)
+    s = a @ H.T                                           # H A'          (..., N, m)
+    pht = np.swapaxes(a, -1, -2) @ s / (n_members - 1)    # P H^T         (..., n, m)
+    c = np.swapaxes(s, -1, -2) @ s / (n_members - 1) + R  # H P H^T + R   (..., m, m)
+    _check_innovation_cov(c, "enkf", step)
+    d = z[..., None, :] + perturbations - ensemble @ H.T  # innovations   (..., N, m)
+    y = np.linalg.solve(c, np.swapaxes(d, -1, -2))        # C^-1 d_i      (..., m, N)
+    return ensemble + np.swapaxes(y, -1, -2) @ np.swapaxes(pht, -1, -2)
+
+
+def analysis_enkf_sr(
+    ensemble: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    z: np.ndarray,
+    perturbations: np.ndarray | None = None,
+    *,
+    exact_obs_cov: bool = False,
+    step: int = 0,
+) -> np.ndarray:
+    """Evensen's square-root analysis, symmetric and mean-preserving (eqs. 24-34, corrected).
+
+    ensemble: (..., N, n); H: (m, n); R: (m, m); z: (..., m); perturbations: (..., N, m) draws
+    v_i ~ N(0, R), used only for C = S S^T + E E^T (eq. 28; their sample mean is removed, as S's
+    is). With ``exact_obs_cov`` C = S S^T + (N - 1) R instead and perturbations are not needed.
+    Returns the analysed ensemble (..., N, n). In members-in-rows form, with A the anomalies:
+
+        S = A H^T                       (eq. 28: S_k = H x~, here (N, m))
+        x_mean <- x_mean + (z - H x_mean) C^-1 S^T A            (eq. 29)
+        C = U Lambda U^T                                        (eq. 30)
+        X2 = Lambda^-1/2 U^T S^T = U2 Sigma2 V2^T, V2 (N, m)    (eqs. 31-32, erratum 2)
+        A <- A - V2 (I - sqrt(I - Sigma2^2)) V2^T A             (eq. 33, errata 3-5)
+
+    The last line is the symmetric transform A V2 sqrt(I - Sigma2^T Sigma2) V2^T written with
+    the thin SVD: O(n N m) work, no N x N matrix. Its posterior covariance is exactly
+    A^T (I - S C^-1 S^T) A / (N - 1), the Kalman update of the ensemble's own covariance.
+    """
+    n_members = ensemble.shape[-2]
+    mean, a = _anomalies(ensemble)
+    s = a @ H.T                                                    # (..., N, m)
+    st = np.swapaxes(s, -1, -2)                                    # (..., m, N)
+    if exact_obs_cov:
+        c = st @ s + (n_members - 1) * R
+    else:
+        if perturbations is None:
+            raise ValueError("enkf_sr with C = S S^T + E E^T needs the perturbations E")
+        e = perturbations - perturbations.mean(axis=-2, keepdims=True)
+        c = st @ s + np.swapaxes(e, -1, -2) @ e                    # eq. 28
+    _check_innovation_cov(c, "enkf_sr", step)
+    innovation = z[..., None, :] - mean @ H.T                      # (..., 1, m)
+    mean = mean + np.swapaxes(np.linalg.solve(c, np.swapaxes(innovation, -1, -2)), -1, -2) @ (
+        st @ a
+    )                                                              # eq. 29
+    lam, u = np.linalg.eigh(c)                                     # eq. 30
+    x2 = np.swapaxes(u, -1, -2) @ st / np.sqrt(lam)[..., :, None]  # eq. 31 corrected (m, N)
+    _, sigma, v2t = np.linalg.svd(x2, full_matrices=False)         # eq. 32, V2^T (m, N)
+    shrink = 1.0 - np.sqrt(np.clip(1.0 - sigma**2, 0.0, None))     # I - sqrt(I - Sigma2^2)
+    a = a - np.swapaxes(v2t, -1, -2) @ (shrink[..., :, None] * (v2t @ a))  # eq. 33 corrected
+    return mean + a                                                # eq. 34
+
+
+def _as_generators(rng, batch: tuple[int, ...]) -> list[np.random.Generator]:
+    n = int(np.prod(batch)) if batch else 1
+    if isinstance(rng, np.random.Generator):
+        if n != 1:
+            raise ValueError(f"a batch of {n} ensembles needs a sequence of {n} Generators")
+        return [rng]
+    rngs = list(rng)
+    if len(rngs) != n or not all(isinstance(g, np.random.Generator) for g in rngs):
+        raise ValueError(f"rng must be a Generator or a sequence of {n} numpy Generators")
+    return rngs
+
+
+class _NoiseStream:
+    """Process and observation noise for every batch member, drawn NOISE_CHUNK steps at a time.
+
+    Each batch member draws only from its own Generator, in a fixed order, so a batch gives
+    exactly the numbers of the single runs with the same Generators.
+    """
+
+    def __init__(self, rngs, batch, n_members, q_factor, r_factor, steps):
+        self.rngs, self.batch, self.n_members = rngs, batch, n_members
+        self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
+        self.start, self.w, self.v = 0, None, None
+
+    def _draw(self, start: int) -> None:
+        k = min(NOISE_CHUNK, self.steps - start)
+        n, m = self.q_factor.shape[0], self.r_factor.shape[0]
+        shape_w = (k, self.n_members, self.q_factor.shape[1])
+        shape_v = (k, self.n_members, self.r_factor.shape[1])
+        w = np.empty((len(self.rngs), k, self.n_members, n))
+        v = np.empty((len(self.rngs), k, self.n_members, m))
+        for b, g in enumerate(self.rngs):  # a loop over seeds, never over members
+            w[b] = g.standard_normal(shape_w) @ self.q_factor.T
+            v[b] = g.standard_normal(shape_v) @ self.r_factor.T
+        self.start = start
+        self.w = w.reshape(self.batch + (k, self.n_members, n))
+        self.v = v.reshape(self.batch + (k, self.n_members, m))
+
+    def at(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        if self.w is None or step >= self.start + self.w.shape[-3]:
+            self._draw(step)
+        i = step - self.start
+        return self.w[..., i, :, :], self.v[..., i, :, :]
+
+
+def assimilate(
+    method: str,
+    transition: Transition,
+    H: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    ensemble: np.ndarray,
+    observations: np.ndarray,
+    rng: np.random.Generator | Sequence[np.random.Generator],
+    *,
+    keep_ensembles: bool = False,
+    exact_obs_cov: bool = False,
+) -> Assimilation:
+    """Run an ensemble filter over T observations.
+
+    method: "enkf" or "enkf_sr"; transition(ensemble (..., N, n), k) -> (..., N, n), the
+    deterministic model f of eq. 4 from step k to k + 1 (the filter adds w ~ N(0, Q));
+    H: (m, n); Q: (n, n) PSD, may be singular or zero; R: (m, m) SPD;
+    ensemble: (..., N, n) the first guess (eq. 7); observations: (..., T, m), one analysis after
+    each transition; rng: a numpy Generator, or one Generator per batch member for a batch.
+    keep_ensembles: also return every analysed ensemble; exact_obs_cov: enkf_sr with
+    C = S S^T + (N - 1) R instead of S S^T + E E^T.
+    Returns an Assimilation (mean and spread (..., T, n)). Raises FilterError on a NaN or
+    infinite ensemble or a singular innovation covariance, naming the step.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    ensemble = np.array(ensemble, dtype=float)  # a copy: the caller's array is never touched
+    observations = np.asarray(observations, dtype=float)
+    H, Q, R = (np.asarray(a, dtype=float) for a in (H, Q, R))
+    *batch, n_members, n = ensemble.shape
+    batch = tuple(batch)
+    m = H.shape[0]
+    if n_members < 2:
+        raise ValueError(f"an ensemble needs at least 2 members, got {n_members}")
+    if H.shape != (m, n) or Q.shape != (n, n) or R.shape != (m, m):
+        raise ValueError(
+            f"shapes do not fit: ensemble (..., N, {n}), H {H.shape}, Q {Q.shape}, R {R.shape}"
+        )
+    if observations.shape[:-2] != batch or observations.shape[-1] != m:
+        raise ValueError(
+            f"observations must be {batch + ('T', m)}, got {observations.shape}"
+        )
+    steps = observations.shape[-2]
+    noise = _NoiseStream(
+        _as_generators(rng, batch), batch, n_members, noise_factor(Q), noise_factor(R), steps
+    )
+    mean = np.empty(batch + (steps, n))
+    spread = np.empty(batch + (steps, n))
+    kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None
+    for k in range(steps):
+        w, v = noise.at(k)
+        ensemble = transition(ensemble, k) + w                     # eqs. 9 / 23
+        if not np.all(np.isfinite(ensemble)):
+            raise FilterError(method, k, "forecast ensemble is not finite (NaN or inf)")
+        z = observations[..., k, :]
+        if method == "enkf":
+            ensemble = analysis_enkf(ensemble, H, R, z, v, step=k)
+        else:
+            ensemble = analysis_enkf_sr(ensemble, H, R, z, v, exact_obs_cov=exact_obs_cov, step=k)
+        if not np.all(np.isfinite(ensemble)):
+            raise FilterError(method, k, "analysed ensemble is not finite (NaN or inf)")
+        mean[..., k, :] = ensemble.mean(axis=-2)                   # eqs. 15 / 34
+        spread[..., k, :] = ensemble.std(axis=-2, ddof=1)
+        if kept is not None:
+            kept[..., k, :, :] = ensemble
+    return Assimilation(method=method, mean=mean, spread=spread, ensembles=kept)
+
+
+def kalman_filter(
+    F: np.ndarray,
+    H: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    mean0: np.ndarray,
+    cov0: np.ndarray,
+    observations: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Kalman filter for x_{k+1} = F x_k + w, z = H x + v: the reference for the tests.
+
+    F, Q: (n, n); H: (m, n); R: (m, m); mean0 (n,), cov0 (n, n) the prior before step 0;
+    observations (T, m). Same order as ``assimilate``: predict, then update with z_k.
+    Returns the filtered means (T, n) and covariances (T, n, n).
+    """
+    x, p = np.asarray(mean0, dtype=float), np.asarray(cov0, dtype=float)
+    steps, n = observations.shape[0], x.shape[0]
+    means, covs = np.empty((steps, n)), np.empty((steps, n, n))
+    for k, z in enumerate(observations):
+        x, p = F @ x, F @ p @ F.T + Q
+        s = H @ p @ H.T + R
+        gain = np.linalg.solve(s, H @ p).T
+        x = x + gain @ (z - H @ x)
+        p = p - gain @ s @ gain.T
+        p = 0.5 * (p + p.T)
+        means[k], covs[k] = x, p
+    return means, covs

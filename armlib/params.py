@@ -1,0 +1,326 @@
+"""Load and validate ``params/``: every number of every run, with its unit and its source.
+
+Each leaf of ``arm.yaml``, ``scenario.yaml``, ``noise.yaml`` and ``runs.yaml`` is a mapping
+``{value: ..., unit: ..., source: ...}``. ``load(folder)`` checks every file before anything runs
+and raises ``ParamsError`` with one line naming the file, the key, the value and what was
+expected. It returns a ``Setup``: the arm, the scenarios, the noise, the runs, and the set-up
+table (every parameter, with "paper" or "assumed").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from armlib.arm import Arm
+from armlib.filters import METHODS
+from armlib.kinematics import UnreachableError
+from armlib.scenario import Noise, Scenario, make_free, make_reach
+
+__all__ = ["ParamsError", "Run", "Setup", "load", "SCENARIOS"]
+
+SCENARIOS = ("free", "reach")
+N_STATE = 4
+
+
+class ParamsError(ValueError):
+    """A bad parameter file: the message is one line naming file, key, value and expectation."""
+
+
+@dataclass(frozen=True)
+class Run:
+    """One papermill execution: a Table 1 cell on one scenario."""
+
+    scenario: str
+    method: str
+    ensemble_size: int
+    seed: int
+
+    @property
+    def name(self) -> str:
+        """Folder name under reports/runs/, e.g. 'free-enkf_sr-300'."""
+        return f"{self.scenario}-{self.method}-{self.ensemble_size}"
+
+
+@dataclass(frozen=True, eq=False)
+class Setup:
+    """Everything ``params/`` defines, validated."""
+
+    folder: Path
+    arm: Arm
+    dt: float
+    duration: float
+    scenario_args: dict[str, dict[str, Any]]
+    noise: Noise
+    runs: tuple[Run, ...]
+    options: dict[str, Any]
+    paper: dict[str, Any]
+    table: tuple[dict[str, str], ...] = field(default=())
+    raw: dict[str, Any] = field(default_factory=dict)
+
+    def scenario(self, name: str, duration: float | None = None) -> Scenario:
+        """Build scenario ``name`` ('free' or 'reach'), optionally with a shorter horizon (s)."""
+        if name not in SCENARIOS:
+            raise ParamsError(f"unknown scenario {name!r}; expected one of {', '.join(SCENARIOS)}")
+        horizon = self.duration if duration is None else duration
+        args = self.scenario_args[name]
+        if name == "free":
+            return make_free(self.arm, args["theta0"], args["omega0"], self.dt, horizon)
+        return make_reach(self.arm, args["theta0"], args["targets"], args["move_time"],
+                          args["hold_time"], self.dt, horizon)
+
+    def inputs_hash(self, *files: str, extra: Any = None) -> str:
+        """SHA-256 (hex, 16 chars) of the named files' parsed contents and ``extra``."""
+        blob = json.dumps({f: self.raw[f] for f in files} | {"extra": extra}, sort_keys=True,
+                          default=str)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------- value checks
+Check = Callable[[Any], Any]  # returns the converted value, or raises _Bad(expected)
+
+
+class _Bad(Exception):
+    pass
+
+
+def _number(x: Any) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not np.isfinite(x):
+        raise _Bad("a finite number")
+    return float(x)
+
+
+def positive(x: Any) -> float:
+    v = _number(x)
+    if v <= 0:
+        raise _Bad("a positive number")
+    return v
+
+
+def nonnegative(x: Any) -> float:
+    v = _number(x)
+    if v < 0:
+        raise _Bad("a non-negative number")
+    return v
+
+
+def integer(low: int) -> Check:
+    def check(x: Any) -> int:
+        if isinstance(x, bool) or not isinstance(x, int) or x < low:
+            raise _Bad(f"an integer >= {low}")
+        return x
+    return check
+
+
+def vector(length: int | None, elem: Check = _number, what: str = "numbers") -> Check:
+    def check(x: Any) -> list:
+        n = "" if length is None else f"{length} "
+        if not isinstance(x, list) or (length is not None and len(x) != length) or not x:
+            raise _Bad(f"a list of {n}{what}")
+        try:
+            return [elem(e) for e in x]
+        except _Bad as bad:
+            raise _Bad(f"a list of {n}{what} ({bad})") from None
+    return check
+
+
+def choices(options: tuple[str, ...]) -> Check:
+    def check(x: Any) -> list[str]:
+        if not isinstance(x, list) or not x or not all(isinstance(e, str) for e in x):
+            raise _Bad(f"a non-empty list of names from {', '.join(options)}")
+        bad = [e for e in x if e not in options]
+        if bad:
+            raise _Bad(f"names from {', '.join(options)} (unknown: {', '.join(bad)})")
+        return x
+    return check
+
+
+def one_of(options: tuple[str, ...]) -> Check:
+    def check(x: Any) -> str:
+        if x not in options:
+            raise _Bad(f"one of {', '.join(options)}")
+        return x
+    return check
+
+
+def matrix(psd: bool = False, spd: bool = False, square: bool = True) -> Check:
+    def check(x: Any) -> np.ndarray:
+        if (not isinstance(x, list) or not x or not all(isinstance(r, list) for r in x)
+                or len({len(r) for r in x}) != 1):
+            raise _Bad("a matrix (a list of equal-length lists of numbers)")
+        try:
+            a = np.array([[_number(e) for e in r] for r in x])
+        except _Bad:
+            raise _Bad("a matrix of finite numbers") from None
+        if square and a.shape[0] != a.shape[1]:
+            raise _Bad(f"a square matrix (got {a.shape[0]}x{a.shape[1]})")
+        if psd or spd:
+            if not np.allclose(a, a.T, rtol=0, atol=1e-12 * max(1.0, np.abs(a).max())):
+                raise _Bad("a symmetric matrix")
+            lam = np.linalg.eigvalsh(a)
+            tol = 1e-12 * max(1.0, np.abs(lam).max())
+            if spd and lam.min() <= tol:
+                raise _Bad("a symmetric positive definite matrix")
+            if psd and lam.min() < -tol:
+                raise _Bad("a symmetric positive semidefinite matrix")
+        return a
+    return check
+
+
+@dataclass(frozen=True)
+class Leaf:
+    """A parameter: its check and its unit (the file must state exactly this unit)."""
+
+    check: Check
+    unit: str
+
+
+SCHEMA: dict[str, dict[str, Any]] = {
+    "arm.yaml": {
+        "m1": Leaf(positive, "kg"), "m2": Leaf(positive, "kg"),
+        "L1": Leaf(positive, "m"), "L2": Leaf(positive, "m"),
+        "Lg1": Leaf(positive, "m"), "Lg2": Leaf(positive, "m"),
+        "I1": Leaf(nonnegative, "kg m^2"), "I2": Leaf(nonnegative, "kg m^2"),
+        "B": Leaf(matrix(spd=True), "N m s/rad"),
+    },
+    "scenario.yaml": {
+        "dt": Leaf(positive, "s"), "duration": Leaf(positive, "s"),
+        "free": {"theta0": Leaf(vector(2), "rad"), "omega0": Leaf(vector(2), "rad/s")},
+        "reach": {
+            "theta0": Leaf(vector(2), "rad"),
+            "targets": Leaf(vector(None, vector(2), "hand displacements [dx, dy]"), "m"),
+            "move_time": Leaf(positive, "s"), "hold_time": Leaf(nonnegative, "s"),
+        },
+    },
+    "noise.yaml": {
+        "H": Leaf(matrix(square=False), "1"),
+        "R": Leaf(matrix(spd=True), "rad^2"),
+        "Q": Leaf(matrix(psd=True), "rad^2 (angles), (rad/s)^2 (velocities), per step"),
+        "guess_sigma": Leaf(vector(N_STATE, nonnegative, "non-negative numbers"),
+                            "rad, rad, rad/s, rad/s"),
+    },
+    "runs.yaml": {
+        "table1": {
+            "scenarios": Leaf(choices(SCENARIOS), "1"),
+            "methods": Leaf(choices(METHODS), "1"),
+            "ensemble_sizes": Leaf(vector(None, integer(2), "integers >= 2"), "members"),
+            "seed": Leaf(integer(0), "1"),
+        },
+        "filter": {"sr_obs_cov": Leaf(one_of(("sampled", "exact")), "1")},
+        "recording": {"max_ensemble_points": Leaf(integer(0), "members")},
+    },
+}
+
+
+def _read(folder: Path, name: str) -> Any:
+    path = folder / name
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ParamsError(f"{path}: cannot read: {err.strerror or err}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise ParamsError(f"{path}: not valid YAML{where}: {getattr(err, 'problem', err)}") from None
+
+
+def _short(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: list) -> None:
+    if not isinstance(data, dict):
+        where = f"key '{prefix[:-1]}'" if prefix else "top level"
+        raise ParamsError(f"{path}: {where}: got {_short(data)}; expected a mapping of keys")
+    unknown = [k for k in data if k not in schema]
+    if unknown:
+        raise ParamsError(f"{path}: key '{prefix}{unknown[0]}': unknown key; expected one of "
+                          f"{', '.join(prefix + k for k in schema)}")
+    for key, spec in schema.items():
+        name = prefix + key
+        if key not in data:
+            raise ParamsError(f"{path}: key '{name}': missing")
+        if isinstance(spec, dict):
+            out[key] = {}
+            _walk(path, spec, data[key], name + ".", out[key], table)
+            continue
+        leaf = data[key]
+        if not isinstance(leaf, dict) or set(leaf) != {"value", "unit", "source"}:
+            raise ParamsError(f"{path}: key '{name}': got {_short(leaf)}; expected a mapping "
+                              "with exactly value, unit and source")
+        if leaf["unit"] != spec.unit:
+            raise ParamsError(f"{path}: key '{name}.unit': got {_short(leaf['unit'])}; "
+                              f"expected {spec.unit!r}")
+        source = leaf["source"]
+        if not isinstance(source, str) or not source.strip():
+            raise ParamsError(f"{path}: key '{name}.source': got {_short(source)}; expected a "
+                              "non-empty text such as 'paper eq. N' or 'assumed: why'")
+        try:
+            out[key] = spec.check(leaf["value"])
+        except _Bad as bad:
+            raise ParamsError(f"{path}: key '{name}': got {_short(leaf['value'])}; "
+                              f"expected {bad} in {spec.unit}") from None
+        origin = "paper" if source.lower().startswith("paper") else "assumed"
+        table.append({"file": path.name, "key": name, "value": _short(leaf["value"]),
+                      "unit": spec.unit, "origin": origin, "source": source})
+
+
+def load(folder: str | Path = "params") -> Setup:
+    """Read and validate every file of ``folder``. Returns a Setup; raises ParamsError."""
+    folder = Path(folder)
+    raw, values, table = {}, {}, []
+    for name, schema in SCHEMA.items():
+        raw[name] = _read(folder, name)
+        values[name] = {}
+        _walk(folder / name, schema, raw[name], "", values[name], table)
+    raw["paper.yaml"] = paper = _read(folder, "paper.yaml")
+    if not isinstance(paper, dict) or not isinstance(paper.get("table1"), dict):
+        raise ParamsError(f"{folder / 'paper.yaml'}: key 'table1': missing; expected the "
+                          "paper's Table 1 as a mapping of METHOD-N cells")
+
+    a = values["arm.yaml"]
+    arm = Arm(a["m1"], a["m2"], a["L1"], a["L2"], a["Lg1"], a["Lg2"], a["I1"], a["I2"],
+              tuple(map(tuple, a["B"].tolist())))
+    n = values["noise.yaml"]
+    noise_file = folder / "noise.yaml"
+    if n["H"].shape[1] != N_STATE:
+        raise ParamsError(f"{noise_file}: key 'H': got a {n['H'].shape[0]}x{n['H'].shape[1]} "
+                          f"matrix; expected m x {N_STATE} (the state is theta1, theta2, omega1, "
+                          "omega2)")
+    if n["R"].shape[0] != n["H"].shape[0]:
+        raise ParamsError(f"{noise_file}: key 'R': got a {n['R'].shape[0]}x{n['R'].shape[0]} "
+                          f"matrix; expected {n['H'].shape[0]}x{n['H'].shape[0]} to fit H")
+    if n["Q"].shape[0] != N_STATE:
+        raise ParamsError(f"{noise_file}: key 'Q': got a {n['Q'].shape[0]}x{n['Q'].shape[0]} "
+                          f"matrix; expected {N_STATE}x{N_STATE}")
+    noise = Noise(H=n["H"], Q=n["Q"], R=n["R"], guess_sigma=np.array(n["guess_sigma"]))
+
+    s = values["scenario.yaml"]
+    scen_file = folder / "scenario.yaml"
+    if s["dt"] > s["duration"]:
+        raise ParamsError(f"{scen_file}: key 'dt': got {s['dt']}; expected at most the "
+                          f"duration ({s['duration']} s)")
+    r = values["runs.yaml"]["table1"]
+    runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
+                 for size in r["ensemble_sizes"])
+    setup = Setup(folder=folder, arm=arm, dt=s["dt"], duration=s["duration"],
+                  scenario_args={k: s[k] for k in SCENARIOS}, noise=noise, runs=runs,
+                  options={k: v for k, v in values["runs.yaml"].items() if k != "table1"},
+                  paper=paper, table=tuple(table), raw=raw)
+    try:  # the whole planned reach must stay inside the workspace
+        setup.scenario("reach")
+    except UnreachableError as err:
+        raise ParamsError(f"{scen_file}: key 'reach.targets': got "
+                          f"{_short(s['reach']['targets'])}; expected hand targets the arm can "
+                          f"reach ({err})") from None
+    return setup

@@ -1,0 +1,338 @@
+"""Write a filter run to a Rerun recording (``.rrd``, rerun-sdk 0.41) and read its summary back.
+
+Entities written by :func:`write_recording` (timeline ``t``, a duration in seconds):
+
+    state/{theta1,theta2}/{truth,estimate,upper,lower,measurement}   Scalars, T rows each
+    state/{omega1,omega2}/{truth,estimate,upper,lower}                Scalars, T rows each
+    arm/truth, arm/estimate           LineStrips2D shoulder-elbow-hand (m), one strip per step
+    arm/ensemble                      Points2D, the ensemble members' hands (m), N points per step
+    arm/hand_path/truth, arm/hand_path/estimate     static LineStrips2D, the whole hand path
+
+``upper``/``lower`` are estimate +- spread (the ensemble standard deviation). Series styling
+(``SeriesLines``/``SeriesPoints``, strip and point colours) is logged static on the same entities.
+Every time series is sent with ``rec.send_columns``; nothing is logged once per time step.
+
+Reproducibility: ``log_time`` is disabled, the wall-clock recording start time is not sent
+(``send_properties=False``) and the blueprint's view/container ids are derived from
+``application_id``/``recording_id``. The bytes are still not identical between two runs, because
+rerun 0.41 stamps every chunk and row with a time-based random id (TUID), gives the embedded
+blueprint store a random id and a ``log_time`` column, and may write the blueprint chunks in a
+different order; no switch turns these off. ``rerun rrd compare A B`` (which compares the
+recording store and ignores row/chunk ids and the blueprint) passes for two writes of the same
+inputs.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from armlib.arm import Arm
+from armlib.kinematics import forward
+
+__all__ = [
+    "STATE_NAMES",
+    "compare",
+    "default_blueprint",
+    "entity_time_counts",
+    "verify",
+    "write_recording",
+]
+
+#: Names of the four state components, in state-vector order (also the entity names).
+STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "omega1", "omega2")
+_UNITS = ("rad", "rad", "rad/s", "rad/s")
+_TIMELINE = "t"
+
+_TRUTH = (46, 204, 113)  # green
+_ESTIMATE = (52, 152, 219)  # blue
+_BOUND = (52, 152, 219, 140)  # translucent blue
+_MEASUREMENT = (231, 76, 60)  # red
+_ENSEMBLE = (155, 89, 182, 150)  # translucent purple
+
+
+def _as_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a float64 array; checks its shape against ``shape`` (None = any)."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim != len(shape) or any(
+        s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)
+    ):
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains non-finite values")
+    return arr
+
+
+def _time_index(t: np.ndarray) -> list[rr.TimeColumn]:
+    """The ``t`` timeline for ``send_columns``: (T,) seconds rounded to whole nanoseconds."""
+    # rerun's own float -> ns conversion truncates (0.3 s -> 299999999 ns); round instead.
+    ns = np.round(t * 1e9).astype(np.int64).astype("timedelta64[ns]")
+    return [rr.TimeColumn(_TIMELINE, duration=ns)]
+
+
+def _send_scalars(rec: rr.RecordingStream, path: str, index: list, values: np.ndarray) -> None:
+    """One scalar series, columnar. values: (T,)."""
+    rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
+
+
+def _log_state(
+    rec: rr.RecordingStream,
+    index: list,
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    spread: np.ndarray,
+    observations: np.ndarray,
+) -> None:
+    """The ``state/*`` scalar series. truth, estimate, spread: (T, 4); observations: (T, 2)."""
+    for i, (name, unit) in enumerate(zip(STATE_NAMES, _UNITS, strict=True)):
+        base = f"state/{name}"
+        series = {
+            "truth": (truth[:, i], _TRUTH, 2.0, "truth"),
+            "estimate": (estimate[:, i], _ESTIMATE, 2.0, "estimate"),
+            "upper": (estimate[:, i] + spread[:, i], _BOUND, 1.0, "estimate + sd"),
+            "lower": (estimate[:, i] - spread[:, i], _BOUND, 1.0, "estimate - sd"),
+        }
+        for leaf, (values, colour, width, label) in series.items():
+            rec.log(
+                f"{base}/{leaf}",
+                rr.SeriesLines(colors=[colour], widths=[width], names=[f"{name} {label} ({unit})"]),
+                static=True,
+            )
+            _send_scalars(rec, f"{base}/{leaf}", index, values)
+        if i < observations.shape[1]:  # only the angles are measured
+            rec.log(
+                f"{base}/measurement",
+                rr.SeriesPoints(
+                    colors=[_MEASUREMENT],
+                    markers=["circle"],
+                    marker_sizes=[2.0],
+                    names=[f"{name} measurement ({unit})"],
+                ),
+                static=True,
+            )
+            _send_scalars(rec, f"{base}/measurement", index, observations[:, i])
+
+
+def _arm_strips(arm: Arm, theta: np.ndarray) -> np.ndarray:
+    """Shoulder-elbow-hand polylines. theta: (T, 2). Returns (T, 3, 2) in metres."""
+    elbow, hand = forward(arm, theta)
+    shoulder = np.zeros_like(elbow)
+    return np.stack([shoulder, elbow, hand], axis=-2)
+
+
+def _log_arm(
+    rec: rr.RecordingStream, index: list, arm: Arm, truth: np.ndarray, estimate: np.ndarray
+) -> None:
+    """``arm/truth``, ``arm/estimate`` (one strip per step) and the static hand paths."""
+    for leaf, state, colour, radius in (
+        ("truth", truth, _TRUTH, 0.006),
+        ("estimate", estimate, _ESTIMATE, 0.004),
+    ):
+        strips = _arm_strips(arm, state[:, :2])  # (T, 3, 2)
+        path = f"arm/{leaf}"
+        rec.log(path, rr.LineStrips2D.from_fields(colors=[colour], radii=[radius]), static=True)
+        # A (T, 3, 2) array is T strips of 3 points: the default partition is one strip a row.
+        rec.send_columns(path, indexes=index, columns=rr.LineStrips2D.columns(strips=strips))
+        rec.log(
+            f"arm/hand_path/{leaf}",
+            rr.LineStrips2D(
+                [strips[:, 2, :]], colors=[colour], radii=[0.0015], labels=[f"hand path {leaf}"]
+            ),
+            static=True,
+        )
+
+
+def _log_ensemble(
+    rec: rr.RecordingStream, index: list, arm: Arm, ensembles: np.ndarray, max_points: int | None
+) -> None:
+    """``arm/ensemble``: hand position of each member. ensembles: (T, N, 4)."""
+    members = ensembles if max_points is None else ensembles[:, :max_points]
+    n_steps, n_members = members.shape[:2]
+    _, hand = forward(arm, members[..., :2])  # (T, N, 2)
+    path = "arm/ensemble"
+    rec.log(path, rr.Points2D.from_fields(colors=[_ENSEMBLE], radii=[0.003]), static=True)
+    columns = rr.Points2D.columns(positions=hand.reshape(-1, 2)).partition(
+        np.full(n_steps, n_members, dtype=np.int64)
+    )
+    rec.send_columns(path, indexes=index, columns=columns)
+
+
+def _stable_ids(parts: Iterable[rrb.View | rrb.Container], namespace: str) -> None:
+    """Replace the random uuid4 ids rerun gives views/containers with name-derived uuid5 ids."""
+    root = uuid.uuid5(uuid.NAMESPACE_URL, f"armlib-recording:{namespace}")
+    for k, part in enumerate(parts):
+        part.id = uuid.uuid5(root, f"{k}:{type(part).__name__}:{part.name}")
+
+
+def default_blueprint(arm: Arm, *, namespace: str = "armlib/run") -> rrb.Blueprint:
+    """The default layout: the arm (2D, metres) beside omega1/omega2 plots and angle tabs."""
+    reach = 1.15 * (arm.L1 + arm.L2)
+    arm_view = rrb.Spatial2DView(
+        origin="arm",
+        name="arm",
+        visual_bounds=rrb.VisualBounds2D(x_range=[-reach, reach], y_range=[-reach, reach]),
+    )
+    series = {name: rrb.TimeSeriesView(origin=f"state/{name}", name=name) for name in STATE_NAMES}
+    angles = rrb.Tabs(series["theta1"], series["theta2"], name="angles")
+    column = rrb.Vertical(series["omega1"], series["omega2"], angles, row_shares=[2, 2, 1.5])
+    root = rrb.Horizontal(arm_view, column, column_shares=[1, 1])
+    _stable_ids([arm_view, *series.values(), angles, column, root], namespace)
+    return rrb.Blueprint(root, collapse_panels=False)
+
+
+def _temp_path(path: Path) -> Path:
+    """Create (exclusively) and return an empty temporary file next to ``path``."""
+    while True:
+        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # honours the umask
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+
+
+def _fsync(path: Path, *, directory: bool = False) -> None:
+    """Flush ``path`` (a file or, with directory=True, a directory entry) to disk."""
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_recording(
+    path: str | os.PathLike[str],
+    *,
+    t: np.ndarray,
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    spread: np.ndarray,
+    observations: np.ndarray,
+    arm: Arm,
+    ensembles: np.ndarray | None = None,
+    application_id: str = "armlib",
+    recording_id: str = "run",
+    max_ensemble_points: int | None = None,
+) -> None:
+    """Write one filter run to the Rerun file ``path``, atomically.
+
+    t: (T,) s; truth, estimate, spread: (T, 4) for [theta1, theta2, omega1, omega2] (rad, rad/s;
+    spread is the ensemble standard deviation); observations: (T, 2) measured theta1, theta2 (rad);
+    ensembles: optional (T, N, 4) members after each analysis, of which only the first
+    ``max_ensemble_points`` are logged if that is given. The file is written to a temporary file
+    in the same directory and moved onto ``path`` only once complete (footer included), so an
+    exception leaves an existing ``path`` untouched and removes the temporary file.
+    """
+    t_arr = _as_array("t", t, (None,))
+    n = t_arr.shape[0]
+    if n == 0:
+        raise ValueError("t must hold at least one time step")
+    if np.any(np.diff(t_arr) <= 0):
+        raise ValueError("t must be strictly increasing")
+    truth_arr = _as_array("truth", truth, (n, 4))
+    estimate_arr = _as_array("estimate", estimate, (n, 4))
+    spread_arr = _as_array("spread", spread, (n, 4))
+    if np.any(spread_arr < 0):
+        raise ValueError("spread must be non-negative (it is a standard deviation)")
+    obs_arr = _as_array("observations", observations, (n, 2))
+    ens_arr = None if ensembles is None else _as_array("ensembles", ensembles, (n, None, 4))
+    if max_ensemble_points is not None and max_ensemble_points < 1:
+        raise ValueError(f"max_ensemble_points must be >= 1, got {max_ensemble_points}")
+
+    target = Path(path)
+    tmp = _temp_path(target)
+    rec: rr.RecordingStream | None = None
+    try:
+        rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
+        rec.set_log_time_enabled(False)
+        blueprint = default_blueprint(arm, namespace=f"{application_id}/{recording_id}")
+        rec.save(tmp, default_blueprint=blueprint)
+        index = _time_index(t_arr)
+        _log_state(rec, index, truth_arr, estimate_arr, spread_arr, obs_arr)
+        _log_arm(rec, index, arm, truth_arr, estimate_arr)
+        if ens_arr is not None:
+            _log_ensemble(rec, index, arm, ens_arr, max_ensemble_points)
+        rec.disconnect()  # flushes and writes the footer; after flush() alone it is missing
+        rec = None
+        _fsync(tmp)
+        os.replace(tmp, target)
+        _fsync(target.parent, directory=True)
+    except BaseException:
+        if rec is not None:
+            try:
+                rec.disconnect()  # close the file handle before removing the file
+            except Exception:  # noqa: BLE001 - the original error matters more
+                pass
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _rerun_cli() -> str:
+    """Path of the ``rerun`` executable that belongs to this interpreter's environment."""
+    exe = Path(sys.executable).parent / ("rerun.exe" if os.name == "nt" else "rerun")
+    if not exe.exists():
+        raise RuntimeError(f"rerun CLI not found at {exe}")
+    return str(exe)
+
+
+def _run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """Run the rerun CLI with anonymous analytics switched off for that process."""
+    env = {**os.environ, "RERUN_ANALYTICS": "0"}
+    return subprocess.run(
+        [_rerun_cli(), *args], capture_output=True, text=True, env=env, check=False
+    )
+
+
+def verify(path: str | os.PathLike[str]) -> None:
+    """Run ``rerun rrd verify`` (footers checked) on ``path``; RuntimeError with output if bad."""
+    proc = _run_cli("rrd", "verify", str(path))
+    if proc.returncode != 0:
+        raise RuntimeError(
+            f"rerun rrd verify {path} failed (exit {proc.returncode}):\n{proc.stdout}{proc.stderr}"
+        )
+
+
+def compare(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> None:
+    """Run ``rerun rrd compare --unordered a b``; RuntimeError with its output if they differ.
+
+    rerun compares the recording stores only (row/chunk ids, ``log_time`` and the blueprint are
+    ignored); ``--unordered`` because chunk order is not part of rerun's data model.
+    """
+    proc = _run_cli("rrd", "compare", "--unordered", str(a), str(b))
+    if proc.returncode != 0:
+        raise RuntimeError(
+            f"rerun rrd compare {a} {b} failed (exit {proc.returncode}):\n"
+            f"{proc.stdout[-4000:]}{proc.stderr[-4000:]}"
+        )
+
+
+def entity_time_counts(path: str | os.PathLike[str]) -> dict[str, int]:
+    """Distinct values of timeline ``t`` per entity of the file's recording store.
+
+    Keys are entity paths without the leading slash (``"state/theta1/truth"``), as they were
+    logged; static-only entities map to 0. Rerun-internal entities (``/__properties``) are left
+    out. Returns a dict sorted by path.
+    """
+    times: dict[str, list[np.ndarray]] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        entity = chunk.entity_path.lstrip("/")
+        if entity.startswith("__"):
+            continue
+        values = times.setdefault(entity, [])
+        if _TIMELINE in chunk.timeline_names:
+            column = chunk.to_record_batch().column(_TIMELINE)
+            values.append(column.cast("int64").to_numpy(zero_copy_only=False))
+    return {
+        entity: int(np.unique(np.concatenate(v)).size) if v else 0
+        for entity, v in sorted(times.items())
+    }

@@ -1,0 +1,230 @@
+"""Scenarios: the truth trajectory with process noise (eq. 4) and the measurements (eq. 5).
+
+``free``:  the paper's eq. 2 as written, tau = 0: the arm released with some velocity.
+``reach``: the paper's title: minimum-jerk hand paths (Flash & Hogan 1985) out to targets and
+           back, joint angles by inverse kinematics, tau(t) by inverse dynamics, then the same
+           simulation driven by that torque.
+
+Both are vectorized over a leading batch of seeds: ``simulate`` with a sequence of Generators.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from armlib import kinematics
+from armlib.arm import Arm, coriolis_matrix, mass_matrix, rk4_step, state_derivative
+from armlib.filters import noise_factor
+
+__all__ = [
+    "ArmTransition",
+    "Noise",
+    "Scenario",
+    "Truth",
+    "first_guess",
+    "make_free",
+    "make_reach",
+    "minimum_jerk",
+    "reach_path",
+    "simulate",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Noise:
+    """Noise model of eqs. 4-6 and the spread of the first guess of eq. 7.
+
+    H: (m, n) observation operator; Q: (n, n) per-step process noise covariance (PSD, may be
+    singular); R: (m, m) measurement noise covariance (SPD); guess_sigma: (n,) first-guess spread.
+    Defaults: design.md section 3 (angles measured with 0.005 rad, 0.001 rad/s on velocities).
+    """
+
+    H: np.ndarray = field(default_factory=lambda: np.eye(2, 4))
+    Q: np.ndarray = field(default_factory=lambda: np.diag([0.0, 0.0, 1e-6, 1e-6]))
+    R: np.ndarray = field(default_factory=lambda: np.diag([2.5e-5, 2.5e-5]))
+    guess_sigma: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05, 1.0, 1.0]))
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A deterministic arm experiment: the model, the time grid, the start and the torque.
+
+    x0: (4,) initial state; tau_stages: (steps, 3, 2) torque at t_k, t_k + dt/2, t_k + dt for
+    each RK4 step, or None for tau = 0; desired_hand: (steps + 1, 2) planned hand path (reach).
+    """
+
+    name: str
+    arm: Arm
+    dt: float
+    steps: int
+    x0: np.ndarray
+    tau_stages: np.ndarray | None = None
+    desired_hand: np.ndarray | None = None
+
+    @property
+    def t(self) -> np.ndarray:
+        """Times (steps + 1,) of the states x_0 .. x_T (s)."""
+        return np.arange(self.steps + 1) * self.dt
+
+    @property
+    def transition(self) -> ArmTransition:
+        """The deterministic transition f of eq. 4 for this scenario."""
+        return ArmTransition(self.arm, self.dt, self.tau_stages)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmTransition:
+    """f of eq. 4: one RK4 step of the arm, x_k -> x_{k+1}, for any batch (..., 4).
+
+    Called as ``transition(x, k)``; k selects the torque of step k (None means tau = 0).
+    """
+
+    arm: Arm
+    dt: float
+    tau_stages: np.ndarray | None = None
+
+    def __call__(self, x: np.ndarray, k: int) -> np.ndarray:
+        if self.tau_stages is None:
+            return rk4_step(lambda y, _t: state_derivative(self.arm, y), x, 0.0, self.dt)
+        return _rk4_tau(self.arm, x, self.dt, self.tau_stages[k])
+
+
+def _rk4_tau(arm: Arm, x: np.ndarray, dt: float, tau: np.ndarray) -> np.ndarray:
+    """RK4 with the torque at the stage times: tau (3, 2) at t, t + dt/2, t + dt."""
+    k1 = state_derivative(arm, x, tau[0])
+    k2 = state_derivative(arm, x + 0.5 * dt * k1, tau[1])
+    k3 = state_derivative(arm, x + 0.5 * dt * k2, tau[1])
+    k4 = state_derivative(arm, x + dt * k3, tau[2])
+    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def make_free(arm: Arm, theta0: Sequence[float], omega0: Sequence[float], dt: float,
+              duration: float) -> Scenario:
+    """The free arm (tau = 0, eq. 2) from theta0 (2,) rad with omega0 (2,) rad/s."""
+    steps = int(round(duration / dt))
+    x0 = np.array([*theta0, *omega0], dtype=float)
+    return Scenario("free", arm, float(dt), steps, x0)
+
+
+def minimum_jerk(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum-jerk profile and its first two derivatives in s in [0, 1] (Flash & Hogan 1985).
+
+    Returns (g, g', g'') with g = 10 s^3 - 15 s^4 + 6 s^5.
+    """
+    s = np.clip(s, 0.0, 1.0)
+    g = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    dg = 30.0 * s**2 * (1.0 - s) ** 2
+    ddg = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
+    return g, dg, ddg
+
+
+def reach_path(
+    start: np.ndarray, targets: np.ndarray, move_time: float, hold_time: float, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hand position, velocity, acceleration (..., 2) at times t (...,) for out-and-back reaches.
+
+    start: (2,) hand position (m); targets: (K, 2) hand displacements from start (m). The plan:
+    hold, then for each target a minimum-jerk move out, hold, back, hold; then rest at start.
+    """
+    start, targets = np.asarray(start, float), np.asarray(targets, float).reshape(-1, 2)
+    t = np.asarray(t, float)
+    p = np.broadcast_to(start, t.shape + (2,)).copy()
+    v, a = np.zeros_like(p), np.zeros_like(p)
+    period = 2.0 * (move_time + hold_time)
+    for j, d in enumerate(targets):  # a loop over the few targets, not over time or members
+        t_out = hold_time + j * period
+        for t0, sign in ((t_out, 1.0), (t_out + move_time + hold_time, -1.0)):
+            # g is 0 before the move and 1 after it (s is clipped), g' and g'' vanish outside.
+            g, dg, ddg = minimum_jerk((t - t0) / move_time)
+            p += (sign * g)[..., None] * d
+            v += (sign * dg / move_time)[..., None] * d
+            a += (sign * ddg / move_time**2)[..., None] * d
+    return p, v, a
+
+
+def make_reach(
+    arm: Arm,
+    theta0: Sequence[float],
+    targets: Sequence[Sequence[float]],
+    move_time: float,
+    hold_time: float,
+    dt: float,
+    duration: float,
+) -> Scenario:
+    """The reaching arm: out-and-back minimum-jerk reaches from the posture theta0 (2,) rad.
+
+    targets: (K, 2) hand displacements (m) from the start hand position. The torque comes from
+    inverse kinematics and inverse dynamics, tau = M theta_dd + C theta_d + B theta_d (eq. 1).
+    Raises kinematics.UnreachableError if the planned path leaves the workspace.
+    """
+    steps = int(round(duration / dt))
+    theta0 = np.asarray(theta0, float)
+    elbow_sign = "positive" if theta0[1] >= 0 else "negative"
+    _, start = kinematics.forward(arm, theta0)
+    t_stage = (np.arange(steps)[:, None] + np.array([0.0, 0.5, 1.0])) * dt   # (steps, 3)
+    t_all = np.concatenate([t_stage.ravel(), [0.0]])
+    p, v, a = reach_path(start, np.asarray(targets, float), move_time, hold_time, t_all)
+    theta = kinematics.inverse(arm, p, elbow=elbow_sign)
+    jac = kinematics.jacobian(arm, theta)
+    if np.any(np.abs(np.linalg.det(jac)) < 1e-6):
+        raise kinematics.UnreachableError("the planned hand path passes through a singular posture")
+    omega = np.linalg.solve(jac, v[..., None])[..., 0]
+    jdot_omega = kinematics.hand_acceleration(arm, theta, omega, np.zeros_like(omega))
+    omega_d = np.linalg.solve(jac, (a - jdot_omega)[..., None])[..., 0]
+    tau = (
+        np.einsum("...ij,...j->...i", mass_matrix(arm, theta[..., 1]), omega_d)
+        + np.einsum("...ij,...j->...i", coriolis_matrix(arm, theta[..., 1], omega), omega)
+        + omega @ arm.B_matrix.T
+    )
+    x0 = np.concatenate([theta[-1], omega[-1]])
+    desired = np.concatenate([start[None], p[:-1].reshape(steps, 3, 2)[:, 2]])
+    return Scenario("reach", arm, float(dt), steps, x0, tau[:-1].reshape(steps, 3, 2), desired)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """A simulated truth: t (T + 1,), x (..., T + 1, 4), z (..., T + 1, m) measurements."""
+
+    t: np.ndarray
+    x: np.ndarray
+    z: np.ndarray
+
+
+def simulate(
+    scenario: Scenario, noise: Noise, rng: np.random.Generator | Sequence[np.random.Generator]
+) -> Truth:
+    """Truth x_{k+1} = f(x_k) + w_k (eq. 4) and measurements z_k = H x_k + v_k (eq. 5).
+
+    rng: one Generator, or a sequence of B Generators for a batch (leading axis B). Each batch
+    member draws from its own Generator only, so a batch equals the single runs seed by seed.
+    """
+    single = isinstance(rng, np.random.Generator)
+    rngs = [rng] if single else list(rng)
+    steps, n = scenario.steps, scenario.x0.size
+    q_factor, r_factor = noise_factor(noise.Q), noise_factor(noise.R)
+    w = np.stack([g.standard_normal((steps, q_factor.shape[1])) for g in rngs]) @ q_factor.T
+    v = np.stack([g.standard_normal((steps + 1, r_factor.shape[1])) for g in rngs]) @ r_factor.T
+    f = scenario.transition
+    x = np.empty((len(rngs), steps + 1, n))
+    x[:, 0] = scenario.x0
+    for k in range(steps):  # a loop over time; the batch is vectorized
+        x[:, k + 1] = f(x[:, k], k) + w[:, k]
+    z = x @ noise.H.T + v
+    if single:
+        x, z = x[0], z[0]
+    return Truth(scenario.t, x, z)
+
+
+def first_guess(
+    z0: np.ndarray, noise: Noise, n_members: int, rng: np.random.Generator
+) -> np.ndarray:
+    """First-guess ensemble (N, n) of eq. 7 around the state that fits the first measurement.
+
+    z0: (m,). The centre is the least-norm solution of H x = z0 (for the default H: the measured
+    angles, velocities 0), plus N(0, diag(guess_sigma^2)) spread.
+    """
+    center = np.linalg.pinv(noise.H) @ np.asarray(z0, dtype=float)
+    return center + rng.standard_normal((n_members, center.size)) * noise.guess_sigma

@@ -1,0 +1,18 @@
+# Noise of eqs. 4-6 and the first guess of eq. 7 (design.md section 3). State order:
+# [theta1, theta2, omega1, omega2]. The velocities are not measured: estimating them is the point.
+H:
+  value: [[1, 0, 0, 0], [0, 1, 0, 0]]
+  unit: "1"
+  source: "assumed: joint encoders measure the two angles (paper eq. 5 leaves H open)"
+R:
+  value: [[2.5e-5, 0], [0, 2.5e-5]]
+  unit: rad^2
+  source: "assumed: encoder noise sigma = 0.005 rad"
+Q:
+  value: [[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 1.0e-6, 0], [0, 0, 0, 1.0e-6]]
+  unit: "rad^2 (angles), (rad/s)^2 (velocities), per step"
+  source: "assumed: sigma = 0.001 rad/s per step on the velocities, none on the angles"
+guess_sigma:
+  value: [0.05, 0.05, 1.0, 1.0]
+  unit: "rad, rad, rad/s, rad/s"
+  source: "assumed: first-guess spread around the first measurement and zero velocity (eq. 7)"
