@@ -97,12 +97,18 @@ def _anomalies(ensemble: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, ensemble - mean
 
 
-def _check_innovation_cov(c: np.ndarray, method: str, step: int) -> None:
-    """Raise FilterError if any innovation covariance (..., m, m) is singular or not finite."""
+def _check_innovation_cov(c: np.ndarray, z: np.ndarray, scale: float, method: str,
+                          step: int) -> None:
+    """Raise FilterError if any innovation covariance (..., m, m) is singular or not finite.
+
+    Singular: an eigenvalue below 1e-13 of the largest, or an innovation standard deviation
+    below 1e-8 of the observation's magnitude (``scale`` is the factor C carries, 1 or N - 1).
+    """
     if not np.all(np.isfinite(c)):
         raise FilterError(method, step, "innovation covariance is not finite")
     lam = np.linalg.eigvalsh(c)
-    if np.any(lam[..., 0] <= 1e-13 * np.abs(lam[..., -1])):
+    floor = scale * (1e-8 * (1.0 + np.abs(z).max(axis=-1))) ** 2
+    if np.any((lam[..., 0] <= 1e-13 * np.abs(lam[..., -1])) | (lam[..., 0] <= floor)):
         raise FilterError(method, step, "innovation covariance is singular")
 
 
@@ -129,7 +135,7 @@ def analysis_enkf(
     s = a @ H.T                                           # H A'          (..., N, m)
     pht = np.swapaxes(a, -1, -2) @ s / (n_members - 1)    # P H^T         (..., n, m)
     c = np.swapaxes(s, -1, -2) @ s / (n_members - 1) + R  # H P H^T + R   (..., m, m)
-    _check_innovation_cov(c, "enkf", step)
+    _check_innovation_cov(c, z, 1.0, "enkf", step)
     d = z[..., None, :] + perturbations - ensemble @ H.T  # innovations   (..., N, m)
     y = np.linalg.solve(c, np.swapaxes(d, -1, -2))        # C^-1 d_i      (..., m, N)
     return ensemble + np.swapaxes(y, -1, -2) @ np.swapaxes(pht, -1, -2)
@@ -173,7 +179,7 @@ def analysis_enkf_sr(
             raise ValueError("enkf_sr with C = S S^T + E E^T needs the perturbations E")
         e = perturbations - perturbations.mean(axis=-2, keepdims=True)
         c = st @ s + np.swapaxes(e, -1, -2) @ e                    # eq. 28
-    _check_innovation_cov(c, "enkf_sr", step)
+    _check_innovation_cov(c, z, n_members - 1.0, "enkf_sr", step)
     innovation = z[..., None, :] - mean @ H.T                      # (..., 1, m)
     mean = mean + np.swapaxes(np.linalg.solve(c, np.swapaxes(innovation, -1, -2)), -1, -2) @ (
         st @ a

@@ -16,7 +16,14 @@ import numpy as np
 
 from armlib.arm import Arm
 
-__all__ = ["UnreachableError", "forward", "hand_acceleration", "hand_velocity", "inverse", "jacobian"]
+__all__ = [
+    "UnreachableError",
+    "forward",
+    "hand_acceleration",
+    "hand_velocity",
+    "inverse",
+    "jacobian",
+]
 
 
 class UnreachableError(ValueError):
@@ -50,14 +57,16 @@ def inverse(
     bad = (r < lo - tol) | (r > hi + tol)
     if np.any(bad):
         where = np.argwhere(np.atleast_1d(bad))[0]
-        p = np.atleast_2d(hand.reshape(-1, 2))[np.ravel_multi_index(where, np.atleast_1d(bad).shape)]
+        flat = np.ravel_multi_index(where, np.atleast_1d(bad).shape)
+        p = np.atleast_2d(hand.reshape(-1, 2))[flat]
         raise UnreachableError(
             f"hand position ({p[0]:.4g}, {p[1]:.4g}) m is at r = {np.hypot(*p):.4g} m, "
             f"outside the reachable annulus [{lo:.4g}, {hi:.4g}] m"
         )
     c2 = np.clip((r2 - arm.L1**2 - arm.L2**2) / (2.0 * arm.L1 * arm.L2), -1.0, 1.0)
     theta2 = np.arccos(c2) * (1.0 if elbow == "positive" else -1.0)
-    theta1 = np.arctan2(y, x) - np.arctan2(arm.L2 * np.sin(theta2), arm.L1 + arm.L2 * np.cos(theta2))
+    theta1 = np.arctan2(y, x) - np.arctan2(arm.L2 * np.sin(theta2),
+                                           arm.L1 + arm.L2 * np.cos(theta2))
     return np.stack([theta1, theta2], -1)
 
 
@@ -79,7 +88,7 @@ def hand_velocity(arm: Arm, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
 def hand_acceleration(
     arm: Arm, theta: np.ndarray, omega: np.ndarray, omega_dot: np.ndarray
 ) -> np.ndarray:
-    """Hand acceleration J omega_dot + J_dot omega (m/s^2). All inputs (..., 2). Returns (..., 2)."""
+    """Hand acceleration J omega_dot + J_dot omega (m/s^2). Inputs (..., 2). Returns (..., 2)."""
     t1 = theta[..., 0]
     t12 = t1 + theta[..., 1]
     w1, w12 = omega[..., 0], omega[..., 0] + omega[..., 1]

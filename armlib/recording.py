@@ -17,13 +17,20 @@ Reproducibility: ``log_time`` is disabled, the wall-clock recording start time i
 ``application_id``/``recording_id``. The bytes are still not identical between two runs, because
 rerun 0.41 stamps every chunk and row with a time-based random id (TUID), gives the embedded
 blueprint store a random id and a ``log_time`` column, and may write the blueprint chunks in a
-different order; no switch turns these off. ``rerun rrd compare A B`` (which compares the
-recording store and ignores row/chunk ids and the blueprint) passes for two writes of the same
-inputs.
+different order; no switch or environment variable of the SDK turns these off.
+``rerun rrd compare A B`` (which compares the recording store and ignores row/chunk ids,
+``log_time`` and the blueprint) passes for two writes of the same inputs: see :func:`compare`.
+
+Limitations: coordinates are metres with y up (the paper's convention), but Rerun's 2D view draws
++y downwards and ignores view coordinates for 2D views (rerun issue #1387), so the arm is likely
+shown mirrored top-to-bottom; the data themselves are not flipped. If the process is killed
+outright (SIGKILL, power loss before the rename), a hidden ``.<name>.<hex>.tmp`` file may be
+left next to ``path``; ``path`` itself is never half-written.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -79,14 +86,16 @@ def _time_index(t: np.ndarray) -> list[rr.TimeColumn]:
     return [rr.TimeColumn(_TIMELINE, duration=ns)]
 
 
-def _send_scalars(rec: rr.RecordingStream, path: str, index: list, values: np.ndarray) -> None:
+def _send_scalars(
+    rec: rr.RecordingStream, path: str, index: list[rr.TimeColumn], values: np.ndarray
+) -> None:
     """One scalar series, columnar. values: (T,)."""
     rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
 
 
 def _log_state(
     rec: rr.RecordingStream,
-    index: list,
+    index: list[rr.TimeColumn],
     truth: np.ndarray,
     estimate: np.ndarray,
     spread: np.ndarray,
@@ -130,7 +139,11 @@ def _arm_strips(arm: Arm, theta: np.ndarray) -> np.ndarray:
 
 
 def _log_arm(
-    rec: rr.RecordingStream, index: list, arm: Arm, truth: np.ndarray, estimate: np.ndarray
+    rec: rr.RecordingStream,
+    index: list[rr.TimeColumn],
+    arm: Arm,
+    truth: np.ndarray,
+    estimate: np.ndarray,
 ) -> None:
     """``arm/truth``, ``arm/estimate`` (one strip per step) and the static hand paths."""
     for leaf, state, colour, radius in (
@@ -152,7 +165,11 @@ def _log_arm(
 
 
 def _log_ensemble(
-    rec: rr.RecordingStream, index: list, arm: Arm, ensembles: np.ndarray, max_points: int | None
+    rec: rr.RecordingStream,
+    index: list[rr.TimeColumn],
+    arm: Arm,
+    ensembles: np.ndarray,
+    max_points: int | None,
 ) -> None:
     """``arm/ensemble``: hand position of each member. ensembles: (T, N, 4)."""
     members = ensembles if max_points is None else ensembles[:, :max_points]
@@ -269,10 +286,8 @@ def write_recording(
         _fsync(target.parent, directory=True)
     except BaseException:
         if rec is not None:
-            try:
+            with contextlib.suppress(Exception):  # the original error matters more
                 rec.disconnect()  # close the file handle before removing the file
-            except Exception:  # noqa: BLE001 - the original error matters more
-                pass
         tmp.unlink(missing_ok=True)
         raise
 

@@ -1,0 +1,18 @@
+from pathlib import Path
+
+import pytest
+
+from armlib import params
+from armlib.arm import Arm
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def setup() -> params.Setup:
+    return params.load(ROOT / "params")
+
+
+@pytest.fixture(scope="session")
+def arm() -> Arm:
+    return Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)

@@ -1,0 +1,210 @@
+"""Tests of armlib.recording: entities, time points, file integrity, reproducibility, atomicity."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+rr = pytest.importorskip("rerun")
+
+from armlib import recording  # noqa: E402
+from armlib.arm import Arm  # noqa: E402
+from armlib.kinematics import forward  # noqa: E402
+
+T, N = 50, 7
+ARM = Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)
+
+SCALAR_ENTITIES = [
+    f"state/{name}/{leaf}"
+    for name in ("theta1", "theta2", "omega1", "omega2")
+    for leaf in ("truth", "estimate", "upper", "lower")
+] + ["state/theta1/measurement", "state/theta2/measurement"]
+TIMED_ENTITIES = [*SCALAR_ENTITIES, "arm/truth", "arm/estimate", "arm/ensemble"]
+STATIC_ENTITIES = ["arm/hand_path/truth", "arm/hand_path/estimate"]
+
+
+def synthetic_run(n_steps: int = T, n_members: int = N, seed: int = 0) -> dict[str, np.ndarray]:
+    """A smooth truth, a noisy ensemble around it, its mean/sd and noisy angle measurements."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_steps) * 0.01
+    truth = np.stack(
+        [0.5 * np.sin(t), 1.0 + 0.3 * np.cos(t), 0.5 * np.cos(t), -0.3 * np.sin(t)], axis=-1
+    )
+    ensembles = truth[:, None, :] + 0.05 * rng.standard_normal((n_steps, n_members, 4))
+    return {
+        "t": t,
+        "truth": truth,
+        "estimate": ensembles.mean(axis=1),
+        "spread": ensembles.std(axis=1, ddof=1),
+        "observations": truth[:, :2] + 0.02 * rng.standard_normal((n_steps, 2)),
+        "ensembles": ensembles,
+    }
+
+
+def _recording_chunks(path: Path) -> list:
+    return list(rr.chunk.RrdReader(str(path)).stream())
+
+
+def _component(path: Path, entity: str, component: str) -> list[pa.ListArray]:
+    """Every temporal column ``component`` of ``entity``, sorted by time."""
+    parts = []
+    for chunk in _recording_chunks(path):
+        if chunk.entity_path == "/" + entity and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            if component in batch.schema.names:
+                times = batch.column("t").cast("int64").to_numpy()
+                parts.append((times, batch.column(component)))
+    assert parts, f"no {component} on {entity}"
+    return parts
+
+
+def _values(path: Path, entity: str) -> np.ndarray:
+    """The scalar series of ``entity`` (T,), in time order."""
+    times, values = [], []
+    for tt, col in _component(path, entity, "Scalars:scalars"):
+        times.append(tt)
+        values.append(col.flatten().to_numpy())
+    order = np.argsort(np.concatenate(times))
+    return np.concatenate(values)[order]
+
+
+@pytest.fixture(scope="module")
+def run() -> dict[str, np.ndarray]:
+    return synthetic_run()
+
+
+@pytest.fixture(scope="module")
+def rrd(tmp_path_factory: pytest.TempPathFactory, run: dict[str, np.ndarray]) -> Path:
+    path = tmp_path_factory.mktemp("rec") / "run.rrd"
+    recording.write_recording(path, arm=ARM, **run)
+    return path
+
+
+def test_file_verifies_and_no_temp_left(rrd: Path) -> None:
+    recording.verify(rrd)
+    assert sorted(p.name for p in rrd.parent.iterdir()) == ["run.rrd"]
+
+
+def test_entities_and_time_points(rrd: Path) -> None:
+    counts = recording.entity_time_counts(rrd)
+    assert set(counts) == set(TIMED_ENTITIES) | set(STATIC_ENTITIES)
+    for entity in TIMED_ENTITIES:
+        assert counts[entity] == T, entity
+    for entity in STATIC_ENTITIES:
+        assert counts[entity] == 0, entity
+
+
+def test_values_round_trip(rrd: Path, run: dict[str, np.ndarray]) -> None:
+    est, sd = run["estimate"], run["spread"]
+    for i, name in enumerate(("theta1", "theta2", "omega1", "omega2")):
+        np.testing.assert_allclose(_values(rrd, f"state/{name}/truth"), run["truth"][:, i])
+        np.testing.assert_allclose(_values(rrd, f"state/{name}/upper"), est[:, i] + sd[:, i])
+        np.testing.assert_allclose(_values(rrd, f"state/{name}/lower"), est[:, i] - sd[:, i])
+    for i, name in enumerate(("theta1", "theta2")):
+        measured = _values(rrd, f"state/{name}/measurement")
+        np.testing.assert_allclose(measured, run["observations"][:, i])
+    # Arm strips: shoulder, elbow, hand for each step (float32 in the file).
+    _, hand = forward(ARM, run["truth"][:, :2])
+    parts = _component(rrd, "arm/truth", "LineStrips2D:strips")
+    order = np.argsort(np.concatenate([tt for tt, _ in parts]))
+    points = np.concatenate(
+        [c.flatten().flatten().flatten().to_numpy().reshape(-1, 3, 2) for _, c in parts]
+    )[order]
+    assert points.shape == (T, 3, 2)
+    np.testing.assert_allclose(points[:, 0], 0.0)
+    np.testing.assert_allclose(points[:, 2], hand, atol=1e-6)
+
+
+def _ensemble_point_counts(path: Path) -> np.ndarray:
+    lengths = [
+        col.value_lengths().to_numpy()
+        for _, col in _component(path, "arm/ensemble", "Points2D:positions")
+    ]
+    return np.concatenate(lengths)
+
+
+def test_ensemble_points(rrd: Path, tmp_path: Path, run: dict[str, np.ndarray]) -> None:
+    per_step = _ensemble_point_counts(rrd)
+    assert per_step.shape == (T,) and per_step.sum() == T * N
+    capped = tmp_path / "capped.rrd"
+    recording.write_recording(capped, arm=ARM, max_ensemble_points=3, **run)
+    assert _ensemble_point_counts(capped).sum() == T * 3
+    without = tmp_path / "without.rrd"
+    run_without = {k: v for k, v in run.items() if k != "ensembles"}
+    recording.write_recording(without, arm=ARM, **run_without)
+    assert "arm/ensemble" not in recording.entity_time_counts(without)
+
+
+def _blueprint_rows(path: Path) -> list[str]:
+    """Blueprint rows with row ids and the wall-clock log_time removed, order-independent."""
+    reader = rr.chunk.RrdReader(str(path))
+    (store,) = reader.blueprints()
+    rows = []
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        keep = [n for n in batch.schema.names if n not in ("rerun.controls.RowId", "log_time")]
+        rows.append(f"{chunk.entity_path} {batch.select(keep).to_pylist()}")
+    return sorted(rows)
+
+
+def test_blueprint_layout(rrd: Path) -> None:
+    rows = "\n".join(_blueprint_rows(rrd))
+    assert "'ViewBlueprint:class_identifier': ['2D']" in rows
+    assert "'ViewBlueprint:space_origin': ['arm']" in rows
+    for name in ("omega1", "omega2", "theta1", "theta2"):
+        assert f"'ViewBlueprint:space_origin': ['state/{name}']" in rows
+
+
+def test_same_inputs_same_content(rrd: Path, tmp_path: Path, run: dict[str, np.ndarray]) -> None:
+    again = tmp_path / "again.rrd"
+    recording.write_recording(again, arm=ARM, **run)
+    if again.read_bytes() != rrd.read_bytes():
+        # rerun 0.41 stamps time-based random row/chunk ids (see the module docstring): the
+        # recording store must still compare equal, and the blueprint equal up to log_time.
+        recording.compare(rrd, again)
+        assert _blueprint_rows(rrd) == _blueprint_rows(again)
+    other = synthetic_run(seed=1)
+    different = tmp_path / "different.rrd"
+    recording.write_recording(different, arm=ARM, **other)
+    with pytest.raises(RuntimeError, match="compare"):
+        recording.compare(rrd, different)
+
+
+def test_failure_mid_write_leaves_old_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run: dict[str, np.ndarray]
+) -> None:
+    path = tmp_path / "run.rrd"
+    path.write_bytes(b"previous contents")
+    seen: list[str] = []
+
+    def boom(*args: object, **kwargs: object) -> None:
+        seen.extend(p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp"))
+        raise OSError("disk on fire")
+
+    monkeypatch.setattr(recording, "_log_arm", boom)
+    with pytest.raises(OSError, match="disk on fire"):
+        recording.write_recording(path, arm=ARM, **run)
+    assert len(seen) == 1 and seen[0].startswith(".run.rrd.")  # the temp file did exist
+    assert path.read_bytes() == b"previous contents"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_bad_inputs_rejected_without_files(tmp_path: Path, run: dict[str, np.ndarray]) -> None:
+    path = tmp_path / "bad.rrd"
+    bad_shape = {**run, "truth": run["truth"][:, :3]}
+    with pytest.raises(ValueError, match="truth"):
+        recording.write_recording(path, arm=ARM, **bad_shape)
+    with pytest.raises(ValueError, match="increasing"):
+        recording.write_recording(path, arm=ARM, **{**run, "t": run["t"][::-1]})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_verify_rejects_truncated_file(rrd: Path, tmp_path: Path) -> None:
+    data = rrd.read_bytes()
+    broken = tmp_path / "broken.rrd"
+    broken.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RuntimeError, match="verify"):
+        recording.verify(broken)

@@ -1,0 +1,107 @@
+"""Cells of notebooks/report.ipynb (see make_notebooks.py)."""
+
+from nbformat.v4 import new_code_cell, new_markdown_cell
+
+
+def params_cell(src):
+    cell = new_code_cell(src)
+    cell.metadata["tags"] = ["parameters"]
+    return cell
+
+
+REPORT = [
+    new_markdown_cell(r"""# Reproduction: EnKF and EnKF-SR estimation of a two-link arm's joint velocities
+
+Herlambang, Muhith, Rahmalia, Nurhadi, *Motion Optimization using Modified Kalman Filter for
+Invers-Kinematics based Multi DOF Arm Robot*. The paper models a planar shoulder-elbow arm with
+Lagrangian dynamics and estimates the two joint angular velocities $\omega_1, \omega_2$ with an
+Ensemble Kalman Filter (EnKF) and a square-root EnKF (EnKF-SR), 200 and 300 members. It gives no
+time step, horizon, initial state, noise levels or observation operator; every number we chose is
+in the set-up table below, marked *assumed*, and the paper's equation errors are in the errata.
+
+Everything here was produced by `make report` from `params/`; nothing is typed in by hand."""),
+    params_cell("""params_dir = "../params"
+runs_dir = "../reports/runs"
+runs = []                 # run names; [] means every folder in runs_dir
+reports_dir = "../reports"
+output_dir = "../reports/report"
+inputs_hash = \"\""""),
+    new_code_cell("""%matplotlib inline
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+from IPython.display import HTML, display
+
+from armlib import artifacts, params, report
+
+setup = params.load(params_dir)
+root = Path(params_dir).resolve().parent
+names = runs or sorted(p.name for p in Path(runs_dir).iterdir() if (p / "metrics.json").exists())
+data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}
+scenarios = [s for s in ("free", "reach") if any(m["scenario"] == s for m, _ in data.values())]
+sizes = sorted({m["ensemble_size"] for m, _ in data.values()})
+display(HTML(f"<p>{len(data)} runs: {', '.join(names)}</p>"))"""),
+    new_markdown_cell(r"""## Table 1 reproduced: the `free` scenario (the paper's eq. 2, $\tau = 0$)
+
+RMSE over all 1000 analysis steps of one run per cell; the paper's value in brackets. Our filter
+time is the wall time of the filter alone on this machine; the paper's is its whole simulation on
+its own machine. Accuracy, the paper's undefined "96 %", is defined here as
+$100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$."""),
+    new_code_cell("""display(HTML(report.table1(data, setup.paper, "free")))"""),
+    new_markdown_cell("## Figures 2 and 3 reproduced: truth, EnKF and EnKF-SR with 300 members"),
+    new_code_cell("""big = max(sizes)
+report.velocity_figures(data, "free", big)
+plt.show()
+report.hand_path_figure(data, setup.arm, "free", big)
+plt.show()"""),
+    new_markdown_cell(r"""## The `reach` scenario (the paper's title: inverse-kinematics reaching)
+
+Minimum-jerk hand paths out to four targets 15 cm away and back, joint angles by inverse
+kinematics, the torque $\tau(t)$ by inverse dynamics $\tau = M\ddot\theta + C\dot\theta +
+B\dot\theta$, then the same noisy simulation driven by that torque. The paper gives no numbers
+for this case."""),
+    new_code_cell("""if "reach" in scenarios:
+    display(HTML(report.table1(data, setup.paper, "reach")))
+    report.velocity_figures(data, "reach", big)
+    plt.show()
+    report.hand_path_figure(data, setup.arm, "reach", big)
+    plt.show()"""),
+    new_markdown_cell("""## Set-up: every parameter, from the paper or assumed
+
+From `params/`. The paper gives the model's structure (eqs. 1-34) and Table 1's ensemble sizes;
+every number below marked *assumed* is ours, with the reason."""),
+    new_code_cell("""display(HTML(report.setup_table(setup)))"""),
+    new_markdown_cell(r"""## Errata: where the paper's equations are wrong, and what we do instead
+
+1. **The sign of $\dot\omega$** (section 2). From $M\dot\omega + (C + B)\omega = \tau$ it is
+   $\dot\omega = M^{-1}(\tau - C\omega - B\omega)$; the paper prints
+   $M^{-1}(C\omega + B\omega)$. With the printed sign the damping pumps energy in and the free
+   arm spins up without bound (figure below).
+2. **Eq. 31**, $M_k = \Lambda^{-1/2} U^T S_k^{-1}$: $S_k = H\tilde x$ is $m \times N$ and has no
+   inverse. Evensen (2004) has $X_2 = \Lambda^{-1/2} U^T S$.
+3. **Eq. 33**, $\tilde x V (I - L L^T)^{1/2}$, has shapes that do not match; Evensen's is
+   $A'_a = A' V_2 \sqrt{I - \Sigma_2^T \Sigma_2}$ with $X_2 = U_2 \Sigma_2 V_2^T$.
+4. That literal form moves the ensemble mean (Sakov & Oke 2008). We use the symmetric,
+   mean-preserving $A'_a = A' V_2 \sqrt{I - \Sigma_2^T\Sigma_2}\, V_2^T$.
+5. It never needs the $N \times N$ matrix $V_2$: with the thin SVD,
+   $A'_a = A' - (A' V_2)(I - \sqrt{I - \Sigma_2^2})V_2^T$, $O(nNm)$ work.
+6. **Eqs. 22 and 26**, $x(I - 1_N)$: $1_N$ is the $N\times N$ matrix of $1/N$, so this is the
+   ensemble minus its mean.
+7. **Eq. 28**, $C = SS^T + EE^T$ with sampled perturbations, is the default; Evensen's exact
+   $C = SS^T + (N-1)R$ is an option (`params/runs.yaml`, `filter.sr_obs_cov`).
+
+Also: "accuracy" (abstract, section 5) is never defined; the abstract calls both numbers
+"shoulder" (0.0195 and 0.02883 rad/s are the shoulder and the elbow of EnKF-SR, 300 members); the
+text refers to a "Table 2" that does not exist."""),
+    new_code_cell("""free = setup.scenario_args["free"]
+report.energy_figure(setup.arm, [*free["theta0"], *free["omega0"]], setup.dt, 3.0)
+plt.show()"""),
+    new_markdown_cell("""## Provenance and the runs
+
+Each run's executed notebook and Rerun recording; open a recording with `make view RUN=<run>`."""),
+    new_code_cell("""display(HTML(report.links_table(data, rel="runs")))
+date = artifacts.utc_now()
+display(HTML(report.provenance_table(root, data, artifacts.package_versions(), date)))
+artifacts.write_json(Path(output_dir) / "report.json", {"inputs_hash": inputs_hash, "date": date,
+                                                        "runs": names})"""),
+]
