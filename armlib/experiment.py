@@ -92,3 +92,20 @@ def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
                         truth.z[:, 1:], [p[1] for p in pairs], **_filter_options(setup))
     seconds = time.perf_counter() - start
     return Outcome(sc, truth, result, score(truth, result), seconds)
+
+
+def monte_carlo(setup: Setup, scenario: str, method: str, ensemble_size: int,
+                seeds: Sequence[int], *, duration: float | None = None,
+                max_members: int = 60_000) -> tuple[dict[str, np.ndarray], float]:
+    """Scores of many seeds, run in batches of at most ``max_members`` members in all.
+
+    Returns (scores: name -> (S, 4) per seed, filter seconds of all batches together).
+    """
+    per_batch = max(1, max_members // ensemble_size)
+    parts, seconds = [], 0.0
+    for i in range(0, len(seeds), per_batch):
+        out = run_batch(setup, scenario, method, ensemble_size, seeds[i:i + per_batch],
+                        duration=duration)
+        parts.append(out.scores)
+        seconds += out.filter_seconds
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, seconds

@@ -24,7 +24,7 @@ from armlib.filters import METHODS
 from armlib.kinematics import UnreachableError
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
-__all__ = ["ParamsError", "Run", "Setup", "load", "SCENARIOS"]
+__all__ = ["SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup", "load"]
 
 SCENARIOS = ("free", "reach")
 N_STATE = 4
@@ -49,6 +49,24 @@ class Run:
         return f"{self.scenario}-{self.method}-{self.ensemble_size}"
 
 
+@dataclass(frozen=True)
+class MonteCarlo:
+    """One Monte Carlo execution: a (method, N) pair on each of its scenarios over many seeds.
+
+    seeds: scenario -> the seeds run on it (the same seeds for every method and N: paired).
+    """
+
+    method: str
+    ensemble_size: int
+    seeds: tuple[tuple[str, tuple[int, ...]], ...]
+    timing_repeats: int
+
+    @property
+    def name(self) -> str:
+        """Folder name under reports/mc/, e.g. 'enkf_sr-300'."""
+        return f"{self.method}-{self.ensemble_size}"
+
+
 @dataclass(frozen=True, eq=False)
 class Setup:
     """Everything ``params/`` defines, validated."""
@@ -60,6 +78,7 @@ class Setup:
     scenario_args: dict[str, dict[str, Any]]
     noise: Noise
     runs: tuple[Run, ...]
+    monte_carlo: tuple[MonteCarlo, ...]
     options: dict[str, Any]
     paper: dict[str, Any]
     table: tuple[dict[str, str], ...] = field(default=())
@@ -215,6 +234,17 @@ SCHEMA: dict[str, dict[str, Any]] = {
         },
         "filter": {"sr_obs_cov": Leaf(one_of(("sampled", "exact")), "1")},
         "recording": {"max_ensemble_points": Leaf(integer(0), "members")},
+        "monte_carlo": {
+            "seeds": Leaf(integer(2), "runs"),
+            "first_seed": Leaf(integer(0), "1"),
+            "timing_repeats": Leaf(integer(2), "runs"),
+        },
+        "sweep": {
+            "scenarios": Leaf(choices(SCENARIOS), "1"),
+            "methods": Leaf(choices(METHODS), "1"),
+            "ensemble_sizes": Leaf(vector(None, integer(2), "integers >= 2"), "members"),
+            "seeds": Leaf(integer(2), "runs"),
+        },
     },
 }
 
@@ -314,8 +344,25 @@ def load(folder: str | Path = "params") -> Setup:
     r = values["runs.yaml"]["table1"]
     runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
                  for size in r["ensemble_sizes"])
+    mc, sw = values["runs.yaml"]["monte_carlo"], values["runs.yaml"]["sweep"]
+    if mc["timing_repeats"] > mc["seeds"]:
+        raise ParamsError(f"{folder / 'runs.yaml'}: key 'monte_carlo.timing_repeats': got "
+                          f"{mc['timing_repeats']}; expected at most monte_carlo.seeds "
+                          f"({mc['seeds']})")
+    cells: dict[tuple[str, int], dict[str, int]] = {}
+    for m in sw["methods"]:
+        for size in sw["ensemble_sizes"]:
+            cells.setdefault((m, size), {}).update({sc: sw["seeds"] for sc in sw["scenarios"]})
+    for run in runs:  # Table 1 cells get the full Monte Carlo
+        cells.setdefault((run.method, run.ensemble_size), {})[run.scenario] = mc["seeds"]
+    monte_carlo = tuple(
+        MonteCarlo(m, size, tuple((sc, tuple(range(mc["first_seed"], mc["first_seed"] + n)))
+                                  for sc, n in sorted(per.items())), mc["timing_repeats"])
+        for (m, size), per in sorted(cells.items(), key=lambda c: (METHODS.index(c[0][0]),
+                                                                  c[0][1])))
     setup = Setup(folder=folder, arm=arm, dt=s["dt"], duration=s["duration"],
                   scenario_args={k: s[k] for k in SCENARIOS}, noise=noise, runs=runs,
+                  monte_carlo=monte_carlo,
                   options={k: v for k, v in values["runs.yaml"].items() if k != "table1"},
                   paper=paper, table=tuple(table), raw=raw)
     try:  # the whole planned reach must stay inside the workspace

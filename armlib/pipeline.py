@@ -55,20 +55,25 @@ def _file_hash(path: Path) -> str:
 
 @dataclass(frozen=True)
 class Job:
-    """One papermill execution: its folder name, notebook, parameters and inputs hash."""
+    """One papermill execution: its name, notebook, parameters, inputs hash, output folder
+    (relative to the reports folder) and the file whose inputs hash marks it complete."""
 
     name: str
     notebook: Path
     parameters: dict[str, Any]
     inputs_hash: str
+    folder: str = ""
+    stamp: str = "metrics.json"
 
 
 def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
-    """The run jobs of ``setup`` (Table 1 cells on each scenario)."""
+    """Every execution of ``setup``: the single runs (Table 1 cells on each scenario, with
+    figures and recordings), then the Monte Carlo executions (one per method and N)."""
     code = source_hash()
+    files = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml")
+    out = []
     notebook = NOTEBOOKS / "estimate.ipynb"
     nb_hash = _file_hash(notebook)
-    out = []
     for run in setup.runs:
         parameters = {
             "scenario": run.scenario,
@@ -78,14 +83,29 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }
-        digest = setup.inputs_hash("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml",
-                                   extra=[parameters | {"params_dir": None}, code, nb_hash])
-        out.append(Job(run.name, notebook, parameters, digest))
+        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code,
+                                                  nb_hash])
+        out.append(Job(run.name, notebook, parameters, digest, f"runs/{run.name}"))
+    notebook = NOTEBOOKS / "montecarlo.ipynb"
+    nb_hash = _file_hash(notebook)
+    for mc in setup.monte_carlo:
+        parameters = {
+            "method": mc.method,
+            "ensemble_size": mc.ensemble_size,
+            "seeds": {sc: list(seeds) for sc, seeds in mc.seeds},
+            "timing_repeats": mc.timing_repeats,
+            "params_dir": str(setup.folder.resolve()),
+            "duration": duration,
+        }
+        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code,
+                                                  nb_hash])
+        out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}",
+                       "mc.json"))
     return out
 
 
-def _done(folder: Path, digest: str) -> bool:
-    stamp = folder / "metrics.json"
+def _done(folder: Path, stamp_name: str, digest: str) -> bool:
+    stamp = folder / stamp_name
     try:
         return json.loads(stamp.read_text()).get("inputs_hash") == digest
     except (OSError, ValueError):
@@ -145,7 +165,10 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
     """The report notebook's job; its hash covers every run's hash."""
     notebook = NOTEBOOKS / "report.ipynb"
     parameters = {"params_dir": str(setup.folder.resolve()), "runs_dir": str(out / "runs"),
-                  "runs": [j.name for j in run_jobs]}
+                  "mc_dir": str(out / "mc"),
+                  "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
+                  "mc": [j.folder.split("/", 1)[1] for j in run_jobs
+                         if j.folder.startswith("mc/")]}
     digest = setup.inputs_hash(
         "paper.yaml", "runs.yaml", "arm.yaml", "scenario.yaml", "noise.yaml",
         extra=[[j.inputs_hash for j in run_jobs], source_hash(), _file_hash(notebook),
@@ -172,20 +195,20 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2,
         return 2
     out = out.resolve()
     run_jobs = jobs(setup, duration)
-    todo = [j for j in run_jobs if not _done(out / "runs" / j.name, j.inputs_hash)]
+    todo = [j for j in run_jobs if not _done(out / j.folder, j.stamp, j.inputs_hash)]
     if len(todo) < len(run_jobs):
-        _log(f"{len(run_jobs) - len(todo)} of {len(run_jobs)} runs up to date")
+        _log(f"{len(run_jobs) - len(todo)} of {len(run_jobs)} executions up to date")
     failures: list[str] = []
 
     def one(job: Job) -> None:
-        _log(f"run {job.name}: executing {job.notebook.name}")
+        _log(f"{job.name}: executing {job.notebook.name}")
         try:
-            seconds = _execute(job, out, out / "runs" / job.name)
+            seconds = _execute(job, out, out / job.folder)
         except RunFailed as err:
             failures.append(str(err))
-            _log(f"run {job.name}: FAILED")
+            _log(f"{job.name}: FAILED")
             return
-        _log(f"run {job.name}: done in {seconds:.1f} s")
+        _log(f"{job.name}: done in {seconds:.1f} s")
 
     with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as pool:
         list(pool.map(one, todo))

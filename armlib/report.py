@@ -24,7 +24,11 @@ __all__ = [
     "energy_figure",
     "git_commit",
     "hand_path_figure",
+    "claims",
     "html_table",
+    "load_mc",
+    "mc_table1",
+    "sweep_figure",
     "links_table",
     "provenance_table",
     "setup_table",
@@ -199,3 +203,165 @@ def links_table(runs: Runs, rel: str = "runs") -> str:
         rrd = f'<a href="{rel}/{n}/recording.rrd">recording.rrd</a>'
         rows.append([n, nb, rrd, f"make view RUN={n}"])
     return html_table(["run", "executed notebook", "Rerun recording", "open in the viewer"], rows)
+
+
+# ----------------------------------------------------------------------------- Monte Carlo
+MC = dict[str, tuple[dict[str, Any], dict[str, np.ndarray]]]
+
+
+def load_mc(mc_dir: str | Path, names: list[str] | None = None) -> MC:
+    """Finished Monte Carlo executions: {'METHOD-N': (mc.json, mc.npz arrays)}."""
+    import json
+
+    mc_dir = Path(mc_dir)
+    if not names:
+        names = sorted(p.name for p in mc_dir.iterdir() if (p / "mc.json").exists())
+    out = {}
+    for n in names:
+        with np.load(mc_dir / n / "mc.npz") as data:
+            out[n] = (json.loads((mc_dir / n / "mc.json").read_text()),
+                      {k: data[k] for k in data.files})
+    return out
+
+
+def _mc_cell(mc: MC, scenario: str, method: str, size: int) -> dict[str, np.ndarray] | None:
+    entry = mc.get(f"{method}-{size}")
+    if entry is None or f"{scenario}/rmse" not in entry[1]:
+        return None
+    a = entry[1]
+    return {k.split("/", 1)[1]: v for k, v in a.items() if k.startswith(f"{scenario}/")}
+
+
+def _fmt_interval(samples: np.ndarray, digits: int = 4) -> str:
+    from armlib.metrics import mean_interval
+
+    mean, low, high = mean_interval(samples)
+    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
+              sizes: list[int]) -> str:
+    """Table 1 over seeds: mean RMSE with its 95 % interval, median filter time, the paper's."""
+    cells = [(n, m) for n in sizes for m in methods if _mc_cell(mc, scenario, m, n) is not None]
+    if not cells:
+        return "<p>no Monte Carlo results</p>"
+    header = ["", *[f"{METHOD_LABELS.get(m, m)}, N = {n}" for n, m in cells]]
+    rows = []
+    for key, label in ((2, "RMSE ω1 shoulder (rad/s)"), (3, "RMSE ω2 elbow (rad/s)"),
+                       ("time", "median filter time (s)")):
+        row = [label]
+        for n, m in cells:
+            a = _mc_cell(mc, scenario, m, n)
+            pcell = paper["table1"].get(f"{m}-{n}") if scenario == "free" else None
+            if key == "time":
+                text = f"{np.median(a['seconds']):.3f}"
+                theirs = pcell["time"] if pcell else None
+            else:
+                text = _fmt_interval(a["rmse"][:, key])
+                theirs = pcell[f"rmse_omega{key - 1}"] if pcell else None
+            row.append(text + (f"<br><i>paper {theirs:g}</i>" if theirs is not None else ""))
+        rows.append(row)
+    seeds = {len(_mc_cell(mc, scenario, m, n)["seeds"]) for n, m in cells}
+    reps = {len(_mc_cell(mc, scenario, m, n)["seconds"]) for n, m in cells}
+    caption = (f"Table 1, {scenario} scenario, Monte Carlo over {'/'.join(map(str, seeds))} "
+               "seeds: mean RMSE [95 % confidence interval]; median filter time of "
+               f"{'/'.join(map(str, reps))} single runs; the paper's single-run value below")
+    return html_table(header, rows, caption=caption)
+
+
+def _paired(mc: MC, scenario: str, a: tuple[str, int], b: tuple[str, int], key) -> np.ndarray:
+    """Per-seed difference (a minus b) of RMSE column ``key`` or of filter time ('time')."""
+    ca, cb = _mc_cell(mc, scenario, *a), _mc_cell(mc, scenario, *b)
+    field = "seconds" if key == "time" else "rmse"
+    n = min(len(ca[field]), len(cb[field]))
+    if not np.array_equal(ca["seeds"][:n], cb["seeds"][:n]):
+        raise ValueError(f"{scenario}: {a} and {b} were not run on the same seeds")
+    if key == "time":
+        return ca["seconds"][:n] - cb["seconds"][:n]
+    return ca["rmse"][:n, key] - cb["rmse"][:n, key]
+
+
+def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300)) -> tuple[str, list]:
+    """The paper's claims as paired differences with 95 % intervals and a verdict each.
+
+    Returns (HTML table, rows as dicts) so the notebook can also print them.
+    """
+    from armlib.metrics import mean_interval, verdict
+
+    small, large = sizes
+    specs = []
+    for n in sizes:
+        for key, w in ((2, "ω1"), (3, "ω2")):
+            specs.append((f"EnKF-SR has lower RMSE {w} than EnKF (N = {n})",
+                          ("enkf_sr", n), ("enkf", n), key, "negative", "rad/s"))
+    for m in ("enkf", "enkf_sr"):
+        for key, w in ((2, "ω1"), (3, "ω2")):
+            specs.append((f"{large} members give lower RMSE {w} than {small} "
+                          f"({METHOD_LABELS[m]})", (m, large), (m, small), key, "negative",
+                          "rad/s"))
+    for n in sizes:
+        specs.append((f"EnKF-SR takes longer than EnKF (N = {n})", ("enkf_sr", n), ("enkf", n),
+                      "time", "positive", "s"))
+    for m in ("enkf", "enkf_sr"):
+        specs.append((f"{large} members take longer than {small} ({METHOD_LABELS[m]})",
+                      (m, large), (m, small), "time", "positive", "s"))
+    rows, out = [], []
+    for text, a, b, key, sign, unit in specs:
+        if _mc_cell(mc, scenario, *a) is None or _mc_cell(mc, scenario, *b) is None:
+            continue
+        d = _paired(mc, scenario, a, b, key)
+        mean, low, high = mean_interval(d)
+        v = verdict(low, high, sign)
+        digits = 5 if unit == "rad/s" else 4
+        rows.append([text, f"{METHOD_LABELS[a[0]]} {a[1]} − {METHOD_LABELS[b[0]]} {b[1]}",
+                     f"{mean:+.{digits}f} {unit}", f"[{low:+.{digits}f}, {high:+.{digits}f}]",
+                     str(len(d)), v])
+        out.append({"claim": text, "mean": mean, "low": low, "high": high, "n": len(d),
+                    "verdict": v})
+    table = html_table(["the paper's claim", "paired difference", "mean", "95 % interval",
+                        "seeds", "verdict"], rows,
+                       caption=f"Paired comparisons, {scenario} scenario, on common random "
+                       "numbers (same truth, measurements and first guess per seed)")
+    return table, out
+
+
+def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> plt.Figure:
+    """RMSE of omega1 and omega2 (mean and 95 % interval) and filter time against N."""
+    from armlib.metrics import mean_interval
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    for k, method in enumerate(METHOD_LABELS):
+        sizes = sorted(int(n.split("-")[-1]) for n in mc if n.rsplit("-", 1)[0] == method
+                       and _mc_cell(mc, scenario, method, int(n.split("-")[-1])) is not None)
+        if not sizes:
+            continue
+        cells = [_mc_cell(mc, scenario, method, n) for n in sizes]
+        for ax, key in zip(axes[:2], (2, 3), strict=True):
+            mean, low, high = (np.array(v) for v in zip(
+                *[mean_interval(c["rmse"][:, key]) for c in cells], strict=True))
+            ax.errorbar(np.array(sizes) * (1 + 0.03 * k), mean, yerr=[mean - low, high - mean],
+                        fmt="o-", ms=3, capsize=2, color=f"C{k + 1}",
+                        label=f"{METHOD_LABELS[method]} (mean, 95 % CI)")
+        axes[2].plot(sizes, [np.median(c["seconds"]) for c in cells], "o-", ms=3,
+                     color=f"C{k + 1}", label=METHOD_LABELS[method])
+    if paper is not None and scenario == "free":
+        for k, method in enumerate(METHOD_LABELS):
+            for n in (200, 300):
+                cell = paper["table1"].get(f"{method}-{n}")
+                if cell is None:
+                    continue
+                for ax, key in zip(axes, ("rmse_omega1", "rmse_omega2", "time"), strict=True):
+                    ax.plot(n, cell[key], marker="*", ms=11, ls="none", color=f"C{k + 1}",
+                            mec="black", label=f"paper, {METHOD_LABELS[method]}"
+                            if n == 200 else None)
+    for ax, title in zip(axes, ("RMSE ω1 shoulder (rad/s)", "RMSE ω2 elbow (rad/s)",
+                                "median filter time per run (s)"), strict=True):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("ensemble size N")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    axes[2].legend(fontsize=7)
+    fig.suptitle(f"Ensemble-size sweep, {scenario} scenario (paper's Table 1: stars)")
+    return fig

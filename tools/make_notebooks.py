@@ -141,6 +141,73 @@ artifacts.write_json(out_dir / "metrics.json", {
 print(f"wrote {out_dir}")"""),
 ]
 
+MONTECARLO = [
+    new_markdown_cell(r"""# Monte Carlo: one method and ensemble size over many seeds
+
+Each seed is a new truth, new measurements and a new first guess; the seeds are the same for
+every method and ensemble size, so differences between them can be measured seed by seed
+(paired, on common random numbers). The seeds run as one leading array axis through `armlib`.
+A few single runs are timed for the median filter time. Writes `mc.npz` and `mc.json`."""),
+    params_cell("""method = "enkf_sr"
+ensemble_size = 300
+seeds = {"free": [1000, 1001, 1002, 1003], "reach": [1000, 1001, 1002, 1003]}
+timing_repeats = 3         # single runs timed per scenario
+params_dir = "../params"
+output_dir = None          # None: ../reports/explore/mc-METHOD-N
+duration = None            # s; None: params/scenario.yaml
+inputs_hash = \"\""""),
+    new_code_cell("""%matplotlib inline
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import HTML, display
+
+from armlib import artifacts, experiment, params
+
+setup = params.load(params_dir)
+name = f"{method}-{ensemble_size}"
+out_dir = Path(output_dir) if output_dir else Path("../reports/explore") / f"mc-{name}"
+out_dir.mkdir(parents=True, exist_ok=True)
+arrays, summary = {}, {}
+for scenario, seed_list in seeds.items():
+    scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,
+                                                   seed_list, duration=duration)
+    timed = [experiment.run(setup, scenario, method, ensemble_size, s, duration=duration)
+             for s in seed_list[:timing_repeats]]
+    times = np.array([o.filter_seconds for o in timed])
+    for k, v in scores.items():
+        arrays[f"{scenario}/{k}"] = v
+    arrays[f"{scenario}/seeds"] = np.array(seed_list)
+    arrays[f"{scenario}/seconds"] = times
+    steps = timed[0].scenario.steps
+    summary[scenario] = {
+        "seeds": len(seed_list), "steps": steps,
+        "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0))),
+        "median_filter_seconds": float(np.median(times)),
+        "batch_seconds_per_run_step": batch_seconds / (len(seed_list) * steps),
+    }
+    print(f"{scenario}: {len(seed_list)} seeds, mean RMSE omega = "
+          f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s; "
+          f"median single-run filter time {np.median(times):.3f} s")"""),
+    new_code_cell("""fig, axes = plt.subplots(1, len(seeds), figsize=(4.5 * len(seeds), 3), squeeze=False,
+                         constrained_layout=True)
+for ax, scenario in zip(axes[0], seeds):
+    r = arrays[f"{scenario}/rmse"]
+    ax.hist(r[:, 2], bins=20, alpha=0.6, label="omega1")
+    ax.hist(r[:, 3], bins=20, alpha=0.6, label="omega2")
+    ax.set_xlabel("RMSE over one run (rad/s)")
+    ax.set_title(f"{scenario}: {method}, N = {ensemble_size}")
+    ax.legend()
+plt.show()"""),
+    new_code_cell("""artifacts.save_npz(out_dir / "mc.npz", **arrays)
+artifacts.write_json(out_dir / "mc.json", {
+    "name": name, "method": method, "ensemble_size": ensemble_size, "scenarios": summary,
+    "timing_repeats": timing_repeats, "inputs_hash": inputs_hash,
+    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+print(f"wrote {out_dir}")"""),
+]
+
 if __name__ == "__main__":
     import sys
 
@@ -149,4 +216,5 @@ if __name__ == "__main__":
 
     nbformat.write(notebook(ESTIMATE), HERE / "estimate.ipynb")
     nbformat.write(notebook(REPORT), HERE / "report.ipynb")
+    nbformat.write(notebook(MONTECARLO), HERE / "montecarlo.ipynb")
     print("wrote", HERE / "estimate.ipynb", HERE / "report.ipynb")

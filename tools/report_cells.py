@@ -23,6 +23,8 @@ Everything here was produced by `make report` from `params/`; nothing is typed i
     params_cell("""params_dir = "../params"
 runs_dir = "../reports/runs"
 runs = []                 # run names; [] means every folder in runs_dir
+mc_dir = "../reports/mc"
+mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
 reports_dir = "../reports"
 output_dir = "../reports/report"
 inputs_hash = \"\""""),
@@ -40,13 +42,36 @@ names = runs or sorted(p.name for p in Path(runs_dir).iterdir() if (p / "metrics
 data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}
 scenarios = [s for s in ("free", "reach") if any(m["scenario"] == s for m, _ in data.values())]
 sizes = sorted({m["ensemble_size"] for m, _ in data.values()})
-display(HTML(f"<p>{len(data)} runs: {', '.join(names)}</p>"))"""),
+mcs = report.load_mc(mc_dir, mc)
+table_sizes = sorted(set(setup.raw["runs.yaml"]["table1"]["ensemble_sizes"]["value"]))
+table_methods = setup.raw["runs.yaml"]["table1"]["methods"]["value"]
+display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte Carlo "
+             f"executions: {', '.join(mcs)}</p>"))"""),
     new_markdown_cell(r"""## Table 1 reproduced: the `free` scenario (the paper's eq. 2, $\tau = 0$)
 
-RMSE over all 1000 analysis steps of one run per cell; the paper's value in brackets. Our filter
-time is the wall time of the filter alone on this machine; the paper's is its whole simulation on
-its own machine. Accuracy, the paper's undefined "96 %", is defined here as
+The paper's Table 1 comes from one run per cell. Ours is a Monte Carlo: every cell is run over
+many seeds (each a new truth, new measurements and a new first guess), and shows the mean RMSE over
+all analysis steps with its 95 % confidence interval (Student t). Filter time is the median wall
+time of single runs of the filter alone on this machine (2 cores); the paper's time is its whole
+simulation on its own machine. Accuracy, the paper's undefined "96 %", is defined here as
 $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$."""),
+    new_code_cell("""display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes)))"""),
+    new_markdown_cell("""### The paper's claims, tested on paired differences
+
+For each seed, EnKF and EnKF-SR see the same truth, the same measurements and the same first
+guess, and 200 and 300 members the same truth, so each difference is measured seed by seed. A claim
+is *supported* when the whole 95 % interval of the mean difference lies on the claimed side of
+zero, *contradicted* when it lies on the other side, and *not resolved* otherwise."""),
+    new_code_cell("""table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]))
+display(HTML(table))"""),
+    new_markdown_cell("""### Where more members stop helping: the ensemble-size sweep"""),
+    new_code_cell("""report.sweep_figure(mcs, "free", setup.paper)
+plt.show()"""),
+    new_markdown_cell("""### One sample: the single run shown in the figures and the recording
+
+The same table from the one seed (`table1.seed` in `params/runs.yaml`) that the figures below and
+each run's Rerun recording show: one sample of the Monte Carlo above, like each cell of the
+paper's table."""),
     new_code_cell("""display(HTML(report.table1(data, setup.paper, "free")))"""),
     new_markdown_cell("## Figures 2 and 3 reproduced: truth, EnKF and EnKF-SR with 300 members"),
     new_code_cell("""big = max(sizes)
@@ -61,6 +86,11 @@ kinematics, the torque $\tau(t)$ by inverse dynamics $\tau = M\ddot\theta + C\do
 B\dot\theta$, then the same noisy simulation driven by that torque. The paper gives no numbers
 for this case."""),
     new_code_cell("""if "reach" in scenarios:
+    display(HTML(report.mc_table1(mcs, setup.paper, "reach", table_methods, table_sizes)))
+    table, reach_verdicts = report.claims(mcs, "reach", tuple(table_sizes[:2]))
+    display(HTML(table))
+    report.sweep_figure(mcs, "reach")
+    plt.show()
     display(HTML(report.table1(data, setup.paper, "reach")))
     report.velocity_figures(data, "reach", big)
     plt.show()
@@ -102,6 +132,7 @@ Each run's executed notebook and Rerun recording; open a recording with `make vi
     new_code_cell("""display(HTML(report.links_table(data, rel="runs")))
 date = artifacts.utc_now()
 display(HTML(report.provenance_table(root, data, artifacts.package_versions(), date)))
-artifacts.write_json(Path(output_dir) / "report.json", {"inputs_hash": inputs_hash, "date": date,
-                                                        "runs": names})"""),
+artifacts.write_json(Path(output_dir) / "report.json", {
+    "inputs_hash": inputs_hash, "date": date, "runs": names, "mc": list(mcs),
+    "verdicts": {"free": verdicts, **({"reach": reach_verdicts} if "reach" in scenarios else {})}})"""),
 ]
