@@ -25,7 +25,7 @@ $(ENV_STAMP): environment.lock pyproject.toml
 	@$(PYTHON) -m venv $(VENV)
 	@$(VENV)/bin/pip install --quiet --require-hashes --no-deps -r environment.lock 2>&1 | { $(QUIET); }
 	@$(VENV)/bin/pip install --quiet --no-deps --no-build-isolation -e . 2>&1 | { $(QUIET); }
-	@$(PY) -m ipykernel install --sys-prefix --name armlib --display-name "Python (armlib)" >/dev/null
+	@$(PY) tools/install_kernel.py >/dev/null
 	@$(VENV)/bin/rerun analytics disable >/dev/null 2>&1 || true
 	@$(PY) -m pip check >/dev/null
 	@touch $@

@@ -83,8 +83,7 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }
-        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code,
-                                                  nb_hash])
+        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code, nb_hash])
         out.append(Job(run.name, notebook, parameters, digest, f"runs/{run.name}"))
     notebook = NOTEBOOKS / "montecarlo.ipynb"
     nb_hash = _file_hash(notebook)
@@ -97,10 +96,8 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }
-        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code,
-                                                  nb_hash])
-        out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}",
-                       "mc.json"))
+        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code, nb_hash])
+        out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}", "mc.json"))
     return out
 
 
@@ -136,8 +133,13 @@ def _execute(job: Job, out: Path, folder: Path, extra: dict[str, Any] | None = N
     parameters |= extra or {}
     try:
         papermill.execute_notebook(
-            str(job.notebook), str(tmp / job.notebook.name), parameters=parameters,
-            kernel_name=KERNEL, cwd=str(NOTEBOOKS), progress_bar=False, log_output=False,
+            str(job.notebook),
+            str(tmp / job.notebook.name),
+            parameters=parameters,
+            kernel_name=KERNEL,
+            cwd=str(NOTEBOOKS),
+            progress_bar=False,
+            log_output=False,
         )
     except BaseException as err:
         failed = out / "failed" / job.name
@@ -164,15 +166,27 @@ class RunFailed(RuntimeError):
 def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
     """The report notebook's job; its hash covers every run's hash."""
     notebook = NOTEBOOKS / "report.ipynb"
-    parameters = {"params_dir": str(setup.folder.resolve()), "runs_dir": str(out / "runs"),
-                  "mc_dir": str(out / "mc"),
-                  "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
-                  "mc": [j.folder.split("/", 1)[1] for j in run_jobs
-                         if j.folder.startswith("mc/")]}
+    parameters = {
+        "params_dir": str(setup.folder.resolve()),
+        "project_dir": str(ROOT),
+        "runs_dir": str(out / "runs"),
+        "mc_dir": str(out / "mc"),
+        "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
+        "mc": [j.folder.split("/", 1)[1] for j in run_jobs if j.folder.startswith("mc/")],
+    }
     digest = setup.inputs_hash(
-        "paper.yaml", "runs.yaml", "arm.yaml", "scenario.yaml", "noise.yaml",
-        extra=[[j.inputs_hash for j in run_jobs], source_hash(), _file_hash(notebook),
-               _file_hash(ROOT / "environment.lock")])
+        "paper.yaml",
+        "runs.yaml",
+        "arm.yaml",
+        "scenario.yaml",
+        "noise.yaml",
+        extra=[
+            [j.inputs_hash for j in run_jobs],
+            source_hash(),
+            _file_hash(notebook),
+            _file_hash(ROOT / "environment.lock"),
+        ],
+    )
     return Job("report", notebook, parameters, digest)
 
 
@@ -184,8 +198,9 @@ def _report_done(out: Path, digest: str) -> bool:
     return stamp.get("inputs_hash") == digest and (out / "report.html").exists()
 
 
-def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2,
-                 duration: float | None = None) -> int:
+def run_pipeline(
+    params_dir: Path, out: Path, n_jobs: int = 2, duration: float | None = None
+) -> int:
     """Execute what is missing or stale, then the report. Returns a process exit code."""
     total = time.perf_counter()
     try:
@@ -250,14 +265,21 @@ def _build_report(job: Job, out: Path) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
-    ap = argparse.ArgumentParser(prog="python -m armlib.pipeline", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="python -m armlib.pipeline",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     ap.add_argument("command", choices=["report", "check"])
     ap.add_argument("--params", type=Path, default=ROOT / "params")
     ap.add_argument("--out", type=Path, default=ROOT / "reports")
     ap.add_argument("--jobs", type=int, default=int(os.environ.get("ARMLIB_JOBS", "2")))
-    ap.add_argument("--duration", type=float, default=None,
-                    help="override the simulated horizon (s), for quick runs")
+    ap.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="override the simulated horizon (s), for quick runs",
+    )
     args = ap.parse_args(argv)
     if args.command == "check":
         try:

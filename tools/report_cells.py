@@ -21,6 +21,7 @@ in the set-up table below, marked *assumed*, and the paper's equation errors are
 
 Everything here was produced by `make report` from `params/`; nothing is typed in by hand."""),
     params_cell("""params_dir = "../params"
+project_dir = ".."        # the checkout: git commit and environment.lock for provenance
 runs_dir = "../reports/runs"
 runs = []                 # run names; [] means every folder in runs_dir
 mc_dir = "../reports/mc"
@@ -37,7 +38,7 @@ from IPython.display import HTML, display
 from armlib import artifacts, params, report
 
 setup = params.load(params_dir)
-root = Path(params_dir).resolve().parent
+root = Path(project_dir).resolve()
 names = runs or sorted(p.name for p in Path(runs_dir).iterdir() if (p / "metrics.json").exists())
 data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}
 scenarios = [s for s in ("free", "reach") if any(m["scenario"] == s for m, _ in data.values())]

@@ -1,0 +1,158 @@
+"""The real pipeline (papermill -> notebooks -> recordings -> report.html) on tiny settings."""
+
+import json
+import shutil
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from armlib import metrics, recording
+
+ROOT = Path(__file__).resolve().parents[1]
+DURATION = 1.0  # s: 100 steps
+STEPS = 100
+
+
+def tiny_params(folder: Path) -> Path:
+    """A copy of params/ with a few dozen members and a handful of seeds."""
+    shutil.copytree(ROOT / "params", folder)
+    runs = yaml.safe_load((folder / "runs.yaml").read_text())
+    runs["table1"]["ensemble_sizes"]["value"] = [20, 30]
+    runs["monte_carlo"]["seeds"]["value"] = 5
+    runs["monte_carlo"]["timing_repeats"]["value"] = 2
+    runs["sweep"]["ensemble_sizes"]["value"] = [20, 30]
+    runs["sweep"]["seeds"]["value"] = 3
+    (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
+    return folder
+
+
+def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):
+    proc = subprocess.run(
+        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
+         "--out", str(out), "--duration", str(DURATION), *extra],
+        capture_output=True, text=True, cwd=ROOT, timeout=600)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+    return proc
+
+
+@pytest.fixture(scope="session")
+def built(tmp_path_factory):
+    base = tmp_path_factory.mktemp("pipeline")
+    params_dir = tiny_params(base / "params")
+    out = base / "reports"
+    proc = pipeline(params_dir, out)
+    return params_dir, out, proc
+
+
+RUNS = [f"{sc}-{m}-{n}" for sc in ("free", "reach") for m in ("enkf", "enkf_sr")
+        for n in (20, 30)]
+
+
+def test_every_run_has_complete_metrics(built):
+    _, out, _ = built
+    for name in RUNS:
+        folder = out / "runs" / name
+        m = json.loads((folder / "metrics.json").read_text())
+        scenario, method, size = name.split("-")
+        assert (m["run"], m["scenario"], m["method"], m["ensemble_size"]) == (
+            name, scenario, method, int(size))
+        assert m["seed"] == 1 and m["steps"] == STEPS and m["duration"] == pytest.approx(1.0)
+        assert len(m["inputs_hash"]) == 16 and len(m["params_hash"]) == 16
+        assert m["filter_seconds"] > 0
+        assert {"numpy", "rerun-sdk", "python", "papermill"} <= set(m["versions"])
+        # the numbers are the trajectory's: recompute them from trajectory.npz
+        with np.load(folder / "trajectory.npz") as a:
+            truth, mean = a["x"][1:], a["mean"]
+            assert a["x"].shape == (STEPS + 1, 4) and mean.shape == (STEPS, 4)
+        rmse = metrics.rmse(mean, truth)
+        names = ("theta1", "theta2", "omega1", "omega2")
+        np.testing.assert_allclose([m["rmse"][k] for k in names], rmse, rtol=1e-12)
+        np.testing.assert_allclose([m["accuracy"][k] for k in names],
+                                   metrics.accuracy(mean, truth), rtol=1e-12)
+        assert m["rmse"]["omega1"] < m["rms_truth"]["omega1"]
+        assert (folder / "estimate.ipynb").exists()
+
+
+def test_recordings_verify_and_hold_the_entities(built):
+    _, out, _ = built
+    rrd = out / "runs" / "free-enkf_sr-30" / "recording.rrd"
+    recording.verify(rrd)
+    counts = recording.entity_time_counts(rrd)
+    for state in ("theta1", "theta2", "omega1", "omega2"):
+        for series in ("truth", "estimate", "upper", "lower"):
+            assert counts[f"state/{state}/{series}"] == STEPS
+    assert counts["state/theta1/measurement"] == STEPS
+    assert counts["arm/truth"] == counts["arm/estimate"] == counts["arm/ensemble"] == STEPS
+    assert counts["arm/hand_path/truth"] == 0  # static
+
+
+def test_monte_carlo_results(built):
+    _, out, _ = built
+    for m in ("enkf", "enkf_sr"):
+        for n in (20, 30):
+            stamp = json.loads((out / "mc" / f"{m}-{n}" / "mc.json").read_text())
+            assert set(stamp["scenarios"]) == {"free", "reach"}
+            with np.load(out / "mc" / f"{m}-{n}" / "mc.npz") as a:
+                assert a["free/rmse"].shape == (5, 4)
+                np.testing.assert_array_equal(a["free/seeds"], np.arange(1000, 1005))
+                assert a["free/seconds"].shape == (2,)
+
+
+class _Links(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.urls, self.tables = [], 0
+
+    def handle_starttag(self, tag, attrs):
+        self.tables += tag == "table"
+        for k, v in attrs:
+            if k in ("src", "href") and v:
+                self.urls.append(v)
+
+
+def test_report_holds_every_run_and_no_outside_url(built):
+    _, out, _ = built
+    text = (out / "report.html").read_text()
+    parser = _Links()
+    parser.feed(text)
+    outside = [u for u in parser.urls if u.startswith(("http:", "https:", "//"))]
+    assert outside == []
+    assert parser.tables >= 6
+    for name in RUNS:
+        assert f"runs/{name}/recording.rrd" in text
+    for label in ("EnKF, N = 20", "EnKF-SR, N = 30", "Monte Carlo over 5 seeds", "Paired comparisons",
+                  "The sign of", "environment.lock sha256"):
+        assert label in text, label
+    stamp = json.loads((out / "report" / "report.json").read_text())
+    verdicts = [v["verdict"] for v in stamp["verdicts"]["free"]]
+    assert len(verdicts) == 12
+    assert set(verdicts) <= {"supported", "contradicted", "not resolved at this number of seeds"}
+
+
+def test_second_report_does_no_work(built):
+    params_dir, out, _ = built
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    proc = pipeline(params_dir, out)
+    assert "executing" not in proc.stdout
+    assert "12 of 12 executions up to date" in proc.stdout and "report up to date" in proc.stdout
+    after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    assert after == before
+
+
+def test_bad_params_stop_before_any_notebook(tmp_path):
+    params_dir = tiny_params(tmp_path / "params")
+    arm = (params_dir / "arm.yaml").read_text().replace("value: 1.4,", "value: -1.4,")
+    (params_dir / "arm.yaml").write_text(arm)
+    proc = pipeline(params_dir, tmp_path / "reports", check=False)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0] == (f"error: {params_dir / 'arm.yaml'}: key 'm1': got -1.4; expected a "
+                        "positive number in kg")
+    assert not (tmp_path / "reports").exists()
