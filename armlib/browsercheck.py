@@ -10,6 +10,7 @@ console errors, images, typeset math, text and tables.
 from __future__ import annotations
 
 import os
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,8 @@ CHROMIUM_ARGS = [
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
+    # Belt and braces: no DNS look-up at all, whatever slips past the request routing.
+    "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE localhost",
 ]
 
 _LOCAL_SCHEMES = ("file:", "data:", "blob:", "about:")
@@ -48,15 +51,17 @@ async (timeoutMs) => {
     await sleep(20);
   }
   const Hub = window.MathJax.Hub;
+  // The startup sequence (typeset included) is already on Hub's queue: this runs after it.
+  // (Braces matter: a MathJax callback that returns a callback object is waited for.)
   const done = new Promise((resolve) => {
-    Hub.Register.StartupHook("End", () => Hub.Queue(() => resolve("done")));
+    Hub.Queue(() => { resolve(window.MathJax.isReady ? "done" : "not-ready"); });
   });
   return Promise.race([done, timeout]);
 }
 """
 
 # Collects everything check_page reports from the rendered DOM.
-_COLLECT_JS = """
+_COLLECT_JS = r"""
 () => {
   const images = Array.from(document.images).map((img) => ({
     src_prefix: (img.getAttribute("src") || "").slice(0, 40),
@@ -65,9 +70,15 @@ _COLLECT_JS = """
     complete: img.complete,
   }));
 
+  // Cell text as shown: without MathJax's hidden copies (assistive MathML, preview, TeX source).
+  const cellText = (cell) => {
+    const clone = cell.cloneNode(true);
+    clone.querySelectorAll("script, style, .MJX_Assistive_MathML, .MathJax_Preview")
+      .forEach((el) => el.remove());
+    return clone.textContent.replace(/\s+/g, " ").trim();
+  };
   const tables = Array.from(document.querySelectorAll("table")).map((t) =>
-    Array.from(t.rows).map((row) =>
-      Array.from(row.cells).map((cell) => cell.innerText.trim())));
+    Array.from(t.rows).map((row) => Array.from(row.cells).map(cellText)));
 
   // MathJax 2 output containers (HTML-CSS, CommonHTML, SVG, NativeMML, PreviewHTML) and
   // MathJax 3's <mjx-container>.
@@ -85,7 +96,8 @@ _COLLECT_JS = """
   const errors = document.querySelectorAll(
     ".MathJax_Error, merror, mjx-merror, [data-mjx-error]").length;
 
-  // TeX delimiters still in visible text: '$', '\\(' and '\\[' outside code and math output.
+  // TeX left in visible text outside code and math output: the delimiters '$', '\(' and '\['
+  // and control words such as '\omega' (markdown turns an unprotected '\(' into '(').
   const SKIP = "script, style, pre, code, textarea, " + OUTPUT +
       ", .MathJax_Preview, .MJX_Assistive_MathML, math";
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
@@ -95,7 +107,7 @@ _COLLECT_JS = """
     const el = node.parentElement;
     if (!el || el.closest(SKIP)) { continue; }
     if (el.checkVisibility && !el.checkVisibility()) { continue; }
-    const hits = node.data.match(/\\$|\\\\\\(|\\\\\\[/g);
+    const hits = node.data.match(/\$|\\\(|\\\[|\\[A-Za-z]+/g);
     if (hits) {
       rawTex += hits.length;
       if (rawSamples.length < 5) { rawSamples.push(node.data.trim().slice(0, 80)); }
@@ -136,8 +148,8 @@ def check_page(
 
     Returns a dict with:
 
-    - ``external_requests``: URLs of all requests whose scheme is not ``file:``/``data:``
-      (all of them were aborted);
+    - ``external_requests``: URLs of all requests (WebSockets included) whose scheme is not
+      ``file:``/``data:``; all of them were aborted;
     - ``local_requests``: ``file:`` URLs requested besides the page itself (a single-file
       report has none);
     - ``console_errors``: console messages of type ``error`` plus uncaught page errors;
@@ -145,8 +157,9 @@ def check_page(
       ``naturalWidth``, ``naturalHeight``, ``complete``;
     - ``math_rendered``: ``count`` (typeset math elements known to MathJax), ``containers``
       (MathJax output elements in the DOM), ``errors`` (math error boxes), ``raw_tex``
-      (``$``, ``\\(`` and ``\\[`` left in visible text outside code and math output) and
-      ``raw_samples`` (a few such text snippets);
+      (TeX left in visible text outside ``pre``/``code`` and math output: each ``$``,
+      ``\\(``, ``\\[`` and control word such as ``\\omega``; a literal ``$`` in prose counts
+      too) and ``raw_samples`` (a few such text snippets);
     - ``text``: the body's ``innerText``;
     - ``tables``: each ``<table>`` as a list of rows of cell texts;
     - ``mathjax``: how the wait for MathJax ended (``"done"``, ``"absent"`` or ``"timeout"``);
@@ -188,6 +201,12 @@ def check_page(
                 external.append(req_url)
             route.abort("blockedbyclient")
 
+    def on_websocket(ws: Any) -> None:
+        # Not connecting it to the server keeps it in the page; close it right away.
+        if ws.url not in external:
+            external.append(ws.url)
+        ws.close(code=1008, reason="blocked by check_page")
+
     def on_console(msg: Any) -> None:
         if msg.type == "error":
             console_errors.append(msg.text)
@@ -196,16 +215,14 @@ def check_page(
         console_errors.append(f"pageerror: {exc}")
 
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(
-            executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True
-        )
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
         try:
             context = browser.new_context(
                 viewport={"width": viewport[0], "height": viewport[1]},
                 service_workers="block",
             )
             context.route("**/*", on_route)
-            context.on("websocket", lambda ws: external.append(ws.url))
+            context.route_web_socket(re.compile(".*"), on_websocket)
             page = context.new_page()
             page.on("request", on_request)
             page.on("console", on_console)
