@@ -95,10 +95,16 @@ class Setup:
         return make_reach(self.arm, args["theta0"], args["targets"], args["move_time"],
                           args["hold_time"], self.dt, horizon)
 
-    def inputs_hash(self, *files: str, extra: Any = None) -> str:
-        """SHA-256 (hex, 16 chars) of the named files' parsed contents and ``extra``."""
-        blob = json.dumps({f: self.raw[f] for f in files} | {"extra": extra}, sort_keys=True,
-                          default=str)
+    def inputs_hash(self, *parts: str, extra: Any = None) -> str:
+        """SHA-256 (hex, 16 chars) of parts of the parsed files, and of ``extra``.
+
+        A part is a file name ("arm.yaml") or a file's top-level key ("runs.yaml:filter").
+        """
+        chosen = {}
+        for part in parts:
+            name, _, key = part.partition(":")
+            chosen[part] = self.raw[name][key] if key else self.raw[name]
+        blob = json.dumps(chosen | {"extra": extra}, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -70,7 +70,7 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     """Every execution of ``setup``: the single runs (Table 1 cells on each scenario, with
     figures and recordings), then the Monte Carlo executions (one per method and N)."""
     code = source_hash()
-    files = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml")
+    model = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
     out = []
     notebook = NOTEBOOKS / "estimate.ipynb"
     nb_hash = _file_hash(notebook)
@@ -83,7 +83,8 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }
-        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code, nb_hash])
+        digest = setup.inputs_hash(*model, "runs.yaml:recording",
+                                   extra=[parameters | {"params_dir": None}, code, nb_hash])
         out.append(Job(run.name, notebook, parameters, digest, f"runs/{run.name}"))
     notebook = NOTEBOOKS / "montecarlo.ipynb"
     nb_hash = _file_hash(notebook)
@@ -96,8 +97,10 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }
-        digest = setup.inputs_hash(*files, extra=[parameters | {"params_dir": None}, code, nb_hash])
-        out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}", "mc.json"))
+        digest = setup.inputs_hash(*model, extra=[parameters | {"params_dir": None}, code,
+                                                  nb_hash])
+        out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}",
+                       "mc.json"))
     return out
 
 

@@ -1,6 +1,7 @@
 from pathlib import Path
 
 import pytest
+from helpers import pipeline, tiny_params
 
 from armlib import params
 from armlib.arm import Arm
@@ -16,3 +17,13 @@ def setup() -> params.Setup:
 @pytest.fixture(scope="session")
 def arm() -> Arm:
     return Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)
+
+
+@pytest.fixture(scope="session")
+def built(tmp_path_factory):
+    """The real pipeline on tiny settings, once per session: (params, reports, process)."""
+    base = tmp_path_factory.mktemp("pipeline")
+    params_dir = tiny_params(base / "params")
+    out = base / "reports"
+    proc = pipeline(params_dir, out)
+    return params_dir, out, proc

@@ -1,54 +1,13 @@
 """The real pipeline (papermill -> notebooks -> recordings -> report.html) on tiny settings."""
 
 import json
-import shutil
-import subprocess
-import sys
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from helpers import STEPS, pipeline, tiny_params
 
 from armlib import metrics, recording
-
-ROOT = Path(__file__).resolve().parents[1]
-DURATION = 1.0  # s: 100 steps
-STEPS = 100
-
-
-def tiny_params(folder: Path) -> Path:
-    """A copy of params/ with a few dozen members and a handful of seeds."""
-    shutil.copytree(ROOT / "params", folder)
-    runs = yaml.safe_load((folder / "runs.yaml").read_text())
-    runs["table1"]["ensemble_sizes"]["value"] = [20, 30]
-    runs["monte_carlo"]["seeds"]["value"] = 5
-    runs["monte_carlo"]["timing_repeats"]["value"] = 2
-    runs["sweep"]["ensemble_sizes"]["value"] = [20, 30]
-    runs["sweep"]["seeds"]["value"] = 3
-    (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
-    return folder
-
-
-def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):
-    proc = subprocess.run(
-        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
-         "--out", str(out), "--duration", str(DURATION), *extra],
-        capture_output=True, text=True, cwd=ROOT, timeout=600)
-    if check and proc.returncode != 0:
-        raise AssertionError(f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
-    return proc
-
-
-@pytest.fixture(scope="session")
-def built(tmp_path_factory):
-    base = tmp_path_factory.mktemp("pipeline")
-    params_dir = tiny_params(base / "params")
-    out = base / "reports"
-    proc = pipeline(params_dir, out)
-    return params_dir, out, proc
-
 
 RUNS = [f"{sc}-{m}-{n}" for sc in ("free", "reach") for m in ("enkf", "enkf_sr")
         for n in (20, 30)]
@@ -126,8 +85,8 @@ def test_report_holds_every_run_and_no_outside_url(built):
     assert parser.tables >= 6
     for name in RUNS:
         assert f"runs/{name}/recording.rrd" in text
-    for label in ("EnKF, N = 20", "EnKF-SR, N = 30", "Monte Carlo over 5 seeds", "Paired comparisons",
-                  "The sign of", "environment.lock sha256"):
+    for label in ("EnKF, N = 20", "EnKF-SR, N = 30", "Monte Carlo over 5 seeds",
+                  "Paired comparisons", "The sign of", "environment.lock sha256"):
         assert label in text, label
     stamp = json.loads((out / "report" / "report.json").read_text())
     verdicts = [v["verdict"] for v in stamp["verdicts"]["free"]]

@@ -1,0 +1,112 @@
+"""Faults: an interrupted or failed run leaves earlier results intact; same seed, same numbers."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import yaml
+from helpers import DURATION, ROOT, pipeline
+
+from armlib import recording
+
+
+def _copy(built, tmp_path):
+    params_dir, out, _ = built
+    shutil.copytree(params_dir, tmp_path / "params")
+    shutil.copytree(out, tmp_path / "reports", symlinks=True)
+    return tmp_path / "params", tmp_path / "reports"
+
+
+def _set(params_dir, file, keys, value):
+    data = yaml.safe_load((params_dir / file).read_text())
+    node = data
+    for k in keys:
+        node = node[k]
+    node["value"] = value
+    (params_dir / file).write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def _snapshot(out):
+    return {p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.is_file() and ".tmp" not in p.parts and "failed" not in p.parts}
+
+
+def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(built, tmp_path):
+    params_dir, out = _copy(built, tmp_path)
+    before = _snapshot(out)
+    _set(params_dir, "runs.yaml", ["table1", "seed"], 2)  # the 8 single runs are now stale
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
+         "--out", str(out), "--duration", str(DURATION)],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+        start_new_session=True)
+    finished, deadline = None, time.monotonic() + 300
+    for line in proc.stdout:
+        if ": done in " in line:
+            finished = line.split("] ", 1)[1].split(":", 1)[0]
+            break
+        assert time.monotonic() < deadline
+    os.killpg(proc.pid, signal.SIGKILL)  # the pipeline, its kernels, mid-way through the others
+    proc.wait()
+    assert finished is not None
+    after = _snapshot(out)
+    assert after[rel := out.relative_to(out) / "report.html"] == before[rel]
+    changed = {p.parts[1] for p in after if after[p] != before.get(p) and p.parts[0] == "runs"}
+    assert changed == {finished}                    # only the finished run was replaced, whole
+    for folder in (out / "runs").iterdir():
+        assert (folder / "metrics.json").exists() and (folder / "recording.rrd").exists()
+    # the next report executes only what is missing: not the run that had finished
+    rerun = pipeline(params_dir, out)
+    executed = {ln.split("] ", 1)[1].split(":", 1)[0] for ln in rerun.stdout.splitlines()
+                if ": executing " in ln}
+    runs = {f.name for f in (out / "runs").iterdir()}
+    assert executed & runs == runs - {finished}
+    seeds = {json.loads((f / "metrics.json").read_text())["seed"] for f in (out / "runs").iterdir()}
+    assert seeds == {2}
+
+
+def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
+    params_dir, out = _copy(built, tmp_path)
+    before = _snapshot(out)
+    _set(params_dir, "noise.yaml", ["guess_sigma"], [0.05, 0.05, 1e200, 1e200])  # overflows
+    proc = pipeline(params_dir, out, "--jobs", "1", check=False)
+    assert proc.returncode == 1
+    assert "error: run free-enkf-20 failed: FilterError: enkf: step 0: forecast ensemble is " \
+           "not finite" in proc.stderr
+    assert f"see {out / 'failed' / 'free-enkf-20' / 'estimate.ipynb'}" in proc.stderr
+    assert "FilterError" in (out / "failed" / "free-enkf-20" / "estimate.ipynb").read_text()
+    assert _snapshot(out) == before                 # every earlier result exactly as it was
+
+
+def _without(d, keys):
+    return {k: v for k, v in d.items() if k not in keys}
+
+
+def test_two_clean_builds_give_the_same_numbers(built, tmp_path):
+    params_dir, first, _ = built
+    second = tmp_path / "reports"
+    pipeline(params_dir, second)
+    for folder in sorted((first / "runs").iterdir()):
+        a = json.loads((folder / "metrics.json").read_text())
+        b = json.loads((second / "runs" / folder.name / "metrics.json").read_text())
+        assert _without(a, {"filter_seconds", "date"}) == _without(b, {"filter_seconds", "date"})
+        with np.load(folder / "trajectory.npz") as x, \
+                np.load(second / "runs" / folder.name / "trajectory.npz") as y:
+            for k in x.files:
+                assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
+        recording.compare(folder / "recording.rrd", second / "runs" / folder.name /
+                          "recording.rrd")
+    for folder in sorted((first / "mc").iterdir()):
+        with np.load(folder / "mc.npz") as x, np.load(second / "mc" / folder.name / "mc.npz") as y:
+            for k in x.files:
+                if not k.endswith("/seconds"):
+                    assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
+    a = json.loads((first / "report" / "report.json").read_text())["verdicts"]
+    b = json.loads((second / "report" / "report.json").read_text())["verdicts"]
+    strip = [{k: v for k, v in row.items()} for row in a["free"] if "longer" not in row["claim"]]
+    assert strip == [row for row in b["free"] if "longer" not in row["claim"]]
