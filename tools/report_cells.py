@@ -74,7 +74,7 @@ The same table from the one seed (`table1.seed` in `params/runs.yaml`) that the 
 each run's Rerun recording show: one sample of the Monte Carlo above, like each cell of the
 paper's table."""),
     new_code_cell("""display(HTML(report.table1(data, setup.paper, "free")))"""),
-    new_markdown_cell("## Figures 2 and 3 reproduced: truth, EnKF and EnKF-SR with 300 members"),
+    new_markdown_cell("## Figures 2 and 3 reproduced: truth, EnKF and EnKF-SR at the largest Table 1 ensemble size (300, as in the paper)"),
     new_code_cell("""big = max(sizes)
 report.velocity_figures(data, "free", big)
 plt.show()
