@@ -60,6 +60,7 @@ class MonteCarlo:
     ensemble_size: int
     seeds: tuple[tuple[str, tuple[int, ...]], ...]
     timing_repeats: int
+    timing_best_of: int = 1
 
     @property
     def name(self) -> str:
@@ -244,12 +245,14 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "seeds": Leaf(integer(2), "runs"),
             "first_seed": Leaf(integer(0), "1"),
             "timing_repeats": Leaf(integer(2), "runs"),
+            "timing_best_of": Leaf(integer(1), "runs"),
         },
         "sweep": {
             "scenarios": Leaf(choices(SCENARIOS), "1"),
             "methods": Leaf(choices(METHODS), "1"),
             "ensemble_sizes": Leaf(vector(None, integer(2), "integers >= 2"), "members"),
             "seeds": Leaf(integer(2), "runs"),
+            "timing_repeats": Leaf(integer(2), "runs"),
         },
     },
 }
@@ -351,19 +354,24 @@ def load(folder: str | Path = "params") -> Setup:
     runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
                  for size in r["ensemble_sizes"])
     mc, sw = values["runs.yaml"]["monte_carlo"], values["runs.yaml"]["sweep"]
-    if mc["timing_repeats"] > mc["seeds"]:
-        raise ParamsError(f"{folder / 'runs.yaml'}: key 'monte_carlo.timing_repeats': got "
-                          f"{mc['timing_repeats']}; expected at most monte_carlo.seeds "
-                          f"({mc['seeds']})")
+    for sect, name in ((mc, "monte_carlo"), (sw, "sweep")):
+        if sect["timing_repeats"] > sect["seeds"]:
+            raise ParamsError(f"{folder / 'runs.yaml'}: key '{name}.timing_repeats': got "
+                              f"{sect['timing_repeats']}; expected at most {name}.seeds "
+                              f"({sect['seeds']})")
     cells: dict[tuple[str, int], dict[str, int]] = {}
+    timing: dict[tuple[str, int], int] = {}
     for m in sw["methods"]:
         for size in sw["ensemble_sizes"]:
             cells.setdefault((m, size), {}).update({sc: sw["seeds"] for sc in sw["scenarios"]})
+            timing[(m, size)] = sw["timing_repeats"]
     for run in runs:  # Table 1 cells get the full Monte Carlo
         cells.setdefault((run.method, run.ensemble_size), {})[run.scenario] = mc["seeds"]
+        timing[(run.method, run.ensemble_size)] = mc["timing_repeats"]
     monte_carlo = tuple(
         MonteCarlo(m, size, tuple((sc, tuple(range(mc["first_seed"], mc["first_seed"] + n)))
-                                  for sc, n in sorted(per.items())), mc["timing_repeats"])
+                                  for sc, n in sorted(per.items())),
+                   min(timing[(m, size)], *per.values()), mc["timing_best_of"])
         for (m, size), per in sorted(cells.items(), key=lambda c: (METHODS.index(c[0][0]),
                                                                   c[0][1])))
     setup = Setup(folder=folder, arm=arm, dt=s["dt"], duration=s["duration"],

@@ -94,6 +94,7 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "ensemble_size": mc.ensemble_size,
             "seeds": {sc: list(seeds) for sc, seeds in mc.seeds},
             "timing_repeats": mc.timing_repeats,
+            "timing_best_of": mc.timing_best_of,
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }

@@ -281,10 +281,23 @@ def _paired(mc: MC, scenario: str, a: tuple[str, int], b: tuple[str, int], key) 
     return ca["rmse"][:n, key] - cb["rmse"][:n, key]
 
 
-def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300)) -> tuple[str, list]:
+def _paper_difference(paper: dict[str, Any] | None, a: tuple[str, int], b: tuple[str, int],
+                      key) -> float | None:
+    if paper is None:
+        return None
+    ca, cb = paper["table1"].get(f"{a[0]}-{a[1]}"), paper["table1"].get(f"{b[0]}-{b[1]}")
+    if ca is None or cb is None:
+        return None
+    field = "time" if key == "time" else f"rmse_omega{key - 1}"
+    return ca[field] - cb[field]
+
+
+def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
+           paper: dict[str, Any] | None = None) -> tuple[str, list]:
     """The paper's claims as paired differences with 95 % intervals and a verdict each.
 
-    Returns (HTML table, rows as dicts) so the notebook can also print them.
+    With ``paper``, each RMSE row also shows the paper's own difference (from its Table 1) and
+    whether our interval excludes it. Returns (HTML table, rows as dicts).
     """
     from armlib.metrics import mean_interval, verdict
 
@@ -313,13 +326,19 @@ def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300)) -> tuple[
         mean, low, high = mean_interval(d)
         v = verdict(low, high, sign)
         digits = 5 if unit == "rad/s" else 4
+        theirs = _paper_difference(paper, a, b, key) if key != "time" else None
+        if theirs is None:
+            size_cell = "—"
+        else:
+            inside = low <= theirs <= high
+            size_cell = f"{theirs:+.{digits}f} ({'inside' if inside else 'outside'} our interval)"
         rows.append([text, f"{METHOD_LABELS[a[0]]} {a[1]} − {METHOD_LABELS[b[0]]} {b[1]}",
                      f"{mean:+.{digits}f} {unit}", f"[{low:+.{digits}f}, {high:+.{digits}f}]",
-                     str(len(d)), v])
+                     str(len(d)), v, size_cell])
         out.append({"claim": text, "mean": mean, "low": low, "high": high, "n": len(d),
-                    "verdict": v})
+                    "verdict": v, "paper_difference": theirs})
     table = html_table(["the paper's claim", "paired difference", "mean", "95 % interval",
-                        "seeds", "verdict"], rows,
+                        "seeds", "verdict", "the paper's own difference"], rows,
                        caption=f"Paired comparisons, {scenario} scenario, on common random "
                        "numbers (same truth, measurements and first guess per seed)")
     return table, out
@@ -336,6 +355,8 @@ def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> 
         if not sizes:
             continue
         cells = [_mc_cell(mc, scenario, method, n) for n in sizes]
+        common = min(len(c["seeds"]) for c in cells)  # the same seeds at every N: paired
+        cells = [{k: v[:common] for k, v in c.items()} for c in cells]
         for ax, key in zip(axes[:2], (2, 3), strict=True):
             mean, low, high = (np.array(v) for v in zip(
                 *[mean_interval(c["rmse"][:, key]) for c in cells], strict=True))
@@ -363,5 +384,7 @@ def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> 
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7)
     axes[2].legend(fontsize=7)
-    fig.suptitle(f"Ensemble-size sweep, {scenario} scenario (paper's Table 1: stars)")
+    fig.suptitle(f"Ensemble-size sweep, {scenario} scenario, {common} seeds per point "
+                 "(the same at every N)" + (" — the paper's Table 1: stars"
+                                            if scenario == "free" else ""))
     return fig

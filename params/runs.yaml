@@ -13,9 +13,11 @@ recording:
 monte_carlo:
   seeds:          {value: 100, unit: runs, source: "assumed: seeds per Table 1 cell; each seed a new truth, new measurements and a new first guess"}
   first_seed:     {value: 1000, unit: "1", source: "assumed: seeds first_seed, first_seed + 1, ...; shared by every method and size (paired comparisons)"}
-  timing_repeats: {value: 7, unit: runs, source: "assumed: single runs timed per cell (the first seeds), for the median filter time"}
+  timing_repeats: {value: 7, unit: runs, source: "assumed: single runs timed per Table 1 cell (the first seeds), for the median filter time"}
+  timing_best_of: {value: 3, unit: runs, source: "assumed: each timed seed is run this many times and the fastest kept (as timeit does), so the other core's load disturbs less"}
 sweep:
   scenarios:      {value: [free, reach], unit: "1", source: "assumed: both scenarios"}
   methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
   ensemble_sizes: {value: [10, 20, 50, 100, 200, 300, 500, 1000, 2000, 3000], unit: members, source: "assumed: log-spaced (1-2-5) from 10 to 3000, with the paper's 200 and 300"}
   seeds:          {value: 20, unit: runs, source: "assumed: seeds per sweep point (Table 1 cells keep monte_carlo.seeds)"}
+  timing_repeats: {value: 3, unit: runs, source: "assumed: single runs timed per sweep point"}

@@ -21,6 +21,8 @@ def tiny_params(folder: Path) -> Path:
     runs["monte_carlo"]["timing_repeats"]["value"] = 2
     runs["sweep"]["ensemble_sizes"]["value"] = [20, 30]
     runs["sweep"]["seeds"]["value"] = 3
+    runs["sweep"]["timing_repeats"]["value"] = 2
+    runs["monte_carlo"]["timing_best_of"]["value"] = 1
     (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
     return folder
 

@@ -151,7 +151,8 @@ A few single runs are timed for the median filter time. Writes `mc.npz` and `mc.
     params_cell("""method = "enkf_sr"
 ensemble_size = 300
 seeds = {"free": [1000, 1001, 1002, 1003], "reach": [1000, 1001, 1002, 1003]}
-timing_repeats = 3         # single runs timed per scenario
+timing_repeats = 3         # seeds timed as single runs, per scenario
+timing_best_of = 3         # runs per timed seed; the fastest is kept
 params_dir = "../params"
 output_dir = None          # None: ../reports/explore/mc-METHOD-N
 duration = None            # s; None: params/scenario.yaml
@@ -173,14 +174,14 @@ arrays, summary = {}, {}
 for scenario, seed_list in seeds.items():
     scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,
                                                    seed_list, duration=duration)
-    timed = [experiment.run(setup, scenario, method, ensemble_size, s, duration=duration)
-             for s in seed_list[:timing_repeats]]
-    times = np.array([o.filter_seconds for o in timed])
+    timed = [[experiment.run(setup, scenario, method, ensemble_size, s, duration=duration)
+              for _ in range(timing_best_of)] for s in seed_list[:timing_repeats]]
+    times = np.array([min(o.filter_seconds for o in runs) for runs in timed])
     for k, v in scores.items():
         arrays[f"{scenario}/{k}"] = v
     arrays[f"{scenario}/seeds"] = np.array(seed_list)
     arrays[f"{scenario}/seconds"] = times
-    steps = timed[0].scenario.steps
+    steps = timed[0][0].scenario.steps
     summary[scenario] = {
         "seeds": len(seed_list), "steps": steps,
         "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0))),
@@ -203,7 +204,8 @@ plt.show()"""),
     new_code_cell("""artifacts.save_npz(out_dir / "mc.npz", **arrays)
 artifacts.write_json(out_dir / "mc.json", {
     "name": name, "method": method, "ensemble_size": ensemble_size, "scenarios": summary,
-    "timing_repeats": timing_repeats, "inputs_hash": inputs_hash,
+    "timing_repeats": timing_repeats, "timing_best_of": timing_best_of,
+    "inputs_hash": inputs_hash,
     "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
 print(f"wrote {out_dir}")"""),
 ]

@@ -62,8 +62,12 @@ $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$."""),
 For each seed, EnKF and EnKF-SR see the same truth, the same measurements and the same first
 guess, and 200 and 300 members the same truth, so each difference is measured seed by seed. A claim
 is *supported* when the whole 95 % interval of the mean difference lies on the claimed side of
-zero, *contradicted* when it lies on the other side, and *not resolved* otherwise."""),
-    new_code_cell("""table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]))
+zero, *contradicted* when it lies on the other side, and *not resolved* otherwise. The last column
+gives the difference in the paper's own Table 1 (one run per cell) and whether our interval
+excludes a difference that large. Times are the best of a few repeats of each timed seed, so the
+other core's load disturbs them less; the paper's times are of its whole simulation and are not
+compared here."""),
+    new_code_cell("""table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
 display(HTML(table))"""),
     new_markdown_cell("""### Where more members stop helping: the ensemble-size sweep"""),
     new_code_cell("""report.sweep_figure(mcs, "free", setup.paper)
