@@ -54,9 +54,12 @@ view: $(ENV_STAMP)
 	@test -f reports/runs/$(RUN)/recording.rrd || { echo "no recording reports/runs/$(RUN)/recording.rrd: run make report first"; exit 2; }
 	@$(VENV)/bin/rerun reports/runs/$(RUN)/recording.rrd
 
+# The web viewer on this machine only (Ctrl-C stops it); open the printed address.
 view-web: $(ENV_STAMP)
 	@test -f reports/runs/$(RUN)/recording.rrd || { echo "usage: make view-web RUN=<run> (after make report)"; exit 2; }
-	@$(VENV)/bin/rerun --web-viewer --bind 127.0.0.1 reports/runs/$(RUN)/recording.rrd
+	@echo "open http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy&renderer=webgl"
+	@RERUN_ANALYTICS=0 $(VENV)/bin/rerun reports/runs/$(RUN)/recording.rrd --web-viewer \
+	    --bind 127.0.0.1 --web-viewer-port 9090 --port 9876 --renderer webgl
 
 # Re-resolve the direct dependencies of pyproject.toml into environment.lock (needs PyPI).
 lock:

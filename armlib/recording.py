@@ -8,24 +8,35 @@ Entities written by :func:`write_recording` (timeline ``t``, a duration in secon
     arm/ensemble                      Points2D, the ensemble members' hands (m), N points per step
     arm/hand_path/truth, arm/hand_path/estimate     static LineStrips2D, the whole hand path
 
+Every ``arm/...`` entity also carries a static ``Transform3D(scale=[1, -1, 1])``, see below.
+
 ``upper``/``lower`` are estimate +- spread (the ensemble standard deviation). Series styling
 (``SeriesLines``/``SeriesPoints``, strip and point colours) is logged static on the same entities.
 Every time series is sent with ``rec.send_columns``; nothing is logged once per time step.
 
 Reproducibility: ``log_time`` is disabled, the wall-clock recording start time is not sent
-(``send_properties=False``) and the blueprint's view/container ids are derived from
-``application_id``/``recording_id``. The bytes are still not identical between two runs, because
-rerun 0.41 stamps every chunk and row with a time-based random id (TUID), gives the embedded
-blueprint store a random id and a ``log_time`` column, and may write the blueprint chunks in a
-different order; no switch or environment variable of the SDK turns these off.
+(``send_properties=False``; only the recording name, ``recording_id``, is sent as a property) and
+the blueprint's view/container ids are derived from ``application_id``/``recording_id``. The
+bytes are still not identical between two runs, because rerun 0.41 stamps every chunk and row
+with a time-based random id (TUID), gives the embedded blueprint store a random id and a
+``log_time`` column, and may write the blueprint chunks in a different order; no switch or
+environment variable of the SDK turns these off.
 ``rerun rrd compare A B`` (which compares the recording store and ignores row/chunk ids,
 ``log_time`` and the blueprint) passes for two writes of the same inputs: see :func:`compare`.
 
-Limitations: coordinates are metres with y up (the paper's convention), but Rerun's 2D view draws
-+y downwards and ignores view coordinates for 2D views (rerun issue #1387), so the arm is likely
-shown mirrored top-to-bottom; the data themselves are not flipped. If the process is killed
-outright (SIGKILL, power loss before the rename), a hidden ``.<name>.<hex>.tmp`` file may be
-left next to ``path``; ``path`` itself is never half-written.
+Display orientation: the logged arm coordinates are metres with y up (the paper's convention;
+shoulder at the origin, the start posture's hand at about (-0.02, 0.45) m). Rerun's 2D view draws
++y downwards and ignores ``ViewCoordinates`` (rerun issue #1387), an inverted ``VisualBounds2D``
+y range is normalised away, and a transform on the view's origin entity ``arm`` is not applied to
+the view itself. So each ``arm/...`` leaf entity carries a static ``Transform3D(scale=[1, -1, 1])``
+(:data:`DISPLAY_FLIP`): the viewer draws the arm the right way up (hand above the shoulder,
+checked in the rerun 0.41 web viewer), while the stored positions, and the component values the
+viewer lists for an entity, stay y-up. Two places show the display frame instead: the 2D view's
+"Hover position" readout (its y has the opposite sign) and any 3D view of ``arm``. Whoever reads
+positions out of the file gets y-up metres as long as they do not apply that transform.
+
+Limitations: if the process is killed outright (SIGKILL, power loss before the rename), a hidden
+``.<name>.<hex>.tmp`` file may be left next to ``path``; ``path`` itself is never half-written.
 """
 
 from __future__ import annotations
@@ -46,6 +57,8 @@ from armlib.arm import Arm
 from armlib.kinematics import forward
 
 __all__ = [
+    "ARM_ENTITIES",
+    "DISPLAY_FLIP",
     "STATE_NAMES",
     "compare",
     "default_blueprint",
@@ -64,6 +77,21 @@ _ESTIMATE = (52, 152, 219)  # blue
 _BOUND = (52, 152, 219, 140)  # translucent blue
 _MEASUREMENT = (231, 76, 60)  # red
 _ENSEMBLE = (155, 89, 182, 150)  # translucent purple
+
+#: Display-only transform logged (static) on every ``arm/...`` entity: mirrors y so that Rerun's
+#: y-down 2D view shows the y-up data the right way up (see the module docstring).
+DISPLAY_FLIP: tuple[float, float, float] = (1.0, -1.0, 1.0)
+#: The entities that carry :data:`DISPLAY_FLIP` (``arm/ensemble`` only when ensembles are given).
+ARM_ENTITIES: tuple[str, ...] = (
+    "arm/truth",
+    "arm/estimate",
+    "arm/ensemble",
+    "arm/hand_path/truth",
+    "arm/hand_path/estimate",
+)
+# 2D draw order (higher on top): hand paths, then the truth arm, the thinner estimate arm inside
+# it, and the ensemble's hands above all.
+_DRAW_ORDER = {"hand_path": 10.0, "truth": 20.0, "estimate": 21.0, "ensemble": 30.0}
 
 
 def _as_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -86,6 +114,11 @@ def _time_index(t: np.ndarray) -> list[rr.TimeColumn]:
     return [rr.TimeColumn(_TIMELINE, duration=ns)]
 
 
+def _log_display_flip(rec: rr.RecordingStream, path: str) -> None:
+    """The static display-only y flip on the arm entity ``path`` (its data stay y-up)."""
+    rec.log(path, rr.Transform3D(scale=DISPLAY_FLIP), static=True)
+
+
 def _send_scalars(
     rec: rr.RecordingStream, path: str, index: list[rr.TimeColumn], values: np.ndarray
 ) -> None:
@@ -102,18 +135,20 @@ def _log_state(
     observations: np.ndarray,
 ) -> None:
     """The ``state/*`` scalar series. truth, estimate, spread: (T, 4); observations: (T, 2)."""
-    for i, (name, unit) in enumerate(zip(STATE_NAMES, _UNITS, strict=True)):
+    for i, name in enumerate(STATE_NAMES):
         base = f"state/{name}"
         series = {
             "truth": (truth[:, i], _TRUTH, 2.0, "truth"),
             "estimate": (estimate[:, i], _ESTIMATE, 2.0, "estimate"),
-            "upper": (estimate[:, i] + spread[:, i], _BOUND, 1.0, "estimate + sd"),
-            "lower": (estimate[:, i] - spread[:, i], _BOUND, 1.0, "estimate - sd"),
+            "upper": (estimate[:, i] + spread[:, i], _BOUND, 1.0, "estimate ± sd"),
+            "lower": (estimate[:, i] - spread[:, i], _BOUND, 1.0, "estimate ± sd"),
         }
+        # Short legend names (the view title carries the variable and unit) so the legend covers
+        # less of the plot; upper and lower share one name, hence one legend entry.
         for leaf, (values, colour, width, label) in series.items():
             rec.log(
                 f"{base}/{leaf}",
-                rr.SeriesLines(colors=[colour], widths=[width], names=[f"{name} {label} ({unit})"]),
+                rr.SeriesLines(colors=[colour], widths=[width], names=[label]),
                 static=True,
             )
             _send_scalars(rec, f"{base}/{leaf}", index, values)
@@ -123,8 +158,8 @@ def _log_state(
                 rr.SeriesPoints(
                     colors=[_MEASUREMENT],
                     markers=["circle"],
-                    marker_sizes=[2.0],
-                    names=[f"{name} measurement ({unit})"],
+                    marker_sizes=[1.0],
+                    names=["measurement"],
                 ),
                 static=True,
             )
@@ -145,23 +180,40 @@ def _log_arm(
     truth: np.ndarray,
     estimate: np.ndarray,
 ) -> None:
-    """``arm/truth``, ``arm/estimate`` (one strip per step) and the static hand paths."""
+    """``arm/truth``, ``arm/estimate`` (one strip per step) and the static hand paths.
+
+    Each gets the static display flip (:func:`_log_display_flip`); the positions stay y-up.
+    """
     for leaf, state, colour, radius in (
-        ("truth", truth, _TRUTH, 0.006),
+        ("truth", truth, _TRUTH, 0.008),
         ("estimate", estimate, _ESTIMATE, 0.004),
     ):
         strips = _arm_strips(arm, state[:, :2])  # (T, 3, 2)
         path = f"arm/{leaf}"
-        rec.log(path, rr.LineStrips2D.from_fields(colors=[colour], radii=[radius]), static=True)
-        # A (T, 3, 2) array is T strips of 3 points: the default partition is one strip a row.
-        rec.send_columns(path, indexes=index, columns=rr.LineStrips2D.columns(strips=strips))
         rec.log(
-            f"arm/hand_path/{leaf}",
-            rr.LineStrips2D(
-                [strips[:, 2, :]], colors=[colour], radii=[0.0015], labels=[f"hand path {leaf}"]
+            path,
+            rr.LineStrips2D.from_fields(
+                colors=[colour], radii=[radius], draw_order=_DRAW_ORDER[leaf]
             ),
             static=True,
         )
+        _log_display_flip(rec, path)
+        # A (T, 3, 2) array is T strips of 3 points: the default partition is one strip a row.
+        rec.send_columns(path, indexes=index, columns=rr.LineStrips2D.columns(strips=strips))
+        hand_path = f"arm/hand_path/{leaf}"
+        rec.log(
+            hand_path,
+            rr.LineStrips2D(
+                [strips[:, 2, :]],
+                colors=[colour],
+                radii=[rr.Radius.ui_points(1.0)],  # 1 screen point at any zoom
+                labels=[f"hand path {leaf}"],
+                show_labels=False,  # the label sits on the hand otherwise; shown on hover
+                draw_order=_DRAW_ORDER["hand_path"] + (leaf == "estimate"),
+            ),
+            static=True,
+        )
+        _log_display_flip(rec, hand_path)
 
 
 def _log_ensemble(
@@ -176,7 +228,18 @@ def _log_ensemble(
     n_steps, n_members = members.shape[:2]
     _, hand = forward(arm, members[..., :2])  # (T, N, 2)
     path = "arm/ensemble"
-    rec.log(path, rr.Points2D.from_fields(colors=[_ENSEMBLE], radii=[0.003]), static=True)
+    # The members' hands lie within a few mm of each other: screen-point radii keep them visible
+    # as a dot at the default zoom and as a cloud when zoomed in on the hand.
+    rec.log(
+        path,
+        rr.Points2D.from_fields(
+            colors=[_ENSEMBLE],
+            radii=[rr.Radius.ui_points(2.0)],
+            draw_order=_DRAW_ORDER["ensemble"],
+        ),
+        static=True,
+    )
+    _log_display_flip(rec, path)
     columns = rr.Points2D.columns(positions=hand.reshape(-1, 2)).partition(
         np.full(n_steps, n_members, dtype=np.int64)
     )
@@ -191,14 +254,25 @@ def _stable_ids(parts: Iterable[rrb.View | rrb.Container], namespace: str) -> No
 
 
 def default_blueprint(arm: Arm, *, namespace: str = "armlib/run") -> rrb.Blueprint:
-    """The default layout: the arm (2D, metres) beside omega1/omega2 plots and angle tabs."""
+    """The default layout: the arm (2D, metres) beside omega1/omega2 plots and angle tabs.
+
+    The arm view frames the whole reachable disk around the shoulder (the free arm swings below
+    it); it is symmetric, so the display flip does not move it. View titles carry the units.
+    """
     reach = 1.15 * (arm.L1 + arm.L2)
     arm_view = rrb.Spatial2DView(
         origin="arm",
-        name="arm",
+        name="arm (m, y up)",
         visual_bounds=rrb.VisualBounds2D(x_range=[-reach, reach], y_range=[-reach, reach]),
     )
-    series = {name: rrb.TimeSeriesView(origin=f"state/{name}", name=name) for name in STATE_NAMES}
+    series = {
+        name: rrb.TimeSeriesView(
+            origin=f"state/{name}",
+            name=f"{name} ({unit})",
+            plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop),
+        )
+        for name, unit in zip(STATE_NAMES, _UNITS, strict=True)
+    }
     angles = rrb.Tabs(series["theta1"], series["theta2"], name="angles")
     column = rrb.Vertical(series["omega1"], series["omega2"], angles, row_shares=[2, 2, 1.5])
     root = rrb.Horizontal(arm_view, column, column_shares=[1, 1])
@@ -272,6 +346,7 @@ def write_recording(
     try:
         rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
         rec.set_log_time_enabled(False)
+        rec.send_recording_name(recording_id)  # shown in the viewer's source list
         blueprint = default_blueprint(arm, namespace=f"{application_id}/{recording_id}")
         rec.save(tmp, default_blueprint=blueprint)
         index = _time_index(t_arr)

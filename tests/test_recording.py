@@ -208,3 +208,67 @@ def test_verify_rejects_truncated_file(rrd: Path, tmp_path: Path) -> None:
     broken.write_bytes(data[: len(data) // 2])
     with pytest.raises(RuntimeError, match="verify"):
         recording.verify(broken)
+
+
+def _static_rows(path: Path, entity: str) -> dict[str, list]:
+    """All static components of ``entity`` (merged over its static chunks), as Python lists."""
+    rows: dict[str, list] = {}
+    for chunk in _recording_chunks(path):
+        if chunk.entity_path == "/" + entity and chunk.is_static:
+            for name, values in chunk.to_record_batch().to_pydict().items():
+                if name != "rerun.controls.RowId":
+                    rows[name] = values[0]
+    return rows
+
+
+def test_arm_display_flip_keeps_data_y_up(rrd: Path, tmp_path: Path) -> None:
+    # Rerun's 2D view draws +y down: every arm entity carries a static y-mirror for display ...
+    assert set(recording.ARM_ENTITIES) == {e for e in TIMED_ENTITIES + STATIC_ENTITIES
+                                           if e.startswith("arm/")}
+    for entity in recording.ARM_ENTITIES:
+        assert _static_rows(rrd, entity)["Transform3D:scale"] == [[1.0, -1.0, 1.0]], entity
+    for entity in SCALAR_ENTITIES:
+        assert "Transform3D:scale" not in _static_rows(rrd, entity), entity
+    # ... while the logged positions stay y-up: the elbow of theta = (45 deg, 90 deg) is above
+    # the shoulder and the hand at about (-0.02, 0.45) m for this arm.
+    start = np.array([[np.pi / 4, np.pi / 2, 0.0, 0.0]] * 2)
+    path = tmp_path / "start.rrd"
+    recording.write_recording(
+        path, t=np.array([0.0, 0.01]), truth=start, estimate=start, spread=np.zeros((2, 4)),
+        observations=start[:, :2], arm=ARM,
+    )
+    (_, strips), *_ = _component(path, "arm/truth", "LineStrips2D:strips")
+    points = strips.flatten().flatten().flatten().to_numpy().reshape(-1, 3, 2)
+    np.testing.assert_allclose(points[0, 0], [0.0, 0.0])
+    assert points[0, 1, 1] > 0.2
+    np.testing.assert_allclose(points[0, 2], [-0.0212, 0.4455], atol=1e-3)
+
+
+def test_arm_styling_draw_order_and_labels(rrd: Path) -> None:
+    order = {e: _static_rows(rrd, e)[f"{kind}:draw_order"][0]
+             for e, kind in [("arm/hand_path/truth", "LineStrips2D"),
+                             ("arm/truth", "LineStrips2D"), ("arm/estimate", "LineStrips2D"),
+                             ("arm/ensemble", "Points2D")]}
+    # hand paths below the arms, the thinner estimate arm on top of the truth, ensemble on top
+    assert order["arm/hand_path/truth"] < order["arm/truth"] < order["arm/estimate"]
+    assert order["arm/estimate"] < order["arm/ensemble"]
+    truth, estimate = _static_rows(rrd, "arm/truth"), _static_rows(rrd, "arm/estimate")
+    assert truth["LineStrips2D:radii"][0] > estimate["LineStrips2D:radii"][0]
+    assert _static_rows(rrd, "arm/ensemble")["Points2D:radii"][0] < 0  # screen points
+    for leaf in ("truth", "estimate"):
+        hand_path = _static_rows(rrd, f"arm/hand_path/{leaf}")
+        assert hand_path["LineStrips2D:labels"] == [f"hand path {leaf}"]
+        assert hand_path["LineStrips2D:show_labels"] == [False]  # would sit on the hand
+
+
+def test_recording_name_and_view_titles(rrd: Path) -> None:
+    rows = [c for c in _recording_chunks(rrd) if c.entity_path == "/__properties"]
+    names = [r["RecordingInfo:name"] for c in rows for r in c.to_record_batch().to_pylist()
+             if "RecordingInfo:name" in r]
+    assert names == [["run"]]
+    blueprint = "\n".join(_blueprint_rows(rrd))
+    for title in ("arm (m, y up)", "omega1 (rad/s)", "omega2 (rad/s)", "theta1 (rad)"):
+        assert f"'{title}'" in blueprint, title
+    names = {tuple(_static_rows(rrd, f"state/omega1/{leaf}")["SeriesLines:names"])
+             for leaf in ("upper", "lower")}
+    assert names == {("estimate ± sd",)}  # one legend entry for both bounds
