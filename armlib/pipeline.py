@@ -220,6 +220,8 @@ def run_pipeline(
     failures: list[str] = []
 
     def one(job: Job) -> None:
+        if failures:  # fail fast: start nothing new once a run has failed
+            return
         _log(f"{job.name}: executing {job.notebook.name}")
         try:
             seconds = _execute(job, out, out / job.folder)
