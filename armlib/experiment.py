@@ -22,6 +22,8 @@ from armlib.scenario import Scenario, Truth, first_guess, simulate
 __all__ = ["Outcome", "generators", "run", "run_batch", "score"]
 
 STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
+#: The experiments' backend: armlib.fast (issue 5). backend="numpy" runs the reference code.
+BACKEND = "numba"
 
 
 def generators(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -61,42 +63,51 @@ def _filter_options(setup: Setup) -> dict:
 
 
 def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int, *,
-        duration: float | None = None, keep_ensembles: bool = False) -> Outcome:
-    """One run. duration overrides the horizon (s), e.g. for quick tests."""
+        duration: float | None = None, keep_ensembles: bool = False,
+        backend: str = BACKEND) -> Outcome:
+    """One run. duration overrides the horizon (s), e.g. for quick tests.
+
+    backend: "numba" (armlib.fast) or "numpy" (the reference code), for the truth's RK4 and
+    the filter; both give the same numbers (to ~1e-15).
+    """
     sc = setup.scenario(scenario, duration)
     truth_rng, filter_rng = generators(seed)
-    truth = simulate(sc, setup.noise, truth_rng)
+    truth = simulate(sc, setup.noise, truth_rng, backend=backend)
     ensemble = first_guess(truth.z[0], setup.noise, ensemble_size, filter_rng)
     noise = setup.noise
     start = time.perf_counter()
     result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble, truth.z[1:],
-                        filter_rng, keep_ensembles=keep_ensembles, **_filter_options(setup))
+                        filter_rng, keep_ensembles=keep_ensembles, backend=backend,
+                        **_filter_options(setup))
     seconds = time.perf_counter() - start
     return Outcome(sc, truth, result, score(truth, result), seconds)
 
 
 def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
-              seeds: Sequence[int], *, duration: float | None = None) -> Outcome:
+              seeds: Sequence[int], *, duration: float | None = None,
+              backend: str = BACKEND) -> Outcome:
     """Many seeds at once, as one leading array axis (S,) through the filter.
 
     Seed by seed, the numbers equal those of ``run`` with that seed.
     """
     sc = setup.scenario(scenario, duration)
     pairs = [generators(s) for s in seeds]
-    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
+    truth = simulate(sc, setup.noise, [p[0] for p in pairs], backend=backend)
     ensemble = np.stack([first_guess(truth.z[i, 0], setup.noise, ensemble_size, p[1])
                          for i, p in enumerate(pairs)])
     noise = setup.noise
     start = time.perf_counter()
     result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
-                        truth.z[:, 1:], [p[1] for p in pairs], **_filter_options(setup))
+                        truth.z[:, 1:], [p[1] for p in pairs], backend=backend,
+                        **_filter_options(setup))
     seconds = time.perf_counter() - start
     return Outcome(sc, truth, result, score(truth, result), seconds)
 
 
 def monte_carlo(setup: Setup, scenario: str, method: str, ensemble_size: int,
                 seeds: Sequence[int], *, duration: float | None = None,
-                max_members: int = 60_000) -> tuple[dict[str, np.ndarray], float]:
+                max_members: int = 60_000,
+                backend: str = BACKEND) -> tuple[dict[str, np.ndarray], float]:
     """Scores of many seeds, run in batches of at most ``max_members`` members in all.
 
     Returns (scores: name -> (S, 4) per seed, filter seconds of all batches together).
@@ -105,7 +116,7 @@ def monte_carlo(setup: Setup, scenario: str, method: str, ensemble_size: int,
     parts, seconds = [], 0.0
     for i in range(0, len(seeds), per_batch):
         out = run_batch(setup, scenario, method, ensemble_size, seeds[i:i + per_batch],
-                        duration=duration)
+                        duration=duration, backend=backend)
         parts.append(out.scores)
         seconds += out.filter_seconds
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, seconds

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "BACKENDS",
     "METHODS",
     "Assimilation",
     "FilterError",
@@ -32,6 +33,9 @@ __all__ = [
 ]
 
 METHODS = ("enkf", "enkf_sr")
+#: "numpy": the reference code of this module; "numba": armlib.fast, the same maths compiled
+#: (one fused call per step, the same results to ~1e-15 and the same errors).
+BACKENDS = ("numpy", "numba")
 
 #: Noise is drawn this many steps at a time (the draws do not depend on it being chunked, only
 #: on its value, which is fixed so that a seed always gives the same numbers).
@@ -215,17 +219,24 @@ class _NoiseStream:
         self.rngs, self.batch, self.n_members = rngs, batch, n_members
         self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
         self.start, self.w, self.v = 0, None, None
+        self._buffers = None
 
     def _draw(self, start: int) -> None:
+        # The buffers are reused chunk after chunk (a large ensemble's chunk is hundreds of
+        # MB: fresh ones cost more in page faults than the draws). Same draws, same order.
         k = min(NOISE_CHUNK, self.steps - start)
         n, m = self.q_factor.shape[0], self.r_factor.shape[0]
-        shape_w = (k, self.n_members, self.q_factor.shape[1])
-        shape_v = (k, self.n_members, self.r_factor.shape[1])
-        w = np.empty((len(self.rngs), k, self.n_members, n))
-        v = np.empty((len(self.rngs), k, self.n_members, m))
+        if self._buffers is None or self._buffers[0].shape[1] != k:
+            self._buffers = (
+                np.empty((len(self.rngs), k, self.n_members, n)),
+                np.empty((len(self.rngs), k, self.n_members, m)),
+                np.empty((k, self.n_members, self.q_factor.shape[1])),
+                np.empty((k, self.n_members, self.r_factor.shape[1])),
+            )
+        w, v, draw_w, draw_v = self._buffers
         for b, g in enumerate(self.rngs):  # a loop over seeds, never over members
-            w[b] = g.standard_normal(shape_w) @ self.q_factor.T
-            v[b] = g.standard_normal(shape_v) @ self.r_factor.T
+            np.matmul(g.standard_normal(out=draw_w), self.q_factor.T, out=w[b])
+            np.matmul(g.standard_normal(out=draw_v), self.r_factor.T, out=v[b])
         self.start = start
         self.w = w.reshape(self.batch + (k, self.n_members, n))
         self.v = v.reshape(self.batch + (k, self.n_members, m))
@@ -249,6 +260,7 @@ def assimilate(
     *,
     keep_ensembles: bool = False,
     exact_obs_cov: bool = False,
+    backend: str = "numpy",
 ) -> Assimilation:
     """Run an ensemble filter over T observations.
 
@@ -258,12 +270,16 @@ def assimilate(
     ensemble: (..., N, n) the first guess (eq. 7); observations: (..., T, m), one analysis after
     each transition; rng: a numpy Generator, or one Generator per batch member for a batch.
     keep_ensembles: also return every analysed ensemble; exact_obs_cov: enkf_sr with
-    C = S S^T + (N - 1) R instead of S S^T + E E^T.
+    C = S S^T + (N - 1) R instead of S S^T + E E^T. backend: "numpy" (this module's analyses)
+    or "numba" (armlib.fast: transition, checks, analysis, mean and spread in one compiled call
+    per step when transition is a scenario.ArmTransition; same noise, same results).
     Returns an Assimilation (mean and spread (..., T, n)). Raises FilterError on a NaN or
     infinite ensemble or a singular innovation covariance, naming the step.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
     ensemble = np.array(ensemble, dtype=float)  # a copy: the caller's array is never touched
     observations = np.asarray(observations, dtype=float)
     H, Q, R = (np.asarray(a, dtype=float) for a in (H, Q, R))
@@ -287,20 +303,29 @@ def assimilate(
     mean = np.empty(batch + (steps, n))
     spread = np.empty(batch + (steps, n))
     kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None
+    fused = None
+    if backend == "numba":
+        from armlib import fast  # numba is imported (and compiles, once) only when asked for
+
+        fused = fast.Stepper(method, transition, H, R, exact_obs_cov=exact_obs_cov)
     for k in range(steps):
         w, v = noise.at(k)
-        ensemble = transition(ensemble, k) + w                     # eqs. 9 / 23
-        if not np.all(np.isfinite(ensemble)):
-            raise FilterError(method, k, "forecast ensemble is not finite (NaN or inf)")
         z = observations[..., k, :]
-        if method == "enkf":
-            ensemble = analysis_enkf(ensemble, H, R, z, v, step=k)
+        if fused is not None:
+            ensemble, mean[..., k, :], spread[..., k, :] = fused(ensemble, k, w, v, z)
         else:
-            ensemble = analysis_enkf_sr(ensemble, H, R, z, v, exact_obs_cov=exact_obs_cov, step=k)
-        if not np.all(np.isfinite(ensemble)):
-            raise FilterError(method, k, "analysed ensemble is not finite (NaN or inf)")
-        mean[..., k, :] = ensemble.mean(axis=-2)                   # eqs. 15 / 34
-        spread[..., k, :] = ensemble.std(axis=-2, ddof=1)
+            ensemble = transition(ensemble, k) + w                     # eqs. 9 / 23
+            if not np.all(np.isfinite(ensemble)):
+                raise FilterError(method, k, "forecast ensemble is not finite (NaN or inf)")
+            if method == "enkf":
+                ensemble = analysis_enkf(ensemble, H, R, z, v, step=k)
+            else:
+                ensemble = analysis_enkf_sr(ensemble, H, R, z, v, exact_obs_cov=exact_obs_cov,
+                                            step=k)
+            if not np.all(np.isfinite(ensemble)):
+                raise FilterError(method, k, "analysed ensemble is not finite (NaN or inf)")
+            mean[..., k, :] = ensemble.mean(axis=-2)                   # eqs. 15 / 34
+            spread[..., k, :] = ensemble.std(axis=-2, ddof=1)
         if kept is not None:
             kept[..., k, :, :] = ensemble
     return Assimilation(method=method, mean=mean, spread=spread, ensembles=kept)

@@ -10,6 +10,7 @@ Both are vectorized over a leading batch of seeds: ``simulate`` with a sequence 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -80,13 +81,22 @@ class ArmTransition:
     """f of eq. 4: one RK4 step of the arm, x_k -> x_{k+1}, for any batch (..., 4).
 
     Called as ``transition(x, k)``; k selects the torque of step k (None means tau = 0).
+    backend "numba" computes the same step with armlib.fast.rk4_arm (the same to ~1e-16).
+    ``filters.assimilate(..., backend="numba")`` fuses any ArmTransition into its compiled
+    step, whatever its backend.
     """
 
     arm: Arm
     dt: float
     tau_stages: np.ndarray | None = None
+    backend: str = "numpy"
 
     def __call__(self, x: np.ndarray, k: int) -> np.ndarray:
+        if self.backend == "numba":
+            from armlib import fast
+
+            tau = None if self.tau_stages is None else self.tau_stages[k]
+            return fast.rk4_arm(x, self.arm, self.dt, tau)
         if self.tau_stages is None:
             return rk4_step(lambda y, _t: state_derivative(self.arm, y), x, 0.0, self.dt)
         return _rk4_tau(self.arm, x, self.dt, self.tau_stages[k])
@@ -194,12 +204,14 @@ class Truth:
 
 
 def simulate(
-    scenario: Scenario, noise: Noise, rng: np.random.Generator | Sequence[np.random.Generator]
+    scenario: Scenario, noise: Noise, rng: np.random.Generator | Sequence[np.random.Generator],
+    *, backend: str = "numpy",
 ) -> Truth:
     """Truth x_{k+1} = f(x_k) + w_k (eq. 4) and measurements z_k = H x_k + v_k (eq. 5).
 
     rng: one Generator, or a sequence of B Generators for a batch (leading axis B). Each batch
     member draws from its own Generator only, so a batch equals the single runs seed by seed.
+    backend: the ArmTransition's, "numpy" or "numba" (the same truth, to ~1e-16).
     """
     single = isinstance(rng, np.random.Generator)
     rngs = [rng] if single else list(rng)
@@ -207,7 +219,7 @@ def simulate(
     q_factor, r_factor = noise_factor(noise.Q), noise_factor(noise.R)
     w = np.stack([g.standard_normal((steps, q_factor.shape[1])) for g in rngs]) @ q_factor.T
     v = np.stack([g.standard_normal((steps + 1, r_factor.shape[1])) for g in rngs]) @ r_factor.T
-    f = scenario.transition
+    f = dataclasses.replace(scenario.transition, backend=backend)
     x = np.empty((len(rngs), steps + 1, n))
     x[:, 0] = scenario.x0
     for k in range(steps):  # a loop over time; the batch is vectorized

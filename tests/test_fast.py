@@ -1,0 +1,244 @@
+"""The numba fast path (armlib.fast) against the pure-numpy reference, on the same seeds."""
+
+import inspect
+
+import numpy as np
+import pytest
+
+from armlib import fast, filters
+from armlib.experiment import generators
+from armlib.filters import FilterError
+from armlib.scenario import ArmTransition, first_guess, simulate
+
+RTOL = 1e-10
+
+
+def _close(actual, desired, rtol=RTOL):
+    """Agreement to rtol relative to the array's magnitude (entries near 0 are no exception)."""
+    desired = np.asarray(desired)
+    np.testing.assert_allclose(actual, desired, rtol=rtol, atol=rtol * np.abs(desired).max())
+
+
+# The one place that picks the fast path of a whole run: filters.assimilate(backend="numba")
+# once it is wired in, until then the same loop as assimilate's around fast.Stepper.
+WIRED = "backend" in inspect.signature(filters.assimilate).parameters
+
+
+def assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng, *,
+                    keep_ensembles=False, exact_obs_cov=False):
+    if WIRED:
+        return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
+                                  keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov,
+                                  backend="numba")
+    ensemble = np.array(ensemble, dtype=float)
+    observations = np.asarray(observations, dtype=float)
+    *batch, n_members, n = ensemble.shape
+    batch, steps = tuple(batch), observations.shape[-2]
+    noise = filters._NoiseStream(filters._as_generators(rng, batch), batch, n_members,
+                                 filters.noise_factor(Q), filters.noise_factor(R), steps)
+    mean, spread = np.empty(batch + (steps, n)), np.empty(batch + (steps, n))
+    kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None
+    step = fast.Stepper(method, transition, H, R, exact_obs_cov=exact_obs_cov)
+    for k in range(steps):
+        w, v = noise.at(k)
+        ensemble, mean[..., k, :], spread[..., k, :] = step(ensemble, k, w, v,
+                                                            observations[..., k, :])
+        if kept is not None:
+            kept[..., k, :, :] = ensemble
+    return filters.Assimilation(method, mean, spread, kept)
+
+
+# ---------------------------------------------------------------------------------- the arm
+
+
+@pytest.mark.parametrize("shape", [(4,), (300, 4), (3, 5000, 4)])
+def test_rk4_matches_numpy_free(arm, shape):
+    x = np.random.default_rng(0).standard_normal(shape) * [1.0, 1.0, 3.0, 3.0]
+    desired = ArmTransition(arm, 0.01)(x, 0)
+    actual = fast.rk4_arm(x, arm, 0.01)
+    assert actual.shape == shape
+    _close(actual, desired, 1e-12)
+
+
+def test_rk4_far_angles_and_nan(arm):
+    # Angles beyond the vectorized sin/cos range fall back to libm's, block by block.
+    x = np.random.default_rng(2).standard_normal((200, 4))
+    x[70, 1], x[150, 1] = 3e5, -1e9
+    np.testing.assert_allclose(fast.rk4_arm(x, arm, 0.01), ArmTransition(arm, 0.01)(x, 0),
+                               rtol=1e-12, atol=1e-12)
+    x[3, 0] = np.nan
+    with np.errstate(invalid="ignore"):
+        desired = ArmTransition(arm, 0.01)(x, 0)
+    actual = fast.rk4_arm(x, arm, 0.01)
+    np.testing.assert_array_equal(np.isnan(actual), np.isnan(desired))
+
+
+def test_rk4_matches_numpy_with_torque(setup):
+    sc = setup.scenario("reach", 2.0)
+    x = sc.x0 + np.random.default_rng(1).standard_normal((200, 4)) * 0.1
+    for k in (0, 57, sc.steps - 1):
+        _close(fast.rk4_arm(x, sc.arm, sc.dt, sc.tau_stages[k]), sc.transition(x, k), 1e-12)
+
+
+# ------------------------------------------------------------------------------ the analyses
+
+
+def _problem(m, n, batch, n_members=40, seed=0):
+    rng = np.random.default_rng(seed)
+    H = rng.standard_normal((m, n))
+    a = rng.standard_normal((m, m))
+    R = a @ a.T + m * np.eye(m)
+    x = rng.standard_normal(batch + (n_members, n)) * 2.0 + 1.0
+    z = rng.standard_normal(batch + (m,))
+    v = rng.standard_normal(batch + (n_members, m)) @ np.linalg.cholesky(R).T
+    return x, H, R, z, v
+
+
+@pytest.mark.parametrize("batch", [(), (3,), (2, 2)])
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_analyses_match_numpy(m, batch):
+    x, H, R, z, v = _problem(m, 4, batch)
+    x0 = x.copy()
+    _close(fast.analysis_enkf(x, H, R, z, v, step=3), filters.analysis_enkf(x, H, R, z, v))
+    for exact in (False, True):
+        _close(fast.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact),
+               filters.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact))
+    _close(fast.analysis_enkf_sr(x, H, R, z, exact_obs_cov=True),
+           filters.analysis_enkf_sr(x, H, R, z, exact_obs_cov=True))
+    np.testing.assert_array_equal(x, x0)  # inputs untouched
+
+
+def test_analyses_match_numpy_arm_sizes(setup):
+    # The paper's problem: n = 4, H = [I 0], tiny R, N = 300.
+    n_ = setup.noise
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal((300, 4)) * [0.05, 0.05, 1.0, 1.0]
+    v = rng.standard_normal((300, 2)) * 0.005
+    z = np.array([0.01, -0.02])
+    _close(fast.analysis_enkf(x, n_.H, n_.R, z, v), filters.analysis_enkf(x, n_.H, n_.R, z, v))
+    _close(fast.analysis_enkf_sr(x, n_.H, n_.R, z, v),
+           filters.analysis_enkf_sr(x, n_.H, n_.R, z, v))
+    # Fewer members than observations: rank(S) = 3 < m = 5, Sigma has zeros. (Not with the
+    # sampled E E^T: its null space gives sigma = 1, where sqrt(1 - sigma^2) is ill-conditioned
+    # for any implementation.)
+    xs, H, R, zs, _ = _problem(5, 3, (), n_members=4)
+    _close(fast.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True),
+           filters.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True))
+
+
+def _message(fn, *args, **kwargs):
+    with pytest.raises(FilterError) as info:
+        fn(*args, **kwargs)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_fault_messages_match_numpy(m):
+    x, H, R, z, v = _problem(m, 4, (3,))
+    bad = x.copy()
+    bad[1, 7, 2] = np.nan
+    singular = x.copy()
+    singular[2] = singular[2, :1]        # one batch member collapsed: S = 0
+    for ens, r in ((bad, R), (singular, 0.0 * R)):
+        for name in ("analysis_enkf", "analysis_enkf_sr"):
+            kwargs = {"step": 7}
+            numpy_msg = _message(getattr(filters, name), ens, H, r, z, v * (r.any()), **kwargs)
+            fast_msg = _message(getattr(fast, name), ens, H, r, z, v * (r.any()), **kwargs)
+            assert fast_msg == numpy_msg
+    assert "not finite" in _message(fast.analysis_enkf, bad, H, R, z, v)
+    assert "singular" in _message(fast.analysis_enkf_sr, singular, H, 0.0 * R, z, 0.0 * v)
+
+
+# ------------------------------------------------------------------------------- whole runs
+
+
+def _arm_problem(setup, scenario, n_members, seeds, duration):
+    sc = setup.scenario(scenario, duration)
+    pairs = [generators(s) for s in seeds]
+    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
+    ens = np.stack([first_guess(truth.z[i, 0], setup.noise, n_members, p[1])
+                    for i, p in enumerate(pairs)])
+    return sc, truth.z[:, 1:], ens, lambda: [generators(s)[1] for s in seeds]
+
+
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+def test_whole_run_matches_numpy_single(setup, method):
+    sc, obs, ens, rngs = _arm_problem(setup, "free", 300, [1], 10.0)  # the paper's 1000 steps
+    n_ = setup.noise
+    args = (method, sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0])
+    ref = filters.assimilate(*args, rngs()[0])
+    got = assimilate_fast(*args, rngs()[0])
+    _close(got.mean, ref.mean)
+    _close(got.spread, ref.spread)
+
+
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+def test_whole_run_matches_numpy_batched_reach(setup, method):
+    sc, obs, ens, rngs = _arm_problem(setup, "reach", 60, [3, 4, 5], 1.5)
+    n_ = setup.noise
+    for exact in (False, True):
+        args = (method, sc.transition, n_.H, n_.Q, n_.R, ens, obs)
+        ref = filters.assimilate(*args, rngs(), keep_ensembles=True, exact_obs_cov=exact)
+        got = assimilate_fast(*args, rngs(), keep_ensembles=True, exact_obs_cov=exact)
+        _close(got.ensembles, ref.ensembles)
+        _close(got.mean, ref.mean)
+        _close(got.spread, ref.spread)
+        one = assimilate_fast(method, sc.transition, n_.H, n_.Q, n_.R, ens[1], obs[1],
+                              rngs()[1], exact_obs_cov=exact)
+        np.testing.assert_array_equal(one.mean, got.mean[1])  # batch = the single runs
+
+
+def test_batch_is_thread_count_independent(setup, monkeypatch):
+    # Each ensemble is computed by one thread in a fixed order: splitting the batch over
+    # threads (or not) gives the same bits.
+    sc, obs, ens, rngs = _arm_problem(setup, "free", 1100, [1, 2, 3, 4], 0.05)
+    n_ = setup.noise
+    outs = []
+    for threads in (1, 2, 3):
+        monkeypatch.setattr(fast, "THREADS", threads)
+        outs.append(assimilate_fast("enkf_sr", sc.transition, n_.H, n_.Q, n_.R, ens, obs,
+                                    rngs(), keep_ensembles=True).ensembles)
+        outs.append(assimilate_fast("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0],
+                                    rngs()[0], keep_ensembles=True).ensembles)
+    for a, b in zip(outs[:2], outs[2:4], strict=True):
+        np.testing.assert_array_equal(a, b)
+    for a, b in zip(outs[:2], outs[4:], strict=True):
+        np.testing.assert_array_equal(a, b)
+    # one large ensemble: its RK4 split by rows over the threads
+    sc, obs, ens, rngs = _arm_problem(setup, "free", fast.PARALLEL_ROWS + 100, [7], 0.03)
+    args = ("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0])
+    big = []
+    for threads in (1, 2):
+        monkeypatch.setattr(fast, "THREADS", threads)
+        big.append(assimilate_fast(*args, rngs()[0], keep_ensembles=True).ensembles)
+    np.testing.assert_array_equal(big[0], big[1])
+    _close(big[1], filters.assimilate(*args, rngs()[0], keep_ensembles=True).ensembles)
+
+
+def test_generic_transition_matches_numpy():
+    # A transition that is not the arm: called from Python, the rest compiled.
+    F = np.array([[1.0, 0.1], [-0.04, 0.99]])
+    H, Q, R = np.array([[1.0, 0.0]]), np.diag([0.0, 4e-4]), np.array([[0.01]])
+    rng = np.random.default_rng(2)
+    obs = rng.standard_normal((50, 1)) * 0.1
+    ens = rng.standard_normal((30, 2)) * 0.3
+    for method in ("enkf", "enkf_sr"):
+        args = (method, lambda x, _k: x @ F.T, H, Q, R, ens, obs)
+        ref = filters.assimilate(*args, np.random.default_rng(3), keep_ensembles=True)
+        got = assimilate_fast(*args, np.random.default_rng(3), keep_ensembles=True)
+        _close(got.ensembles, ref.ensembles)
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # numpy's RK4 on inf
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+def test_run_faults_match_numpy(setup, method):
+    sc, obs, ens, rngs = _arm_problem(setup, "free", 30, [1, 2], 0.2)
+    n_ = setup.noise
+    bad = ens.copy()
+    bad[1, 4, 3] = np.inf
+    singular = ens.copy()
+    singular[0] = singular[0, :1]
+    for e, Q, R in ((bad, n_.Q, n_.R), (singular, 0.0 * n_.Q, 0.0 * n_.R)):
+        args = (method, sc.transition, n_.H, Q, R, e, obs)
+        assert _message(assimilate_fast, *args, rngs()) == _message(filters.assimilate, *args,
+                                                                     rngs())
