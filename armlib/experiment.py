@@ -36,7 +36,9 @@ def generators(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
 class Outcome:
     """A run (or a batch of runs, leading axis S): truth, filter result, scores, wall time.
 
-    scores: name -> (..., 4) per state; filter_seconds: wall time around ``assimilate`` alone.
+    scores: name -> (..., 4) per state; filter_seconds: wall time around ``assimilate`` alone;
+    filter_cpu_seconds: this process's CPU time over the same span (what the filter itself
+    cost, less disturbed than wall time by other work on the machine).
     """
 
     scenario: Scenario
@@ -44,6 +46,7 @@ class Outcome:
     result: Assimilation
     scores: dict[str, np.ndarray]
     filter_seconds: float
+    filter_cpu_seconds: float = float("nan")
 
 
 def score(truth: Truth, result: Assimilation) -> dict[str, np.ndarray]:
@@ -75,12 +78,12 @@ def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int,
     truth = simulate(sc, setup.noise, truth_rng, backend=backend)
     ensemble = first_guess(truth.z[0], setup.noise, ensemble_size, filter_rng)
     noise = setup.noise
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble, truth.z[1:],
                         filter_rng, keep_ensembles=keep_ensembles, backend=backend,
                         **_filter_options(setup))
-    seconds = time.perf_counter() - start
-    return Outcome(sc, truth, result, score(truth, result), seconds)
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return Outcome(sc, truth, result, score(truth, result), seconds, cpu)
 
 
 def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
@@ -96,12 +99,12 @@ def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
     ensemble = np.stack([first_guess(truth.z[i, 0], setup.noise, ensemble_size, p[1])
                          for i, p in enumerate(pairs)])
     noise = setup.noise
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
                         truth.z[:, 1:], [p[1] for p in pairs], backend=backend,
                         **_filter_options(setup))
-    seconds = time.perf_counter() - start
-    return Outcome(sc, truth, result, score(truth, result), seconds)
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return Outcome(sc, truth, result, score(truth, result), seconds, cpu)
 
 
 def monte_carlo(setup: Setup, scenario: str, method: str, ensemble_size: int,

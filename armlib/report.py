@@ -67,7 +67,7 @@ def table1(runs: Runs, paper: dict[str, Any], scenario: str) -> str:
     rows = []
     for key, label, unit, fmt in (("omega1", "RMSE ω1 shoulder", "rad/s", "{:.4f}"),
                                   ("omega2", "RMSE ω2 elbow", "rad/s", "{:.4f}"),
-                                  ("time", "filter time", "s", "{:.3f}")):
+                                  ("time", "filter wall time", "s", "{:.3f}")):
         row = [f"{label} ({unit})"]
         for n, m, name in cells:
             metrics = runs[name][0]
@@ -248,7 +248,7 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
     header = ["", *[f"{METHOD_LABELS.get(m, m)}, N = {n}" for n, m in cells]]
     rows = []
     for key, label in ((2, "RMSE ω1 shoulder (rad/s)"), (3, "RMSE ω2 elbow (rad/s)"),
-                       ("time", "median filter time (s)")):
+                       ("time", "median filter time (CPU s)")):
         row = [label]
         for n, m in cells:
             a = _mc_cell(mc, scenario, m, n)
@@ -264,8 +264,9 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
     seeds = {len(_mc_cell(mc, scenario, m, n)["seeds"]) for n, m in cells}
     reps = {len(_mc_cell(mc, scenario, m, n)["seconds"]) for n, m in cells}
     caption = (f"Table 1, {scenario} scenario, Monte Carlo over {'/'.join(map(str, seeds))} "
-               "seeds: mean RMSE [95 % confidence interval]; median filter time of "
-               f"{'/'.join(map(str, reps))} single runs; the paper's single-run value below")
+               "seeds: mean RMSE [95 % confidence interval]; median CPU time of the filter "
+               f"over {'/'.join(map(str, reps))} single runs (best of repeats each); the paper's "
+               "single-run value below (its time: the whole simulation on its machine)")
     return html_table(header, rows, caption=caption)
 
 
@@ -376,7 +377,7 @@ def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> 
                             mec="black", label=f"paper, {METHOD_LABELS[method]}"
                             if n == 200 else None)
     for ax, title in zip(axes, ("RMSE ω1 shoulder (rad/s)", "RMSE ω2 elbow (rad/s)",
-                                "median filter time per run (s)"), strict=True):
+                                "median filter CPU time per run (s)"), strict=True):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("ensemble size N")

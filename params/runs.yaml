@@ -18,6 +18,6 @@ monte_carlo:
 sweep:
   scenarios:      {value: [free, reach], unit: "1", source: "assumed: both scenarios"}
   methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
-  ensemble_sizes: {value: [10, 20, 50, 100, 200, 300, 500, 1000, 2000, 3000], unit: members, source: "assumed: log-spaced (1-2-5) from 10 to 3000, with the paper's 200 and 300"}
+  ensemble_sizes: {value: [10, 20, 50, 100, 200, 300, 500, 1000, 3000], unit: members, source: "assumed: roughly log-spaced from 10 to 3000, with the paper's 200 and 300 (more: add sizes here)"}
   seeds:          {value: 20, unit: runs, source: "assumed: seeds per sweep point (Table 1 cells keep monte_carlo.seeds)"}
   timing_repeats: {value: 3, unit: runs, source: "assumed: single runs timed per sweep point"}

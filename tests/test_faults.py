@@ -94,7 +94,8 @@ def test_two_clean_builds_give_the_same_numbers(built, tmp_path):
     for folder in sorted((first / "runs").iterdir()):
         a = json.loads((folder / "metrics.json").read_text())
         b = json.loads((second / "runs" / folder.name / "metrics.json").read_text())
-        assert _without(a, {"filter_seconds", "date"}) == _without(b, {"filter_seconds", "date"})
+        timings = {"filter_seconds", "filter_cpu_seconds", "date"}
+        assert _without(a, timings) == _without(b, timings)
         with np.load(folder / "trajectory.npz") as x, \
                 np.load(second / "runs" / folder.name / "trajectory.npz") as y:
             for k in x.files:
@@ -104,7 +105,7 @@ def test_two_clean_builds_give_the_same_numbers(built, tmp_path):
     for folder in sorted((first / "mc").iterdir()):
         with np.load(folder / "mc.npz") as x, np.load(second / "mc" / folder.name / "mc.npz") as y:
             for k in x.files:
-                if not k.endswith("/seconds"):
+                if not k.endswith("seconds"):
                     assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
     a = json.loads((first / "report" / "report.json").read_text())["verdicts"]
     b = json.loads((second / "report" / "report.json").read_text())["verdicts"]

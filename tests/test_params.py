@@ -26,7 +26,7 @@ def edit(folder: Path, name: str, change) -> None:
 
 
 def test_defaults_load(setup):
-    assert len(setup.runs) == 8 and len(setup.monte_carlo) == 20
+    assert len(setup.runs) == 8 and len(setup.monte_carlo) == 18
     assert setup.arm.m1 == 1.4 and setup.noise.H.shape == (2, 4)
     origins = {r["key"]: r["origin"] for r in setup.table}
     assert origins["table1.ensemble_sizes"] == "paper" and origins["m1"] == "assumed"

@@ -23,7 +23,7 @@ def test_every_run_has_complete_metrics(built):
             name, scenario, method, int(size))
         assert m["seed"] == 1 and m["steps"] == STEPS and m["duration"] == pytest.approx(1.0)
         assert len(m["inputs_hash"]) == 16 and len(m["params_hash"]) == 16
-        assert m["filter_seconds"] > 0
+        assert m["filter_seconds"] > 0 and m["filter_cpu_seconds"] > 0
         assert {"numpy", "rerun-sdk", "python", "papermill"} <= set(m["versions"])
         # the numbers are the trajectory's: recompute them from trajectory.npz
         with np.load(folder / "trajectory.npz") as a:

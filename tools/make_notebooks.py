@@ -134,7 +134,8 @@ artifacts.write_json(out_dir / "metrics.json", {
     "run": name, "scenario": scenario, "method": method, "ensemble_size": ensemble_size,
     "seed": seed, "steps": out.scenario.steps, "dt": setup.dt,
     "duration": out.scenario.steps * setup.dt, **per_state,
-    "filter_seconds": out.filter_seconds, "params_hash": params_hash,
+    "filter_seconds": out.filter_seconds, "filter_cpu_seconds": out.filter_cpu_seconds,
+    "params_hash": params_hash,
     "inputs_hash": inputs_hash, "versions": artifacts.package_versions(),
     "date": artifacts.utc_now(), "recording": "recording.rrd" if record else None,
 })
@@ -147,7 +148,9 @@ MONTECARLO = [
 Each seed is a new truth, new measurements and a new first guess; the seeds are the same for
 every method and ensemble size, so differences between them can be measured seed by seed
 (paired, on common random numbers). The seeds run as one leading array axis through `armlib`.
-A few single runs are timed for the median filter time. Writes `mc.npz` and `mc.json`."""),
+A few single runs are timed for the median filter time: the process's CPU time around the filter
+alone, best of a few repeats per seed (the wall time is kept too), so that another execution on the
+other core disturbs the comparison less. Writes `mc.npz` and `mc.json`."""),
     params_cell("""method = "enkf_sr"
 ensemble_size = 300
 seeds = {"free": [1000, 1001, 1002, 1003], "reach": [1000, 1001, 1002, 1003]}
@@ -176,21 +179,25 @@ for scenario, seed_list in seeds.items():
                                                    seed_list, duration=duration)
     timed = [[experiment.run(setup, scenario, method, ensemble_size, s, duration=duration)
               for _ in range(timing_best_of)] for s in seed_list[:timing_repeats]]
-    times = np.array([min(o.filter_seconds for o in runs) for runs in timed])
+    times = np.array([min(o.filter_cpu_seconds for o in runs) for runs in timed])
+    wall = np.array([min(o.filter_seconds for o in runs) for runs in timed])
     for k, v in scores.items():
         arrays[f"{scenario}/{k}"] = v
     arrays[f"{scenario}/seeds"] = np.array(seed_list)
-    arrays[f"{scenario}/seconds"] = times
+    arrays[f"{scenario}/seconds"] = times        # CPU time of the filter, best of repeats
+    arrays[f"{scenario}/wall_seconds"] = wall
     steps = timed[0][0].scenario.steps
     summary[scenario] = {
         "seeds": len(seed_list), "steps": steps,
         "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0))),
-        "median_filter_seconds": float(np.median(times)),
+        "median_filter_cpu_seconds": float(np.median(times)),
+        "median_filter_wall_seconds": float(np.median(wall)),
         "batch_seconds_per_run_step": batch_seconds / (len(seed_list) * steps),
     }
     print(f"{scenario}: {len(seed_list)} seeds, mean RMSE omega = "
           f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s; "
-          f"median single-run filter time {np.median(times):.3f} s")"""),
+          f"median single-run filter time {np.median(times):.3f} s CPU, "
+          f"{np.median(wall):.3f} s wall")"""),
     new_code_cell("""fig, axes = plt.subplots(1, len(seeds), figsize=(4.5 * len(seeds), 3), squeeze=False,
                          constrained_layout=True)
 for ax, scenario in zip(axes[0], seeds):

@@ -52,9 +52,10 @@ display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte 
 
 The paper's Table 1 comes from one run per cell. Ours is a Monte Carlo: every cell is run over
 many seeds (each a new truth, new measurements and a new first guess), and shows the mean RMSE over
-all analysis steps with its 95 % confidence interval (Student t). Filter time is the median wall
-time of single runs of the filter alone on this machine (2 cores); the paper's time is its whole
-simulation on its own machine. Accuracy, the paper's undefined "96 %", is defined here as
+all analysis steps with its 95 % confidence interval (Student t). Filter time is the median CPU
+time of single runs of the filter alone on this machine (2 cores; the best of a few repeats per
+seed, so the executions running beside it disturb it less); the paper's time is its whole
+simulation on its own machine, so only the ratios between cells compare. Accuracy, the paper's undefined "96 %", is defined here as
 $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$."""),
     new_code_cell("""display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes)))"""),
     new_markdown_cell("""### The paper's claims, tested on paired differences
@@ -64,9 +65,8 @@ guess, and 200 and 300 members the same truth, so each difference is measured se
 is *supported* when the whole 95 % interval of the mean difference lies on the claimed side of
 zero, *contradicted* when it lies on the other side, and *not resolved* otherwise. The last column
 gives the difference in the paper's own Table 1 (one run per cell) and whether our interval
-excludes a difference that large. Times are the best of a few repeats of each timed seed, so the
-other core's load disturbs them less; the paper's times are of its whole simulation and are not
-compared here."""),
+excludes a difference that large. Times are CPU times of the filter alone, the best of a few repeats
+of each timed seed."""),
     new_code_cell("""table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
 display(HTML(table))"""),
     new_markdown_cell("""### Where more members stop helping: the ensemble-size sweep"""),
