@@ -218,6 +218,7 @@ def run_pipeline(
     if len(todo) < len(run_jobs):
         _log(f"{len(run_jobs) - len(todo)} of {len(run_jobs)} executions up to date")
     failures: list[str] = []
+    timings: dict[str, float] = {}
 
     def one(job: Job) -> None:
         if failures:  # fail fast: start nothing new once a run has failed
@@ -229,6 +230,7 @@ def run_pipeline(
             failures.append(str(err))
             _log(f"{job.name}: FAILED")
             return
+        timings[job.folder] = seconds
         _log(f"{job.name}: done in {seconds:.1f} s")
 
     with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as pool:
@@ -248,8 +250,15 @@ def run_pipeline(
         except RunFailed as err:
             print(f"error: {err}", file=sys.stderr)
             return 1
+        timings["report"] = seconds
         _log(f"report: done in {seconds:.1f} s -> {out / 'report.html'}")
-    _log(f"finished in {time.perf_counter() - total:.1f} s")
+    elapsed = time.perf_counter() - total
+    if timings:  # where the time went, for bench/bench.py
+        from armlib.artifacts import write_json
+
+        write_json(out / "timings.json", {"executions": timings, "total_seconds": elapsed,
+                                          "jobs": n_jobs})
+    _log(f"finished in {elapsed:.1f} s")
     return 0
 
 

@@ -21,6 +21,7 @@ from armlib.params import Setup
 
 __all__ = [
     "METHOD_LABELS",
+    "bench_table",
     "energy_figure",
     "git_commit",
     "hand_path_figure",
@@ -389,3 +390,30 @@ def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> 
                  "(the same at every N)" + (" — the paper's Table 1: stars"
                                             if scenario == "free" else ""))
     return fig
+
+
+def bench_table(bench: dict[str, Any]) -> str:
+    """The benchmark's figures (reports/bench.json, written by `make bench`) as a table."""
+    rows = []
+    single = bench.get("single")
+    if single:
+        for m, r in single["methods"].items():
+            cells = [f"{r[k]['median_us']:.1f}" if k in r else "—"
+                     for k in ("fast", "numpy", "plain_numpy", "filterpy")]
+            rows.append([f"{METHOD_LABELS.get(m, m)}, one run, N = {single['N']}", *cells])
+    batch = bench.get("batch")
+    if batch:
+        for m, r in batch["methods"].items():
+            rows.append([f"{METHOD_LABELS.get(m, m)}, {batch['B']} seeds batched, per run-step",
+                         f"{r['fast']['median_us']:.1f}", f"{r['numpy']['median_us']:.1f}",
+                         "—", "—"])
+    table = html_table(["µs per assimilation step (median)", "armlib (numba)", "armlib (numpy)",
+                        "plain numpy EnKF", "filterpy"], rows,
+                       caption="make bench on " + bench.get("date", "this machine"))
+    targets = [[t["target"], t["detail"], "pass" if t["pass"] else "FAIL"]
+               for t in bench.get("targets", [])]
+    pipe = bench.get("pipeline")
+    if pipe:
+        targets += [[f"{k} (full warm rebuild)", f"{v:.1f} s of work", ""]
+                    for k, v in pipe["work_seconds"].items()]
+    return table + html_table(["target", "measured", ""], targets)

@@ -1,6 +1,6 @@
 """Benchmark of one assimilation step (issue 5): armlib's fast path against honest baselines.
 
-    python bench/bench.py [--quick] [--section single|scaling|batch ...] [--out PATH]
+    python bench/bench.py [--quick] [--section single|scaling|batch|pipeline ...] [--out PATH]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
@@ -12,6 +12,10 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
 - scaling: fast path time per step and peak traced memory at N = 100 .. 1e5, and the growth
            from N = 1e3 to 1e5.
 - batch:   B seeds at once, (B, N, 4): time per run-step.
+- pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
+           work split into kernel start-up, simulation and filtering, recording, figures and
+           report rendering (from the executed notebooks' cell durations), then the same
+           command again with nothing changed (--quick: tiny params, 1 s horizon).
 
 Prints a table and PASS/FAIL lines for the issue's targets, writes reports/bench.json
 (atomically). ``--quick`` runs a few steps of tiny ensembles once, for CI, in seconds.
@@ -321,6 +325,84 @@ def section_batch(setup, cfg, out):
               f"   numpy {r['numpy']['median_us']:8.1f} ({r['numpy']['min_us']:.1f})")
 
 
+# ----------------------------------------------------------------- the whole pipeline
+_CATEGORIES = (("simulation and filtering", ("experiment.run(", "experiment.monte_carlo(")),
+               ("recording", ("write_recording",)))
+
+
+def _tiny_params(folder: Path) -> Path:
+    """params/ with a few dozen members and a handful of seeds (quick mode)."""
+    import shutil
+
+    import yaml
+
+    shutil.copytree(ROOT / "params", folder)
+    runs = yaml.safe_load((folder / "runs.yaml").read_text())
+    runs["table1"]["ensemble_sizes"]["value"] = [20, 30]
+    runs["monte_carlo"]["seeds"]["value"] = 4
+    runs["monte_carlo"]["timing_repeats"]["value"] = 2
+    runs["monte_carlo"]["timing_best_of"]["value"] = 1
+    runs["sweep"]["ensemble_sizes"]["value"] = [20, 30]
+    runs["sweep"]["seeds"]["value"] = 3
+    runs["sweep"]["timing_repeats"]["value"] = 2
+    (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
+    return folder
+
+
+def _split(out_dir: Path, timings: dict) -> dict:
+    """Seconds of work per category, from the executed notebooks' cell durations."""
+    split = {"kernel start-up and papermill": 0.0, "simulation and filtering": 0.0,
+             "recording": 0.0, "figures, tables, outputs": 0.0, "report rendering": 0.0}
+    for folder, seconds in timings["executions"].items():
+        if folder == "report":
+            split["report rendering"] += seconds
+            continue
+        notebook = next((out_dir / folder).glob("*.ipynb"))
+        cells = json.loads(notebook.read_text())["cells"]
+        inside = 0.0
+        for cell in cells:
+            d = (cell.get("metadata", {}).get("papermill", {}) or {}).get("duration") or 0.0
+            inside += d
+            src = "".join(cell.get("source", ""))
+            kind = next((k for k, keys in _CATEGORIES if any(x in src for x in keys)),
+                        "figures, tables, outputs")
+            split[kind] += d
+        split["kernel start-up and papermill"] += seconds - inside
+    return split
+
+
+def section_pipeline(setup, cfg, out):
+    """A full `make report` from a warm environment into a fresh folder, then a no-op one."""
+    import subprocess
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        extra = []
+        params_dir = ROOT / "params"
+        if cfg.get("pipeline_quick"):
+            params_dir = _tiny_params(tmp / "params")
+            extra = ["--duration", "1"]
+        cmd = [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
+               "--out", str(tmp / "reports"), *extra]
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+        full = time.perf_counter() - start
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+        noop = time.perf_counter() - start
+        timings = json.loads((tmp / "reports" / "timings.json").read_text())
+        split = _split(tmp / "reports", timings)
+    out["pipeline"] = {"full_seconds": full, "noop_seconds": noop, "quick": bool(extra),
+                       "executions": len(timings["executions"]), "jobs": timings["jobs"],
+                       "work_seconds": split}
+    print(f"\nmake report, warm environment: full rebuild {full:.1f} s wall "
+          f"({len(timings['executions'])} executions, {timings['jobs']} at a time), "
+          f"nothing changed {noop:.2f} s")
+    total = sum(split.values())
+    for k, v in split.items():
+        print(f"  {k:32s} {v:7.1f} s of work ({100 * v / total:4.1f} %)")
+
+
 def verdicts(out):
     lines = []
 
@@ -348,6 +430,13 @@ def verdicts(out):
                   g["time_ratio"] <= limit, f"x{g['time_ratio']:.1f} (limit x{limit:.0f})")
             check(f"{m} memory linear in N", g["memory_ratio"] <= limit,
                   f"x{g['memory_ratio']:.1f} (limit x{limit:.0f})")
+    if "pipeline" in out:
+        p = out["pipeline"]
+        check("make report with nothing changed < 2 s", p["noop_seconds"] < 2.0,
+              f"{p['noop_seconds']:.2f} s")
+        if not p["quick"]:
+            check("full warm rebuild < 2 minutes", p["full_seconds"] < 120.0,
+                  f"{p['full_seconds']:.1f} s")
     return lines
 
 
@@ -367,17 +456,20 @@ def write_atomically(path: Path, data) -> None:
 FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "scaling": [(100, 1000), (1000, 1000), (10_000, 640), (100_000, 320)],
         "growth_from": 1000, "growth_to": 100_000,
-        "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50}
+        "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50,
+        "pipeline_quick": False}
 QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "scaling": [(100, 10), (1000, 10), (10_000, 5)],
          "growth_from": 1000, "growth_to": 10_000,
-         "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5}
+         "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5,
+         "pipeline_quick": True}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
-    ap.add_argument("--section", action="append", choices=["single", "scaling", "batch"],
+    ap.add_argument("--section", action="append",
+                    choices=["single", "scaling", "batch", "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
@@ -385,11 +477,12 @@ def main(argv=None) -> int:
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
-    sections = a.section or ["single", "scaling", "batch"]
+    sections = a.section or ["single", "scaling", "batch", "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
     warm_up(setup)
-    out = {"quick": a.quick, "wired": WIRED, "config": {k: v for k, v in cfg.items()},
+    date = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    out = {"quick": a.quick, "wired": WIRED, "date": date, "config": dict(cfg),
            "machine": {"python": platform.python_version(), "numpy": np.__version__,
                        "numba": __import__("numba").__version__, "cpus": os.cpu_count(),
                        "threads": fast.THREADS, "platform": platform.platform(),
@@ -399,8 +492,8 @@ def main(argv=None) -> int:
           f"{fast.THREADS} threads, load average {os.getloadavg()[0]:.2f}"
           f"{' (quick)' if a.quick else ''}")
     for name in sections:
-        {"single": section_single, "scaling": section_scaling, "batch": section_batch}[name](
-            setup, cfg, out)
+        {"single": section_single, "scaling": section_scaling, "batch": section_batch,
+         "pipeline": section_pipeline}[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start
     print()

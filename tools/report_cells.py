@@ -30,6 +30,7 @@ reports_dir = "../reports"
 output_dir = "../reports/report"
 inputs_hash = \"\""""),
     new_code_cell("""%matplotlib inline
+import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -131,6 +132,17 @@ text refers to a "Table 2" that does not exist."""),
     new_code_cell("""free = setup.scenario_args["free"]
 report.energy_figure(setup.arm, [*free["theta0"], *free["omega0"]], setup.dt, 3.0)
 plt.show()"""),
+    new_markdown_cell("""## Performance
+
+`make bench` times one assimilation step (transition and analysis) of armlib's compiled path
+against its own pure-numpy path, a plain vectorized numpy EnKF and filterpy's
+`EnsembleKalmanFilter`, on this machine; its last results are shown if it has been run."""),
+    new_code_cell("""bench_file = Path(reports_dir) / "bench.json"
+if bench_file.exists():
+    display(HTML(report.bench_table(json.loads(bench_file.read_text()))))
+else:
+    display(HTML("<p>No benchmark yet: run <code>make bench</code>, then "
+                 "<code>make report</code>.</p>"))"""),
     new_markdown_cell("""## Provenance and the runs
 
 Each run's executed notebook and Rerun recording; open a recording with `make view RUN=<run>`."""),
