@@ -308,8 +308,9 @@ def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: li
         try:
             out[key] = spec.check(leaf["value"])
         except _Bad as bad:
+            unit = "" if spec.unit == "1" else f" in {spec.unit}"
             raise ParamsError(f"{path}: key '{name}': got {_short(leaf['value'])}; "
-                              f"expected {bad} in {spec.unit}") from None
+                              f"expected {bad}{unit}") from None
         origin = "paper" if source.lower().startswith("paper") else "assumed"
         table.append({"file": path.name, "key": name, "value": _short(leaf["value"]),
                       "unit": spec.unit, "origin": origin, "source": source})
