@@ -21,6 +21,7 @@ from armlib.params import Setup
 
 __all__ = [
     "METHOD_LABELS",
+    "Raw",
     "bench_table",
     "energy_figure",
     "git_commit",
@@ -42,12 +43,15 @@ METHOD_LABELS = {"enkf": "EnKF", "enkf_sr": "EnKF-SR"}
 Runs = dict[str, tuple[dict[str, Any], dict[str, np.ndarray]]]
 
 
+class Raw(str):
+    """A table cell that is already HTML (not escaped)."""
+
+
 def html_table(header: list[str], rows: list[list[str]], caption: str = "",
                cls: str = "armlib") -> str:
-    """An HTML table; cells are escaped unless they start with '<'."""
+    """An HTML table; cells are escaped unless they are ``Raw``."""
     def cell(c: Any, tag: str) -> str:
-        s = str(c)
-        return f"<{tag}>{s if s.startswith('<') else html.escape(s)}</{tag}>"
+        return f"<{tag}>{c if isinstance(c, Raw) else html.escape(str(c))}</{tag}>"
     head = "".join(cell(h, "th") for h in header)
     body = "".join("<tr>" + "".join(cell(c, "td") for c in r) + "</tr>" for r in rows)
     cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
@@ -200,8 +204,8 @@ def links_table(runs: Runs, rel: str = "runs") -> str:
     """Links to each run's executed notebook and recording, and how to view it."""
     rows = []
     for n in sorted(runs):
-        nb = f'<a href="{rel}/{n}/estimate.ipynb">estimate.ipynb</a>'
-        rrd = f'<a href="{rel}/{n}/recording.rrd">recording.rrd</a>'
+        nb = Raw(f'<a href="{rel}/{n}/estimate.ipynb">estimate.ipynb</a>')
+        rrd = Raw(f'<a href="{rel}/{n}/recording.rrd">recording.rrd</a>')
         rows.append([n, nb, rrd, f"make view RUN={n}"])
     return html_table(["run", "executed notebook", "Rerun recording", "open in the viewer"], rows)
 
@@ -260,7 +264,8 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
             else:
                 text = _fmt_interval(a["rmse"][:, key])
                 theirs = pcell[f"rmse_omega{key - 1}"] if pcell else None
-            row.append(text + (f"<br><i>paper {theirs:g}</i>" if theirs is not None else ""))
+            row.append(Raw(html.escape(text) + (f"<br><i>paper {theirs:g}</i>"
+                                                if theirs is not None else "")))
         rows.append(row)
     seeds = {len(_mc_cell(mc, scenario, m, n)["seeds"]) for n, m in cells}
     reps = {len(_mc_cell(mc, scenario, m, n)["seconds"]) for n, m in cells}
