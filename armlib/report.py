@@ -253,11 +253,16 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
     header = ["", *[f"{METHOD_LABELS.get(m, m)}, N = {n}" for n, m in cells]]
     rows = []
     for key, label in ((2, "RMSE ω1 shoulder (rad/s)"), (3, "RMSE ω2 elbow (rad/s)"),
-                       ("time", "median filter time (CPU s)")):
+                       ("time", "median filter time (CPU s)"),
+                       ("acc", "accuracy ω1, ω2 (%; the paper: > 96)")):
         row = [label]
         for n, m in cells:
             a = _mc_cell(mc, scenario, m, n)
             pcell = paper["table1"].get(f"{m}-{n}") if scenario == "free" else None
+            if key == "acc":  # our definition: 100 (1 - RMSE / RMS(truth)); the paper: "96 %"
+                acc = a["accuracy"].mean(0)
+                row.append(f"{acc[2]:.1f}, {acc[3]:.1f}")
+                continue
             if key == "time":
                 text = f"{np.median(a['seconds']):.3f}"
                 theirs = pcell["time"] if pcell else None

@@ -46,7 +46,7 @@ def test_table1_rows_present(page):
         assert cell in header
     labels = [row[0] for row in tables[0][1:]]
     assert labels == ["RMSE ω1 shoulder (rad/s)", "RMSE ω2 elbow (rad/s)",
-                      "median filter time (CPU s)"]
+                      "median filter time (CPU s)", "accuracy ω1, ω2 (%; the paper: > 96)"]
 
 
 def test_math_rendered(page):
