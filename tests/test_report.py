@@ -21,6 +21,7 @@ def _mc(shift_sr: float, shift_300: float, seeds: int = 60):
             rmse = base + sr + big + 1e-5 * rng.standard_normal((seeds, 4))
             secs = 0.03 + (0.01 if m == "enkf_sr" else 0) + (0.005 if n == 300 else 0)
             out[f"{m}-{n}"] = ({}, {"free/rmse": rmse, "free/seeds": np.arange(seeds),
+                                    "free/accuracy": 100 * (1 - rmse / 0.5),
                                     "free/seconds": secs + 1e-4 * rng.standard_normal(7)})
     return out
 
@@ -34,6 +35,7 @@ def test_mc_table_shows_interval_and_paper():
     html = report.mc_table1(_mc(-0.003, -0.001), PAPER, "free", ["enkf", "enkf_sr"], [200, 300])
     assert "EnKF-SR, N = 300" in html and "<i>paper 0.0195</i>" in html
     assert "Monte Carlo over 60 seeds" in html
+    assert "accuracy ω1, ω2 (%; the paper: &gt; 96)" in html
 
 
 @pytest.mark.parametrize(("shift_sr", "shift_300", "sr_verdict", "size_verdict"), [
