@@ -64,6 +64,7 @@ class Job:
     inputs_hash: str
     folder: str = ""
     stamp: str = "metrics.json"
+    timed: bool = False  # measures filter times for comparison: runs alone on the machine
 
 
 def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
@@ -101,7 +102,7 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
         digest = setup.inputs_hash(*model, extra=[parameters | {"params_dir": None}, code,
                                                   nb_hash])
         out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}",
-                       "mc.json"))
+                       "mc.json", timed=True))
     return out
 
 
@@ -233,8 +234,15 @@ def run_pipeline(
         timings[job.folder] = seconds
         _log(f"{job.name}: done in {seconds:.1f} s")
 
+    # Single runs side by side; then the Monte Carlo executions one at a time: they time the
+    # filter for the paper's timing claims, and another execution on the other core would
+    # disturb those times (their batches use both cores through armlib.fast's threads).
+    side_by_side = [j for j in todo if not j.timed]
     with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as pool:
-        list(pool.map(one, todo))
+        list(pool.map(one, side_by_side))
+    for job in todo:
+        if job.timed:
+            one(job)
     if failures:
         for f in failures:
             print(f"error: {f}", file=sys.stderr)

@@ -339,7 +339,13 @@ def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
         v = verdict(low, high, sign)
         digits = 5 if unit == "rad/s" else 4
         theirs = _paper_difference(paper, a, b, key) if key != "time" else None
-        if theirs is None:
+        if key == "time":
+            base = np.median(_mc_cell(mc, scenario, *b)["seconds"])
+            size_cell = f"ours: {100 * mean / base:+.1f} % of {METHOD_LABELS[b[0]]} {b[1]}"
+            if paper is not None and (p := _paper_difference(paper, a, b, key)) is not None:
+                pb = paper["table1"][f"{b[0]}-{b[1]}"]["time"]
+                size_cell += f"; the paper: {100 * p / pb:+.1f} %"
+        elif theirs is None:
             size_cell = "—"
         else:
             inside = low <= theirs <= high

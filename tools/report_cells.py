@@ -67,7 +67,10 @@ is *supported* when the whole 95 % interval of the mean difference lies on the c
 zero, *contradicted* when it lies on the other side, and *not resolved* otherwise. The last column
 gives the difference in the paper's own Table 1 (one run per cell) and whether our interval
 excludes a difference that large. Times are CPU times of the filter alone, the best of a few repeats
-of each timed seed."""),
+of each timed seed; the Monte Carlo executions run one at a time so that none disturbs another's
+timing. A time interval reflects the scatter within one execution only: differences of a few
+per cent between two executions (here, EnKF against EnKF-SR) are within what separate executions
+of the same code vary by, so read those rows by their relative size (last column)."""),
     new_code_cell("""table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
 display(HTML(table))"""),
     new_markdown_cell("""### Where more members stop helping: the ensemble-size sweep"""),
