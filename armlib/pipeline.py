@@ -94,15 +94,23 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             "method": mc.method,
             "ensemble_size": mc.ensemble_size,
             "seeds": {sc: list(seeds) for sc, seeds in mc.seeds},
-            "timing_repeats": mc.timing_repeats,
-            "timing_best_of": mc.timing_best_of,
             "params_dir": str(setup.folder.resolve()),
             "duration": duration,
         }
         digest = setup.inputs_hash(*model, extra=[parameters | {"params_dir": None}, code,
                                                   nb_hash])
         out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}",
-                       "mc.json", timed=True))
+                       "mc.json"))
+    notebook = NOTEBOOKS / "timing.ipynb"
+    cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
+              "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
+             for mc in setup.monte_carlo]
+    best_of = setup.monte_carlo[0].timing_best_of if setup.monte_carlo else 1
+    parameters = {"cells": cells, "best_of": best_of,
+                  "params_dir": str(setup.folder.resolve()), "duration": duration}
+    digest = setup.inputs_hash(*model, extra=[parameters | {"params_dir": None}, code,
+                                              _file_hash(notebook)])
+    out.append(Job("timing", notebook, parameters, digest, "timing", "timing.json", timed=True))
     return out
 
 
@@ -176,6 +184,7 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
         "project_dir": str(ROOT),
         "runs_dir": str(out / "runs"),
         "mc_dir": str(out / "mc"),
+        "timing_dir": str(out / "timing"),
         "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
         "mc": [j.folder.split("/", 1)[1] for j in run_jobs if j.folder.startswith("mc/")],
     }
@@ -234,9 +243,8 @@ def run_pipeline(
         timings[job.folder] = seconds
         _log(f"{job.name}: done in {seconds:.1f} s")
 
-    # Single runs side by side; then the Monte Carlo executions one at a time: they time the
-    # filter for the paper's timing claims, and another execution on the other core would
-    # disturb those times (their batches use both cores through armlib.fast's threads).
+    # Everything side by side, then the timing execution alone: it times the filter for the
+    # paper's timing claims, and another execution on the other core would disturb it.
     side_by_side = [j for j in todo if not j.timed]
     with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as pool:
         list(pool.map(one, side_by_side))

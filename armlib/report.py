@@ -214,8 +214,13 @@ def links_table(runs: Runs, rel: str = "runs") -> str:
 MC = dict[str, tuple[dict[str, Any], dict[str, np.ndarray]]]
 
 
-def load_mc(mc_dir: str | Path, names: list[str] | None = None) -> MC:
-    """Finished Monte Carlo executions: {'METHOD-N': (mc.json, mc.npz arrays)}."""
+def load_mc(mc_dir: str | Path, names: list[str] | None = None,
+            timing_dir: str | Path | None = None) -> MC:
+    """Finished Monte Carlo executions: {'METHOD-N': (mc.json, mc.npz arrays)}.
+
+    With ``timing_dir`` (timing.ipynb's output), each cell also gets its filter times as
+    'SCENARIO/seconds' (CPU, best of repeats, per timed seed) and 'SCENARIO/wall_seconds'.
+    """
     import json
 
     mc_dir = Path(mc_dir)
@@ -226,6 +231,18 @@ def load_mc(mc_dir: str | Path, names: list[str] | None = None) -> MC:
         with np.load(mc_dir / n / "mc.npz") as data:
             out[n] = (json.loads((mc_dir / n / "mc.json").read_text()),
                       {k: data[k] for k in data.files})
+    if timing_dir is not None and (Path(timing_dir) / "timing.npz").exists():
+        with np.load(Path(timing_dir) / "timing.npz") as data:
+            for key in data.files:
+                scenario, cell, field = key.split("/")
+                if cell in out and field != "seeds":
+                    out[cell][1][f"{scenario}/{field}"] = data[key]
+                elif cell in out:
+                    timed = data[key]
+                    seeds = out[cell][1][f"{scenario}/seeds"]
+                    if not np.array_equal(seeds[:len(timed)], timed):
+                        raise ValueError(f"timing of {cell} on {scenario}: not the Monte "
+                                         "Carlo's first seeds")
     return out
 
 

@@ -56,16 +56,23 @@ def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(
     assert finished is not None
     after = _snapshot(out)
     assert after[rel := out.relative_to(out) / "report.html"] == before[rel]
+    # every run folder is either exactly as before or a complete new run (seed 2), never half
     changed = {p.parts[1] for p in after if after[p] != before.get(p) and p.parts[0] == "runs"}
-    assert changed == {finished}                    # only the finished run was replaced, whole
+    assert finished in changed
     for folder in (out / "runs").iterdir():
-        assert (folder / "metrics.json").exists() and (folder / "recording.rrd").exists()
-    # the next report executes only what is missing: not the run that had finished
+        seed = json.loads((folder / "metrics.json").read_text())["seed"]
+        assert (folder / "recording.rrd").exists() and (folder / "trajectory.npz").exists()
+        if folder.name in changed:
+            assert seed == 2
+        else:
+            assert seed == 1 and all(after[p] == before[p] for p in after
+                                     if p.parts[:2] == ("runs", folder.name))
+    # the next report executes only what is missing: not the runs that had finished
     rerun = pipeline(params_dir, out)
     executed = {ln.split("] ", 1)[1].split(":", 1)[0] for ln in rerun.stdout.splitlines()
                 if ": executing " in ln}
     runs = {f.name for f in (out / "runs").iterdir()}
-    assert executed & runs == runs - {finished}
+    assert executed & runs == runs - changed
     seeds = {json.loads((f / "metrics.json").read_text())["seed"] for f in (out / "runs").iterdir()}
     assert seeds == {2}
 

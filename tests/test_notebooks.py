@@ -10,7 +10,7 @@ import nbformat
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-NOTEBOOKS = ("estimate.ipynb", "montecarlo.ipynb", "report.ipynb")
+NOTEBOOKS = ("estimate.ipynb", "montecarlo.ipynb", "timing.ipynb", "report.ipynb")
 
 
 @pytest.mark.parametrize("name", NOTEBOOKS)
@@ -31,6 +31,7 @@ def test_notebooks_match_their_generator(tmp_path):
         f"out = {str(tmp_path)!r}; "
         "nbformat.write(m.notebook(m.ESTIMATE), out + '/estimate.ipynb'); "
         "nbformat.write(m.notebook(m.MONTECARLO), out + '/montecarlo.ipynb'); "
+        "nbformat.write(m.notebook(m.TIMING), out + '/timing.ipynb'); "
         "nbformat.write(m.notebook(REPORT), out + '/report.ipynb')")],
         cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

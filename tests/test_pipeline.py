@@ -60,7 +60,12 @@ def test_monte_carlo_results(built):
             with np.load(out / "mc" / f"{m}-{n}" / "mc.npz") as a:
                 assert a["free/rmse"].shape == (5, 4)
                 np.testing.assert_array_equal(a["free/seeds"], np.arange(1000, 1005))
-                assert a["free/seconds"].shape == (2,)
+                assert "free/seconds" not in a.files  # times come from timing.ipynb
+    with np.load(out / "timing" / "timing.npz") as t:
+        for m in ("enkf", "enkf_sr"):
+            for sc in ("free", "reach"):
+                np.testing.assert_array_equal(t[f"{sc}/{m}-20/seeds"], [1000, 1001])
+                assert np.all(t[f"{sc}/{m}-30/seconds"] > 0)
 
 
 class _Links(HTMLParser):
@@ -99,7 +104,7 @@ def test_second_report_does_no_work(built):
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
     proc = pipeline(params_dir, out)
     assert "executing" not in proc.stdout
-    assert "12 of 12 executions up to date" in proc.stdout and "report up to date" in proc.stdout
+    assert "13 of 13 executions up to date" in proc.stdout and "report up to date" in proc.stdout
     after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
     assert after == before
 

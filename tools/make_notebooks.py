@@ -148,14 +148,11 @@ MONTECARLO = [
 Each seed is a new truth, new measurements and a new first guess; the seeds are the same for
 every method and ensemble size, so differences between them can be measured seed by seed
 (paired, on common random numbers). The seeds run as one leading array axis through `armlib`.
-A few single runs are timed for the median filter time: the process's CPU time around the filter
-alone, best of a few repeats per seed (the wall time is kept too), so that another execution on the
-other core disturbs the comparison less. Writes `mc.npz` and `mc.json`."""),
+Writes `mc.npz` (per-seed scores) and `mc.json`. Filter times are measured apart, by
+`timing.ipynb`, which runs alone on the machine."""),
     params_cell("""method = "enkf_sr"
 ensemble_size = 300
 seeds = {"free": [1000, 1001, 1002, 1003], "reach": [1000, 1001, 1002, 1003]}
-timing_repeats = 3         # seeds timed as single runs, per scenario
-timing_best_of = 3         # runs per timed seed; the fastest is kept
 params_dir = "../params"
 output_dir = None          # None: ../reports/explore/mc-METHOD-N
 duration = None            # s; None: params/scenario.yaml
@@ -177,27 +174,17 @@ arrays, summary = {}, {}
 for scenario, seed_list in seeds.items():
     scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,
                                                    seed_list, duration=duration)
-    timed = [[experiment.run(setup, scenario, method, ensemble_size, s, duration=duration)
-              for _ in range(timing_best_of)] for s in seed_list[:timing_repeats]]
-    times = np.array([min(o.filter_cpu_seconds for o in runs) for runs in timed])
-    wall = np.array([min(o.filter_seconds for o in runs) for runs in timed])
     for k, v in scores.items():
         arrays[f"{scenario}/{k}"] = v
     arrays[f"{scenario}/seeds"] = np.array(seed_list)
-    arrays[f"{scenario}/seconds"] = times        # CPU time of the filter, best of repeats
-    arrays[f"{scenario}/wall_seconds"] = wall
-    steps = timed[0][0].scenario.steps
+    steps = setup.scenario(scenario, duration).steps
     summary[scenario] = {
         "seeds": len(seed_list), "steps": steps,
         "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0))),
-        "median_filter_cpu_seconds": float(np.median(times)),
-        "median_filter_wall_seconds": float(np.median(wall)),
         "batch_seconds_per_run_step": batch_seconds / (len(seed_list) * steps),
     }
     print(f"{scenario}: {len(seed_list)} seeds, mean RMSE omega = "
-          f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s; "
-          f"median single-run filter time {np.median(times):.3f} s CPU, "
-          f"{np.median(wall):.3f} s wall")"""),
+          f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s")"""),
     new_code_cell("""fig, axes = plt.subplots(1, len(seeds), figsize=(4.5 * len(seeds), 3), squeeze=False,
                          constrained_layout=True)
 for ax, scenario in zip(axes[0], seeds):
@@ -211,8 +198,73 @@ plt.show()"""),
     new_code_cell("""artifacts.save_npz(out_dir / "mc.npz", **arrays)
 artifacts.write_json(out_dir / "mc.json", {
     "name": name, "method": method, "ensemble_size": ensemble_size, "scenarios": summary,
-    "timing_repeats": timing_repeats, "timing_best_of": timing_best_of,
     "inputs_hash": inputs_hash,
+    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+print(f"wrote {out_dir}")"""),
+]
+
+TIMING = [
+    new_markdown_cell(r"""# Timing: the filter's cost per Table 1 cell and per sweep point
+
+Every (method, N) is timed as single runs on the first seeds of its Monte Carlo: the process's CPU
+time around the filter alone, the best of a few repeats per seed (the wall time is kept too).
+This execution runs alone on the machine, and goes seed by seed through every cell in turn, so a
+slow moment of the machine falls on all cells alike and the paired comparisons stay fair.
+Writes `timing.npz` and `timing.json`."""),
+    params_cell("""cells = [{"method": "enkf", "ensemble_size": 300, "seeds": {"free": [1000, 1001]}},
+         {"method": "enkf_sr", "ensemble_size": 300, "seeds": {"free": [1000, 1001]}}]
+best_of = 3                # runs per timed seed; the fastest is kept
+params_dir = "../params"
+output_dir = None          # None: ../reports/explore/timing
+duration = None            # s; None: params/scenario.yaml
+inputs_hash = \"\""""),
+    new_code_cell("""%matplotlib inline
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from armlib import artifacts, experiment, params
+
+setup = params.load(params_dir)
+out_dir = Path(output_dir) if output_dir else Path("../reports/explore") / "timing"
+out_dir.mkdir(parents=True, exist_ok=True)
+found = {}
+scenarios = sorted({sc for c in cells for sc in c["seeds"]})
+for scenario in scenarios:
+    depth = max(len(c["seeds"].get(scenario, [])) for c in cells)
+    for i in range(depth):  # seed by seed, every cell in turn
+        for c in cells:
+            seed_list = c["seeds"].get(scenario, [])
+            if i >= len(seed_list):
+                continue
+            runs = [experiment.run(setup, scenario, c["method"], c["ensemble_size"],
+                                   seed_list[i], duration=duration) for _ in range(best_of)]
+            entry = found.setdefault(f"{scenario}/{c['method']}-{c['ensemble_size']}",
+                                     {"seeds": [], "seconds": [], "wall_seconds": []})
+            entry["seeds"].append(seed_list[i])
+            entry["seconds"].append(min(o.filter_cpu_seconds for o in runs))
+            entry["wall_seconds"].append(min(o.filter_seconds for o in runs))
+arrays = {f"{key}/{k}": np.array(v) for key, e in found.items() for k, v in e.items()}
+for key, e in found.items():
+    print(f"{key}: median {np.median(e['seconds']):.4f} s CPU over {len(e['seconds'])} seeds")"""),
+    new_code_cell("""fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 3.2),
+                         squeeze=False, constrained_layout=True)
+for ax, scenario in zip(axes[0], scenarios):
+    for method in sorted({c["method"] for c in cells}):
+        pts = sorted((c["ensemble_size"], np.median(found[f"{scenario}/{method}-"
+                                                          f"{c['ensemble_size']}"]["seconds"]))
+                     for c in cells if c["method"] == method and scenario in c["seeds"])
+        ax.loglog(*zip(*pts), "o-", ms=3, label=method)
+    ax.set_xlabel("ensemble size N")
+    ax.set_ylabel("filter CPU time per run (s)")
+    ax.set_title(scenario)
+    ax.legend()
+plt.show()"""),
+    new_code_cell("""artifacts.save_npz(out_dir / "timing.npz", **arrays)
+artifacts.write_json(out_dir / "timing.json", {
+    "best_of": best_of, "cells": len(cells), "inputs_hash": inputs_hash,
+    "median_cpu_seconds": {k: float(np.median(e["seconds"])) for k, e in found.items()},
     "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
 print(f"wrote {out_dir}")"""),
 ]
@@ -226,4 +278,6 @@ if __name__ == "__main__":
     nbformat.write(notebook(ESTIMATE), HERE / "estimate.ipynb")
     nbformat.write(notebook(REPORT), HERE / "report.ipynb")
     nbformat.write(notebook(MONTECARLO), HERE / "montecarlo.ipynb")
-    print("wrote", HERE / "estimate.ipynb", HERE / "report.ipynb")
+    nbformat.write(notebook(TIMING), HERE / "timing.ipynb")
+    print("wrote", *(HERE / n for n in ("estimate.ipynb", "montecarlo.ipynb", "timing.ipynb",
+                                         "report.ipynb")))

@@ -26,6 +26,7 @@ runs_dir = "../reports/runs"
 runs = []                 # run names; [] means every folder in runs_dir
 mc_dir = "../reports/mc"
 mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
+timing_dir = "../reports/timing"
 reports_dir = "../reports"
 output_dir = "../reports/report"
 inputs_hash = \"\""""),
@@ -44,7 +45,7 @@ names = runs or sorted(p.name for p in Path(runs_dir).iterdir() if (p / "metrics
 data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}
 scenarios = [s for s in ("free", "reach") if any(m["scenario"] == s for m, _ in data.values())]
 sizes = sorted({m["ensemble_size"] for m, _ in data.values()})
-mcs = report.load_mc(mc_dir, mc)
+mcs = report.load_mc(mc_dir, mc, timing_dir)
 table_sizes = sorted(set(setup.raw["runs.yaml"]["table1"]["ensemble_sizes"]["value"]))
 table_methods = setup.raw["runs.yaml"]["table1"]["methods"]["value"]
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte Carlo "
