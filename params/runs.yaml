@@ -14,7 +14,7 @@ monte_carlo:
   seeds:          {value: 100, unit: runs, source: "assumed: seeds per Table 1 cell; each seed a new truth, new measurements and a new first guess"}
   first_seed:     {value: 1000, unit: "1", source: "assumed: seeds first_seed, first_seed + 1, ...; shared by every method and size (paired comparisons)"}
   timing_repeats: {value: 7, unit: runs, source: "assumed: single runs timed per Table 1 cell (the first seeds), for the median filter time"}
-  timing_best_of: {value: 3, unit: runs, source: "assumed: each timed seed is run this many times and the fastest kept (as timeit does), so the other core's load disturbs less"}
+  timing_best_of: {value: 2, unit: runs, source: "assumed: each timed seed is run this many times and the fastest kept (as timeit does): outliers from the machine drop out"}
 sweep:
   scenarios:      {value: [free, reach], unit: "1", source: "assumed: both scenarios"}
   methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
