@@ -20,6 +20,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -35,8 +36,14 @@ KERNEL = "armlib"
 __all__ = ["Job", "jobs", "main", "run_pipeline"]
 
 
+_LOG_LOCK = threading.Lock()
+
+
 def _log(msg: str) -> None:
-    print(f"[pipeline] {msg}", flush=True)
+    """One progress line, written whole even when two workers log at once."""
+    with _LOG_LOCK:
+        sys.stdout.write(f"[pipeline] {msg}\n")
+        sys.stdout.flush()
 
 
 def source_hash() -> str:

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -47,8 +48,8 @@ def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(
         start_new_session=True)
     finished, deadline = None, time.monotonic() + 300
     for line in proc.stdout:
-        if ": done in " in line:
-            finished = line.split("] ", 1)[1].split(":", 1)[0]
+        if found := re.search(r"\[pipeline\] (\S+): done in ", line):
+            finished = found.group(1)
             break
         assert time.monotonic() < deadline
     os.killpg(proc.pid, signal.SIGKILL)  # the pipeline, its kernels, mid-way through the others
@@ -69,8 +70,7 @@ def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(
                                      if p.parts[:2] == ("runs", folder.name))
     # the next report executes only what is missing: not the runs that had finished
     rerun = pipeline(params_dir, out)
-    executed = {ln.split("] ", 1)[1].split(":", 1)[0] for ln in rerun.stdout.splitlines()
-                if ": executing " in ln}
+    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", rerun.stdout))
     runs = {f.name for f in (out / "runs").iterdir()}
     assert executed & runs == runs - changed
     seeds = {json.loads((f / "metrics.json").read_text())["seed"] for f in (out / "runs").iterdir()}
