@@ -200,13 +200,20 @@ def provenance_table(root: Path, runs: Runs, versions: dict[str, str], date: str
     return html_table(["what", "value"], rows)
 
 
-def links_table(runs: Runs, rel: str = "runs") -> str:
-    """Links to each run's executed notebook and recording, and how to view it."""
+def links_table(runs: Runs, rel: str = "runs", mc: list[str] | None = None) -> str:
+    """Links to each run's executed notebook and recording, and how to view it; with ``mc``
+    (Monte Carlo names), also to the Monte Carlo and timing notebooks (mc/, timing/)."""
     rows = []
     for n in sorted(runs):
         nb = Raw(f'<a href="{rel}/{n}/estimate.ipynb">estimate.ipynb</a>')
         rrd = Raw(f'<a href="{rel}/{n}/recording.rrd">recording.rrd</a>')
         rows.append([n, nb, rrd, f"make view RUN={n}"])
+    for n in mc or []:
+        rows.append([f"Monte Carlo {n}", Raw(f'<a href="mc/{n}/montecarlo.ipynb">'
+                                             "montecarlo.ipynb</a>"), "—", "—"])
+    if mc:
+        rows.append(["timing (every cell)", Raw('<a href="timing/timing.ipynb">timing.ipynb</a>'),
+                     "—", "—"])
     return html_table(["run", "executed notebook", "Rerun recording", "open in the viewer"], rows)
 
 

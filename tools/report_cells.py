@@ -150,7 +150,7 @@ else:
     new_markdown_cell("""## Provenance and the runs
 
 Each run's executed notebook and Rerun recording; open a recording with `make view RUN=<run>`."""),
-    new_code_cell("""display(HTML(report.links_table(data, rel="runs")))
+    new_code_cell("""display(HTML(report.links_table(data, rel="runs", mc=list(mcs))))
 date = artifacts.utc_now()
 display(HTML(report.provenance_table(root, data, artifacts.package_versions(), date)))
 artifacts.write_json(Path(output_dir) / "report.json", {
