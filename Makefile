@@ -41,7 +41,7 @@ test: $(ENV_STAMP) lint
 	@$(PY) -m pytest -q
 
 lint: $(ENV_STAMP)
-	@$(VENV)/bin/ruff check armlib tests tools $(wildcard bench)
+	@$(VENV)/bin/ruff check armlib tests tools notebooks $(wildcard bench)
 
 bench: $(ENV_STAMP)
 	@$(PY) bench/bench.py

@@ -54,7 +54,6 @@ inputs_hash = ""           # set by the pipeline: what this run's outputs were m
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import numpy as np
 from IPython.display import HTML, display
 
 from armlib import artifacts, experiment, kinematics, params
@@ -77,7 +76,7 @@ print(f"{name}: {out.scenario.steps} steps of {setup.dt} s, filter {out.filter_s
 The band is the ensemble mean $\pm$ one ensemble standard deviation."""),
     new_code_cell("""labels = {2: ("omega1", "shoulder"), 3: ("omega2", "elbow")}
 fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, constrained_layout=True)
-for ax, (i, (key, joint)) in zip(axes, labels.items()):
+for ax, (i, (_, joint)) in zip(axes, labels.items(), strict=True):
     ax.plot(t, x[:, i], color="black", lw=1.2, label="truth")
     ax.plot(t, mean[:, i], color="C1", lw=1.0, label=f"{method} mean, N = {ensemble_size}")
     ax.fill_between(t, mean[:, i] - spread[:, i], mean[:, i] + spread[:, i], color="C1",
@@ -129,7 +128,7 @@ if record:
         arm=setup.arm, ensembles=out.result.ensembles, application_id="armlib",
         recording_id=name,
         max_ensemble_points=setup.options["recording"]["max_ensemble_points"])
-per_state = {k: dict(zip(names, out.scores[k])) for k in out.scores}
+per_state = {k: dict(zip(names, out.scores[k], strict=True)) for k in out.scores}
 artifacts.write_json(out_dir / "metrics.json", {
     "run": name, "scenario": scenario, "method": method, "ensemble_size": ensemble_size,
     "seed": seed, "steps": out.scenario.steps, "dt": setup.dt,
@@ -162,7 +161,6 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
-from IPython.display import HTML, display
 
 from armlib import artifacts, experiment, params
 
@@ -180,14 +178,14 @@ for scenario, seed_list in seeds.items():
     steps = setup.scenario(scenario, duration).steps
     summary[scenario] = {
         "seeds": len(seed_list), "steps": steps,
-        "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0))),
+        "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0), strict=True)),
         "batch_seconds_per_run_step": batch_seconds / (len(seed_list) * steps),
     }
     print(f"{scenario}: {len(seed_list)} seeds, mean RMSE omega = "
           f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s")"""),
     new_code_cell("""fig, axes = plt.subplots(1, len(seeds), figsize=(4.5 * len(seeds), 3), squeeze=False,
                          constrained_layout=True)
-for ax, scenario in zip(axes[0], seeds):
+for ax, scenario in zip(axes[0], seeds, strict=True):
     r = arrays[f"{scenario}/rmse"]
     ax.hist(r[:, 2], bins=20, alpha=0.6, label="omega1")
     ax.hist(r[:, 3], bins=20, alpha=0.6, label="omega2")
@@ -250,12 +248,12 @@ for key, e in found.items():
     print(f"{key}: median {np.median(e['seconds']):.4f} s CPU over {len(e['seconds'])} seeds")"""),
     new_code_cell("""fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 3.2),
                          squeeze=False, constrained_layout=True)
-for ax, scenario in zip(axes[0], scenarios):
+for ax, scenario in zip(axes[0], scenarios, strict=True):
     for method in sorted({c["method"] for c in cells}):
         pts = sorted((c["ensemble_size"], np.median(found[f"{scenario}/{method}-"
                                                           f"{c['ensemble_size']}"]["seconds"]))
                      for c in cells if c["method"] == method and scenario in c["seeds"])
-        ax.loglog(*zip(*pts), "o-", ms=3, label=method)
+        ax.loglog(*zip(*pts, strict=True), "o-", ms=3, label=method)
     ax.set_xlabel("ensemble size N")
     ax.set_ylabel("filter CPU time per run (s)")
     ax.set_title(scenario)
