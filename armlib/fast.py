@@ -425,6 +425,18 @@ def _fill(a, value):
             a[r, q] = value
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _anomaly_row(x, i, xbar, H, ai, s):
+    """Member i's anomaly ai = x_i - mean (n,) and its projection s = H ai (m,), in place."""
+    for j in range(x.shape[1]):
+        ai[j] = x[i, j] - xbar[j]
+    for r in range(H.shape[0]):
+        acc = 0.0
+        for j in range(x.shape[1]):
+            acc += H[r, j] * ai[j]
+        s[r] = acc
+
+
 @njit(cache=True, error_model="numpy")
 def _gather(x, v, H, R, sr, exact, xbar, sta, sts, c):
     """First pass over one ensemble x (N, n): the mean, S^T A (m, n), S^T S (m, m) and C.
@@ -446,13 +458,7 @@ def _gather(x, v, H, R, sr, exact, xbar, sta, sts, c):
     s = np.empty(m)
     ai = np.empty(n)
     for i in range(n_members):
-        for j in range(n):
-            ai[j] = x[i, j] - xbar[j]
-        for r in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += H[r, j] * ai[j]
-            s[r] = acc
+        _anomaly_row(x, i, xbar, H, ai, s)
         for r in range(m):
             s_r = s[r]
             for q in range(m):
@@ -608,13 +614,7 @@ def _sr_members(x, H, xbar, new_mean, tmat):
     s = np.empty(m)
     ai = np.empty(n)
     for i in range(n_members):
-        for j in range(n):
-            ai[j] = x[i, j] - xbar[j]
-        for r in range(m):
-            acc = 0.0
-            for j in range(n):
-                acc += H[r, j] * ai[j]
-            s[r] = acc
+        _anomaly_row(x, i, xbar, H, ai, s)
         for j in range(n):
             acc = 0.0
             for r in range(m):

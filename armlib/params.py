@@ -24,7 +24,7 @@ from armlib.filters import METHODS
 from armlib.kinematics import UnreachableError
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
-__all__ = ["SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup", "load"]
+__all__ = ["SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup", "load", "write_quick_copy"]
 
 SCENARIOS = ("free", "reach")
 N_STATE = 4
@@ -387,3 +387,24 @@ def load(folder: str | Path = "params") -> Setup:
                           f"{_short(s['reach']['targets'])}; expected hand targets the arm can "
                           f"reach ({err})") from None
     return setup
+
+
+def write_quick_copy(source: str | Path, folder: str | Path) -> Path:
+    """Copy the params folder ``source`` to ``folder`` with a few dozen members (20 and 30)
+    and a handful of seeds: the whole pipeline in seconds, for the tests and `bench --quick`.
+    Returns ``folder``."""
+    import shutil
+
+    folder = Path(folder)
+    shutil.copytree(source, folder)
+    runs = yaml.safe_load((folder / "runs.yaml").read_text())
+    for section, key, value in (("table1", "ensemble_sizes", [20, 30]),
+                                ("monte_carlo", "seeds", 5),
+                                ("monte_carlo", "timing_repeats", 2),
+                                ("monte_carlo", "timing_best_of", 1),
+                                ("sweep", "ensemble_sizes", [20, 30]),
+                                ("sweep", "seeds", 3),
+                                ("sweep", "timing_repeats", 2)):
+        runs[section][key]["value"] = value
+    (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
+    return folder

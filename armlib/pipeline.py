@@ -14,6 +14,7 @@ into place only when complete, so a failed or interrupted run leaves earlier res
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import os
@@ -46,8 +47,9 @@ def _log(msg: str) -> None:
         sys.stdout.flush()
 
 
+@functools.cache
 def source_hash() -> str:
-    """SHA-256 of every armlib source file (names and bytes)."""
+    """SHA-256 of every armlib source file (names and bytes), read once per process."""
     h = hashlib.sha256()
     for path in sorted((ROOT / "armlib").rglob("*")):
         if path.is_file() and path.suffix in (".py", ".j2", ".json"):
@@ -79,45 +81,31 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     figures and recordings), then the Monte Carlo executions (one per method and N)."""
     code = source_hash()
     model = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
+    base = {"params_dir": str(setup.folder.resolve()), "duration": duration}
     out = []
-    notebook = NOTEBOOKS / "estimate.ipynb"
-    nb_hash = _file_hash(notebook)
+
+    def add(name, notebook, parameters, folder, stamp="metrics.json", parts=model, timed=False):
+        parameters = parameters | base
+        digest = setup.inputs_hash(*parts, extra=[parameters | {"params_dir": None}, code,
+                                                  _file_hash(notebook)])
+        out.append(Job(name, notebook, parameters, digest, folder, stamp, timed))
+
     for run in setup.runs:
-        parameters = {
-            "scenario": run.scenario,
-            "method": run.method,
-            "ensemble_size": run.ensemble_size,
-            "seed": run.seed,
-            "params_dir": str(setup.folder.resolve()),
-            "duration": duration,
-        }
-        digest = setup.inputs_hash(*model, "runs.yaml:recording",
-                                   extra=[parameters | {"params_dir": None}, code, nb_hash])
-        out.append(Job(run.name, notebook, parameters, digest, f"runs/{run.name}"))
-    notebook = NOTEBOOKS / "montecarlo.ipynb"
-    nb_hash = _file_hash(notebook)
+        add(run.name, NOTEBOOKS / "estimate.ipynb",
+            {"scenario": run.scenario, "method": run.method,
+             "ensemble_size": run.ensemble_size, "seed": run.seed},
+            f"runs/{run.name}", parts=(*model, "runs.yaml:recording"))
     for mc in setup.monte_carlo:
-        parameters = {
-            "method": mc.method,
-            "ensemble_size": mc.ensemble_size,
-            "seeds": {sc: list(seeds) for sc, seeds in mc.seeds},
-            "params_dir": str(setup.folder.resolve()),
-            "duration": duration,
-        }
-        digest = setup.inputs_hash(*model, extra=[parameters | {"params_dir": None}, code,
-                                                  nb_hash])
-        out.append(Job(f"mc-{mc.name}", notebook, parameters, digest, f"mc/{mc.name}",
-                       "mc.json"))
-    notebook = NOTEBOOKS / "timing.ipynb"
+        add(f"mc-{mc.name}", NOTEBOOKS / "montecarlo.ipynb",
+            {"method": mc.method, "ensemble_size": mc.ensemble_size,
+             "seeds": {sc: list(seeds) for sc, seeds in mc.seeds}},
+            f"mc/{mc.name}", "mc.json")
     cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
               "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
              for mc in setup.monte_carlo]
     best_of = setup.monte_carlo[0].timing_best_of if setup.monte_carlo else 1
-    parameters = {"cells": cells, "best_of": best_of,
-                  "params_dir": str(setup.folder.resolve()), "duration": duration}
-    digest = setup.inputs_hash(*model, extra=[parameters | {"params_dir": None}, code,
-                                              _file_hash(notebook)])
-    out.append(Job("timing", notebook, parameters, digest, "timing", "timing.json", timed=True))
+    add("timing", NOTEBOOKS / "timing.ipynb", {"cells": cells, "best_of": best_of},
+        "timing", "timing.json", timed=True)
     return out
 
 

@@ -86,25 +86,27 @@ def table1(runs: Runs, paper: dict[str, Any], scenario: str) -> str:
                       "brackets" if cells else "no runs")
 
 
+def _method_runs(runs: Runs, scenario: str, ensemble_size: int):
+    """(colour index, method, trajectory arrays, is-first) for each method that has this run."""
+    found = [(k, m) for k, m in enumerate(METHOD_LABELS)
+             if f"{scenario}-{m}-{ensemble_size}" in runs]
+    for j, (k, m) in enumerate(found):
+        yield k, m, runs[f"{scenario}-{m}-{ensemble_size}"][1], j == 0
+
+
 def velocity_figures(runs: Runs, scenario: str, ensemble_size: int) -> plt.Figure:
     """Truth, EnKF and EnKF-SR estimates of omega1 and omega2 (the paper's Figures 2 and 3)."""
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True, constrained_layout=True)
-    truth_drawn = False
-    for k, method in enumerate(METHOD_LABELS):
-        name = f"{scenario}-{method}-{ensemble_size}"
-        if name not in runs:
-            continue
-        _, a = runs[name]
+    for k, method, a, first in _method_runs(runs, scenario, ensemble_size):
         t = a["t"][1:]
         for ax, i in zip(axes, (2, 3), strict=True):
-            if not truth_drawn:
+            if first:
                 ax.plot(t, a["x"][1:, i], color="black", lw=1.4, label="truth")
             ax.plot(t, a["mean"][:, i], color=f"C{k + 1}", lw=0.9,
                     label=f"{METHOD_LABELS[method]}")
             ax.fill_between(t, a["mean"][:, i] - a["spread"][:, i],
                             a["mean"][:, i] + a["spread"][:, i], color=f"C{k + 1}", alpha=0.2,
                             lw=0)
-        truth_drawn = True
     for ax, j, joint in zip(axes, (1, 2), ("shoulder", "elbow"), strict=True):
         ax.set_ylabel(f"$\\omega_{j}$ {joint} (rad/s)")
         ax.legend(loc="upper right", fontsize=8)
@@ -117,19 +119,13 @@ def velocity_figures(runs: Runs, scenario: str, ensemble_size: int) -> plt.Figur
 def hand_path_figure(runs: Runs, arm: Arm, scenario: str, ensemble_size: int) -> plt.Figure:
     """Hand path in x-y: truth and each method's estimate, and the arm at t = 0."""
     fig, ax = plt.subplots(figsize=(5.5, 5), constrained_layout=True)
-    drawn = False
-    for k, method in enumerate(METHOD_LABELS):
-        name = f"{scenario}-{method}-{ensemble_size}"
-        if name not in runs:
-            continue
-        _, a = runs[name]
-        if not drawn:
+    for k, method, a, first in _method_runs(runs, scenario, ensemble_size):
+        if first:
             _, hand = kinematics.forward(arm, a["x"][:, :2])
             ax.plot(*hand.T, color="black", lw=1.4, label="truth")
             elbow0, hand0 = kinematics.forward(arm, a["x"][0, :2])
             ax.plot([0, elbow0[0], hand0[0]], [0, elbow0[1], hand0[1]], "o-", color="C0", lw=3,
                     label="arm at t = 0")
-            drawn = True
         _, est = kinematics.forward(arm, a["mean"][:, :2])
         ax.plot(*est.T, color=f"C{k + 1}", lw=0.8, label=METHOD_LABELS[method])
     ax.set_aspect("equal")

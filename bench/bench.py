@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import inspect
 import json
 import os
 import platform
@@ -53,29 +52,10 @@ TARGET_BATCH_US = 50.0       # per run-step, batched
 TARGET_GROWTH = 1.3          # t(1e5) / t(1e3) at most 1.3 x (1e5 / 1e3)
 
 # ----------------------------------------------------------------- the two armlib paths
-# The one place that picks armlib's fast path: filters.assimilate(backend="numba") once it is
-# wired in, until then the same loop as assimilate's around fast.Stepper.
-WIRED = "backend" in inspect.signature(filters.assimilate).parameters
-
-
 def assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng, *,
                     exact_obs_cov=False):
-    if WIRED:
-        return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
-                                  exact_obs_cov=exact_obs_cov, backend="numba")
-    ensemble = np.array(ensemble, dtype=float)
-    observations = np.asarray(observations, dtype=float)
-    *batch, n_members, n = ensemble.shape
-    batch, steps = tuple(batch), observations.shape[-2]
-    noise = filters._NoiseStream(filters._as_generators(rng, batch), batch, n_members,
-                                 filters.noise_factor(Q), filters.noise_factor(R), steps)
-    mean, spread = np.empty(batch + (steps, n)), np.empty(batch + (steps, n))
-    step = fast.Stepper(method, transition, H, R, exact_obs_cov=exact_obs_cov)
-    for k in range(steps):
-        w, v = noise.at(k)
-        ensemble, mean[..., k, :], spread[..., k, :] = step(ensemble, k, w, v,
-                                                            observations[..., k, :])
-    return filters.Assimilation(method, mean, spread)
+    return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
+                              exact_obs_cov=exact_obs_cov, backend="numba")
 
 
 def assimilate_numpy(method, transition, H, Q, R, ensemble, observations, rng, *,
@@ -330,25 +310,6 @@ _CATEGORIES = (("simulation and filtering", ("experiment.run(", "experiment.mont
                ("recording", ("write_recording",)))
 
 
-def _tiny_params(folder: Path) -> Path:
-    """params/ with a few dozen members and a handful of seeds (quick mode)."""
-    import shutil
-
-    import yaml
-
-    shutil.copytree(ROOT / "params", folder)
-    runs = yaml.safe_load((folder / "runs.yaml").read_text())
-    runs["table1"]["ensemble_sizes"]["value"] = [20, 30]
-    runs["monte_carlo"]["seeds"]["value"] = 4
-    runs["monte_carlo"]["timing_repeats"]["value"] = 2
-    runs["monte_carlo"]["timing_best_of"]["value"] = 1
-    runs["sweep"]["ensemble_sizes"]["value"] = [20, 30]
-    runs["sweep"]["seeds"]["value"] = 3
-    runs["sweep"]["timing_repeats"]["value"] = 2
-    (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
-    return folder
-
-
 def _split(out_dir: Path, timings: dict) -> dict:
     """Seconds of work per category, from the executed notebooks' cell durations."""
     split = {"kernel start-up and papermill": 0.0, "simulation and filtering": 0.0,
@@ -380,7 +341,7 @@ def section_pipeline(setup, cfg, out):
         extra = []
         params_dir = ROOT / "params"
         if cfg.get("pipeline_quick"):
-            params_dir = _tiny_params(tmp / "params")
+            params_dir = params.write_quick_copy(ROOT / "params", tmp / "params")
             extra = ["--duration", "1"]
         cmd = [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
                "--out", str(tmp / "reports"), *extra]
@@ -482,13 +443,13 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     warm_up(setup)
     date = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    out = {"quick": a.quick, "wired": WIRED, "date": date, "config": dict(cfg),
+    out = {"quick": a.quick, "date": date, "config": dict(cfg),
            "machine": {"python": platform.python_version(), "numpy": np.__version__,
                        "numba": __import__("numba").__version__, "cpus": os.cpu_count(),
                        "threads": fast.THREADS, "platform": platform.platform(),
                        "load_avg": os.getloadavg()},
            "warm_up_seconds": time.perf_counter() - start}
-    print(f"armlib bench: fast path {'wired into assimilate' if WIRED else 'local loop'}, "
+    print(f"armlib bench: assimilate(backend='numba'), "
           f"{fast.THREADS} threads, load average {os.getloadavg()[0]:.2f}"
           f"{' (quick)' if a.quick else ''}")
     for name in sections:

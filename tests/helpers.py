@@ -1,11 +1,10 @@
 """Shared helpers of the pipeline tests: tiny params and running the real pipeline."""
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import yaml
+from armlib import params
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 1.0  # s: 100 steps
@@ -14,17 +13,7 @@ STEPS = 100
 
 def tiny_params(folder: Path) -> Path:
     """A copy of params/ with a few dozen members and a handful of seeds."""
-    shutil.copytree(ROOT / "params", folder)
-    runs = yaml.safe_load((folder / "runs.yaml").read_text())
-    runs["table1"]["ensemble_sizes"]["value"] = [20, 30]
-    runs["monte_carlo"]["seeds"]["value"] = 5
-    runs["monte_carlo"]["timing_repeats"]["value"] = 2
-    runs["sweep"]["ensemble_sizes"]["value"] = [20, 30]
-    runs["sweep"]["seeds"]["value"] = 3
-    runs["sweep"]["timing_repeats"]["value"] = 2
-    runs["monte_carlo"]["timing_best_of"]["value"] = 1
-    (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
-    return folder
+    return params.write_quick_copy(ROOT / "params", folder)
 
 
 def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):

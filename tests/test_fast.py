@@ -1,7 +1,5 @@
 """The numba fast path (armlib.fast) against the pure-numpy reference, on the same seeds."""
 
-import inspect
-
 import numpy as np
 import pytest
 
@@ -19,33 +17,9 @@ def _close(actual, desired, rtol=RTOL):
     np.testing.assert_allclose(actual, desired, rtol=rtol, atol=rtol * np.abs(desired).max())
 
 
-# The one place that picks the fast path of a whole run: filters.assimilate(backend="numba")
-# once it is wired in, until then the same loop as assimilate's around fast.Stepper.
-WIRED = "backend" in inspect.signature(filters.assimilate).parameters
-
-
-def assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng, *,
-                    keep_ensembles=False, exact_obs_cov=False):
-    if WIRED:
-        return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
-                                  keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov,
-                                  backend="numba")
-    ensemble = np.array(ensemble, dtype=float)
-    observations = np.asarray(observations, dtype=float)
-    *batch, n_members, n = ensemble.shape
-    batch, steps = tuple(batch), observations.shape[-2]
-    noise = filters._NoiseStream(filters._as_generators(rng, batch), batch, n_members,
-                                 filters.noise_factor(Q), filters.noise_factor(R), steps)
-    mean, spread = np.empty(batch + (steps, n)), np.empty(batch + (steps, n))
-    kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None
-    step = fast.Stepper(method, transition, H, R, exact_obs_cov=exact_obs_cov)
-    for k in range(steps):
-        w, v = noise.at(k)
-        ensemble, mean[..., k, :], spread[..., k, :] = step(ensemble, k, w, v,
-                                                            observations[..., k, :])
-        if kept is not None:
-            kept[..., k, :, :] = ensemble
-    return filters.Assimilation(method, mean, spread, kept)
+def assimilate_fast(*args, **kwargs):
+    """A whole run through the fast path: filters.assimilate(backend="numba")."""
+    return filters.assimilate(*args, backend="numba", **kwargs)
 
 
 # ---------------------------------------------------------------------------------- the arm
