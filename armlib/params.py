@@ -84,17 +84,26 @@ class Setup:
     paper: dict[str, Any]
     table: tuple[dict[str, str], ...] = field(default=())
     raw: dict[str, Any] = field(default_factory=dict)
+    _built: dict[tuple[str, float], Scenario] = field(default_factory=dict, repr=False)
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario:
-        """Build scenario ``name`` ('free' or 'reach'), optionally with a shorter horizon (s)."""
+        """Scenario ``name`` ('free' or 'reach'), optionally with a shorter horizon (s).
+
+        Built once per horizon (the reach's inverse dynamics are not redone for every run).
+        """
         if name not in SCENARIOS:
             raise ParamsError(f"unknown scenario {name!r}; expected one of {', '.join(SCENARIOS)}")
         horizon = self.duration if duration is None else duration
-        args = self.scenario_args[name]
-        if name == "free":
-            return make_free(self.arm, args["theta0"], args["omega0"], self.dt, horizon)
-        return make_reach(self.arm, args["theta0"], args["targets"], args["move_time"],
-                          args["hold_time"], self.dt, horizon)
+        key = (name, horizon)
+        if key not in self._built:
+            args = self.scenario_args[name]
+            if name == "free":
+                built = make_free(self.arm, args["theta0"], args["omega0"], self.dt, horizon)
+            else:
+                built = make_reach(self.arm, args["theta0"], args["targets"],
+                                   args["move_time"], args["hold_time"], self.dt, horizon)
+            self._built[key] = built
+        return self._built[key]
 
     def inputs_hash(self, *parts: str, extra: Any = None) -> str:
         """SHA-256 (hex, 16 chars) of parts of the parsed files, and of ``extra``.
