@@ -64,7 +64,7 @@ view-web: $(ENV_STAMP)
 # Re-resolve the direct dependencies of pyproject.toml into environment.lock (needs PyPI).
 lock:
 	@$(PYTHON) -m venv .lock-venv && .lock-venv/bin/pip install --quiet uv==$(UV_VERSION) 2>&1 | { $(QUIET); }
-	@.lock-venv/bin/uv pip compile --quiet --generate-hashes --python-version 3.11.7 \
+	@.lock-venv/bin/uv pip compile --quiet --generate-hashes --universal --python-version 3.11 \
 	    --all-extras --no-header pyproject.toml -o environment.lock
 	@rm -rf .lock-venv
 	@echo "[lock] environment.lock: $$(grep -c '==' environment.lock) packages"
