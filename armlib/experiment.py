@@ -11,15 +11,28 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
 from armlib import metrics
 from armlib.filters import Assimilation, assimilate
-from armlib.params import Setup
-from armlib.scenario import Scenario, Truth, first_guess, simulate
+from armlib.scenario import Noise, Scenario, Truth, first_guess, simulate
 
-__all__ = ["Outcome", "generators", "run", "run_batch", "score"]
+__all__ = ["Outcome", "Setup", "generators", "run", "run_batch", "score"]
+
+
+class Setup(Protocol):
+    """What a run needs of its set-up (``armlib.pipeline.params.Setup`` is one, read from YAML).
+
+    noise: the noise model; options["filter"]["sr_obs_cov"]: "sampled" or "exact";
+    scenario(name, duration): the named scenario, optionally with another horizon (s).
+    """
+
+    noise: Noise
+    options: dict[str, Any]
+
+    def scenario(self, name: str, duration: float | None = None) -> Scenario: ...
 
 STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
 #: The experiments' backend: armlib.fast (issue 5). backend="numpy" runs the reference code.

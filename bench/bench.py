@@ -41,8 +41,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from armlib import fast, filters, params  # noqa: E402
+from armlib import fast, filters  # noqa: E402
 from armlib.experiment import generators  # noqa: E402
+from armlib.pipeline import params  # noqa: E402
 from armlib.scenario import first_guess, simulate  # noqa: E402
 
 METHODS = ("enkf", "enkf_sr")

@@ -3,8 +3,8 @@ from pathlib import Path
 import pytest
 from helpers import pipeline, tiny_params
 
-from armlib import params
 from armlib.arm import Arm
+from armlib.pipeline import params
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -4,7 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from armlib import params
+from armlib.pipeline import params
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 1.0  # s: 100 steps

@@ -3,9 +3,8 @@
 import os
 from pathlib import Path
 
+import browsercheck
 import pytest
-
-from armlib import browsercheck
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUIRED = os.environ.get("ARMLIB_REQUIRE_BROWSER") == "1"  # set by .ci/run

@@ -13,7 +13,7 @@ import numpy as np
 import yaml
 from helpers import DURATION, ROOT, pipeline
 
-from armlib import recording
+from armlib.pipeline import recording
 
 
 def _copy(built, tmp_path):

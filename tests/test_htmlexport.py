@@ -22,9 +22,10 @@ pytest.importorskip("nbconvert")
 pytest.importorskip("matplotlib")
 ipykernel_kernelspec = pytest.importorskip("ipykernel.kernelspec")
 
-from armlib import browsercheck  # noqa: E402
-from armlib.browsercheck import check_page  # noqa: E402
-from armlib.htmlexport import export_html, external_references  # noqa: E402
+import browsercheck  # noqa: E402
+from browsercheck import check_page  # noqa: E402
+
+from armlib.pipeline.htmlexport import export_html, external_references  # noqa: E402
 
 KERNEL_NAME = "armlib-htmlexport-test"
 CODE_MARKER = "SOURCE_CODE_MARKER_91827"

@@ -8,7 +8,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armlib import params
+from armlib.pipeline import params
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from helpers import STEPS, pipeline, tiny_params
 
-from armlib import metrics, recording
+from armlib import metrics
+from armlib.pipeline import recording
 
 RUNS = [f"{sc}-{m}-{n}" for sc in ("free", "reach") for m in ("enkf", "enkf_sr")
         for n in (20, 30)]

@@ -10,9 +10,9 @@ import pytest
 
 rr = pytest.importorskip("rerun")
 
-from armlib import recording  # noqa: E402
 from armlib.arm import Arm  # noqa: E402
 from armlib.kinematics import forward  # noqa: E402
+from armlib.pipeline import recording  # noqa: E402
 
 T, N = 50, 7
 ARM = Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from armlib import report
+from armlib.pipeline import report
 
 PAPER = {"table1": {"enkf-200": {"rmse_omega1": 0.02351, "rmse_omega2": 0.0352, "time": 4.372},
                     "enkf_sr-200": {"rmse_omega1": 0.0201, "rmse_omega2": 0.0315, "time": 4.721},

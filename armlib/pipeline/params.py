@@ -24,7 +24,8 @@ from armlib.filters import METHODS
 from armlib.kinematics import UnreachableError
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
-__all__ = ["SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup", "load", "write_quick_copy"]
+__all__ = ["DEFAULT_FOLDER", "SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup",
+           "check_duration", "check_run", "load", "write_quick_copy"]
 
 SCENARIOS = ("free", "reach")
 N_STATE = 4
@@ -325,9 +326,17 @@ def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: li
                       "unit": spec.unit, "origin": origin, "source": source})
 
 
-def load(folder: str | Path = "params") -> Setup:
-    """Read and validate every file of ``folder``. Returns a Setup; raises ParamsError."""
-    folder = Path(folder)
+#: The checkout's params folder: ``load()`` finds it from any working directory.
+DEFAULT_FOLDER = Path(__file__).resolve().parents[2] / "params"
+
+
+def load(folder: str | Path | None = None, *, duration: float | None = None) -> Setup:
+    """Read and validate every file of ``folder`` (default: the checkout's ``params/``).
+
+    duration: a horizon (s) that will override scenario.yaml's, validated like it.
+    Returns a Setup; raises ParamsError with one line.
+    """
+    folder = DEFAULT_FOLDER if folder is None else Path(folder)
     raw, values, table = {}, {}, []
     for name, schema in SCHEMA.items():
         raw[name] = _read(folder, name)
@@ -360,6 +369,9 @@ def load(folder: str | Path = "params") -> Setup:
     if s["dt"] > s["duration"]:
         raise ParamsError(f"{scen_file}: key 'dt': got {s['dt']}; expected at most the "
                           f"duration ({s['duration']} s)")
+    if duration is not None:
+        check_duration(duration, s["dt"], "--duration")
+    check_duration(s["duration"], s["dt"], f"{scen_file}: key 'duration'")
     r = values["runs.yaml"]["table1"]
     runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
                  for size in r["ensemble_sizes"])
@@ -396,6 +408,42 @@ def load(folder: str | Path = "params") -> Setup:
                           f"{_short(s['reach']['targets'])}; expected hand targets the arm can "
                           f"reach ({err})") from None
     return setup
+
+
+def check_duration(duration: Any, dt: float, where: str) -> float:
+    """``duration`` as a float if it is a finite positive whole number of steps of ``dt``;
+    else ParamsError naming ``where`` (a file and key, or a command-line option)."""
+    try:
+        value = float(duration)
+    except (TypeError, ValueError):
+        value = float("nan")
+    steps = value / dt
+    if not (np.isfinite(value) and value > 0):
+        raise ParamsError(f"{where}: got {duration!r}; expected a positive finite number in s")
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+        raise ParamsError(f"{where}: got {duration!r}; expected a whole number of time steps "
+                          f"of dt = {dt} s")
+    return value
+
+
+def check_run(setup: Setup, *, scenario: str, method: str, ensemble_size: Any, seed: Any,
+              duration: Any = None, where: str = "notebook parameters") -> None:
+    """Validate one run's parameters (as a notebook or the command line gives them) before
+    anything is simulated; raises ParamsError with one line naming ``where`` and the key."""
+    if scenario not in SCENARIOS:
+        raise ParamsError(f"{where}: key 'scenario': got {scenario!r}; expected one of "
+                          f"{', '.join(SCENARIOS)}")
+    if method not in METHODS:
+        raise ParamsError(f"{where}: key 'method': got {method!r}; expected one of "
+                          f"{', '.join(METHODS)}")
+    if isinstance(ensemble_size, bool) or not isinstance(ensemble_size, int | np.integer) \
+            or ensemble_size < 2:
+        raise ParamsError(f"{where}: key 'ensemble_size': got {ensemble_size!r}; expected an "
+                          "integer >= 2 in members")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ParamsError(f"{where}: key 'seed': got {seed!r}; expected an integer >= 0")
+    if duration is not None:
+        check_duration(duration, setup.dt, f"{where}: key 'duration'")
 
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:

@@ -1,10 +1,10 @@
 """Export an executed notebook to one HTML file that opens offline, from any folder.
 
 The page is rendered by nbconvert's ``HTMLExporter`` with the small template in
-``armlib/templates/offline`` (nbconvert's ``lab`` template without the require.js and mermaid.js
-that it loads from CDNs). Code cells are hidden (inputs and prompts), outputs and markdown are
-shown, output figures are inlined as base64 ``data:`` URLs (markdown images too, when they lie
-under the notebook's folder).
+``armlib/pipeline/templates/offline`` (nbconvert's ``lab`` template without the
+require.js and mermaid.js that it loads from CDNs). Code cells are hidden (inputs and
+prompts), outputs and markdown are shown, output figures are inlined as base64 ``data:``
+URLs (markdown images too, when they lie under the notebook's folder).
 
 Math in markdown (``$...$``, ``$$...$$``, ``\\begin{align}...``) is typeset by MathJax 2.7.9 from
 the ``jupyter_server_mathjax`` package, inlined into the page. (nbconvert's markdown renderer

@@ -17,7 +17,7 @@ import numpy as np
 
 from armlib import kinematics
 from armlib.arm import Arm, kinetic_energy, omega_dot, omega_dot_as_printed, rk4_step
-from armlib.params import Setup
+from armlib.pipeline.params import Setup
 
 __all__ = [
     "METHOD_LABELS",
@@ -226,16 +226,18 @@ def load_mc(mc_dir: str | Path, names: list[str] | None = None,
     """
     import json
 
+    from armlib.pipeline.artifacts import MANIFEST, verified
+
     mc_dir = Path(mc_dir)
     if not names:
-        names = sorted(p.name for p in mc_dir.iterdir() if (p / "mc.json").exists())
+        names = sorted(p.name for p in mc_dir.iterdir() if (p / MANIFEST).exists())
     out = {}
     for n in names:
-        with np.load(mc_dir / n / "mc.npz") as data:
-            out[n] = (json.loads((mc_dir / n / "mc.json").read_text()),
+        with np.load(verified(mc_dir / n, "mc.npz")) as data:
+            out[n] = (json.loads(verified(mc_dir / n, "mc.json").read_text()),
                       {k: data[k] for k in data.files})
-    if timing_dir is not None and (Path(timing_dir) / "timing.npz").exists():
-        with np.load(Path(timing_dir) / "timing.npz") as data:
+    if timing_dir is not None and (Path(timing_dir) / MANIFEST).exists():
+        with np.load(verified(timing_dir, "timing.npz")) as data:
             for key in data.files:
                 scenario, cell, field = key.split("/")
                 if cell in out and field != "seeds":

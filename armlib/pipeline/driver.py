@@ -1,0 +1,444 @@
+"""The report pipeline: params -> papermill-executed notebooks -> recordings -> report.html.
+
+    python -m armlib.pipeline report [--params DIR] [--out DIR] [--jobs N] [--duration S]
+
+Every run of ``params/runs.yaml`` is one papermill execution of ``notebooks/estimate.py`` (a
+jupytext percent-format notebook) into ``OUT/runs/NAME/`` (the executed ``estimate.ipynb``,
+``metrics.json``, ``trajectory.npz``, ``recording.rrd``); every Monte Carlo cell one of
+``montecarlo.py``; the filter timing one of ``timing.py``; then ``report.py`` is executed and
+exported to ``OUT/report.html``.
+
+Incremental: an execution runs again only when its inputs hash changed (its parameters, its
+notebook's text and the armlib code that notebook imports; see ``sources``) or when its folder
+no longer matches the manifest it was installed with (a file missing, truncated or edited).
+Each execution writes into a fresh temporary folder under ``OUT/.tmp`` and is moved into place
+only when complete, so a failed or interrupted run leaves every earlier result intact. One
+pipeline at a time may work on ``OUT`` (a lock); Ctrl-C or SIGTERM stop the running kernels,
+remove the temporary folders and leave the finished executions for the next build.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import hashlib
+import json
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from armlib.pipeline import artifacts, params
+from armlib.pipeline.lock import LockHeld, ReportsLock
+from armlib.pipeline.sources import code_hash
+
+ROOT = Path(__file__).resolve().parents[2]
+NOTEBOOKS = ROOT / "notebooks"
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+KERNEL = "armlib"
+
+__all__ = ["Job", "jobs", "main", "run_pipeline"]
+
+
+_LOG_LOCK = threading.Lock()
+
+
+def _log(msg: str) -> None:
+    """One progress line, written whole even when two workers log at once."""
+    with _LOG_LOCK:
+        sys.stdout.write(f"[pipeline] {msg}\n")
+        sys.stdout.flush()
+
+
+def _error(msg: str) -> None:
+    with _LOG_LOCK:
+        sys.stderr.write(f"error: {msg}\n")
+        sys.stderr.flush()
+
+
+@functools.cache
+def _notebook_text(path: Path) -> str:
+    return path.read_text()
+
+
+def notebook_hash(path: Path, modules: tuple[str, ...] = (),
+                  data: tuple[Path, ...] = ()) -> str:
+    """The code an execution of notebook ``path`` runs: its text and the armlib modules it
+    imports (see ``sources``), plus ``modules`` the driver itself runs for it."""
+    return code_hash(_notebook_text(path), modules=modules, data=data)
+
+
+def _file_hash(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Job:
+    """One papermill execution: its name, notebook source (.py), parameters, inputs hash, and
+    output folder (relative to the reports folder)."""
+
+    name: str
+    notebook: Path
+    parameters: dict[str, Any]
+    inputs_hash: str
+    folder: str = ""
+    timed: bool = False  # measures filter times for comparison: runs alone on the machine
+
+    @property
+    def executed_name(self) -> str:
+        """File name of the executed notebook in the output folder, e.g. 'estimate.ipynb'."""
+        return self.notebook.with_suffix(".ipynb").name
+
+
+def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
+    """Every execution of ``setup``: the single runs (Table 1 cells on each scenario, with
+    figures and recordings), the Monte Carlo executions (one per method and N), the timing."""
+    model = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
+    base = {"params_dir": str(setup.folder.resolve()), "duration": duration}
+    out = []
+
+    def add(name, notebook, parameters, folder, parts=model, timed=False):
+        parameters = parameters | base
+        digest = setup.inputs_hash(*parts, extra=[parameters | {"params_dir": None},
+                                                  notebook_hash(notebook)])
+        out.append(Job(name, notebook, parameters, digest, folder, timed))
+
+    for run in setup.runs:
+        add(run.name, NOTEBOOKS / "estimate.py",
+            {"scenario": run.scenario, "method": run.method,
+             "ensemble_size": run.ensemble_size, "seed": run.seed},
+            f"runs/{run.name}", parts=(*model, "runs.yaml:recording"))
+    for mc in setup.monte_carlo:
+        add(f"mc-{mc.name}", NOTEBOOKS / "montecarlo.py",
+            {"method": mc.method, "ensemble_size": mc.ensemble_size,
+             "seeds": {sc: list(seeds) for sc, seeds in mc.seeds}},
+            f"mc/{mc.name}")
+    cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
+              "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
+             for mc in setup.monte_carlo]
+    best_of = setup.monte_carlo[0].timing_best_of if setup.monte_carlo else 1
+    add("timing", NOTEBOOKS / "timing.py", {"cells": cells, "best_of": best_of},
+        "timing", timed=True)
+    return out
+
+
+def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
+    """The report notebook's job; its hash covers every run's hash, the report's code (its
+    notebook, the tables and figures, the HTML exporter and its template) and the benchmark."""
+    notebook = NOTEBOOKS / "report.py"
+    parameters = {
+        "params_dir": str(setup.folder.resolve()),
+        "project_dir": str(ROOT),
+        "runs_dir": str(out / "runs"),
+        "mc_dir": str(out / "mc"),
+        "timing_dir": str(out / "timing"),
+        "reports_dir": str(out),
+        "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
+        "mc": [j.folder.split("/", 1)[1] for j in run_jobs if j.folder.startswith("mc/")],
+    }
+    bench = out / "bench.json"
+    digest = setup.inputs_hash(
+        "paper.yaml", "runs.yaml", "arm.yaml", "scenario.yaml", "noise.yaml",
+        extra=[
+            [j.inputs_hash for j in run_jobs],
+            notebook_hash(notebook, ("armlib.pipeline.htmlexport",), (TEMPLATES,)),
+            _file_hash(ROOT / "environment.lock"),
+            _file_hash(bench) if bench.is_file() else None,
+        ],
+    )
+    return Job("report", notebook, parameters, digest, "report")
+
+
+class RunFailed(RuntimeError):
+    """A notebook execution failed: names the run and its output notebook."""
+
+    def __init__(self, name: str, notebook: Path, err: BaseException):
+        first = str(err).strip().splitlines()
+        last = [ln for ln in first if ln.strip()][-1] if first else type(err).__name__
+        super().__init__(f"run {name} failed: {last}\n  see {notebook}")
+
+
+class _Interrupted(Exception):
+    """The pipeline was told to stop (SIGINT or SIGTERM) while this execution ran."""
+
+
+class _State:
+    """What the running pipeline knows: the signal that stopped it, and its kernels."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def stop(self, signum: int, _frame: Any = None) -> None:
+        if self.signal is None:
+            self.signal = signum
+            _log("stopping: interrupting the running kernels ...")
+        _kill_children()
+
+
+def _kill_children() -> None:
+    """SIGKILL this process's child processes (the notebooks' kernels sit in their own
+    sessions, so a Ctrl-C at the terminal does not reach them)."""
+    me = str(os.getpid())
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[1] == me:
+            try:
+                os.kill(int(stat.parent.name), signal.SIGKILL)
+            except OSError:
+                pass
+
+
+def _execute(job: Job, out: Path, state: _State, extra: dict[str, Any] | None = None,
+             finish=None) -> float:
+    """Execute ``job`` into a fresh temporary folder, write its manifest, install it at
+    ``out / job.folder``. ``finish(tmp)`` runs on the finished folder before the manifest.
+    Returns the seconds it took."""
+    import jupytext
+    import papermill  # imported here: `python -m armlib.pipeline` with nothing to do stays fast
+
+    tmp_root = out / ".tmp"
+    tmp_root.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f"{job.name}-", dir=tmp_root))
+    start = time.perf_counter()
+    parameters = job.parameters | {"output_dir": str(tmp), "inputs_hash": job.inputs_hash}
+    parameters |= extra or {}
+    try:
+        try:
+            nb = jupytext.read(job.notebook)
+            papermill.execute_notebook(
+                nb, str(tmp / job.executed_name), parameters=parameters, kernel_name=KERNEL,
+                cwd=str(NOTEBOOKS), progress_bar=False, log_output=False)
+            if finish is not None:
+                finish(tmp)
+            artifacts.write_manifest(tmp, job.inputs_hash)
+        except BaseException as err:
+            if state.signal is not None:
+                raise _Interrupted(job.name) from err
+            failed = out / "failed" / job.name
+            shutil.rmtree(failed, ignore_errors=True)
+            failed.parent.mkdir(parents=True, exist_ok=True)
+            if tmp.exists():
+                artifacts.make_readable(tmp)
+                os.replace(tmp, failed)
+            raise RunFailed(job.name, failed / job.executed_name, err) from err
+        artifacts.make_readable(tmp)
+        artifacts.install(tmp, out / job.folder)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    shutil.rmtree(out / "failed" / job.name, ignore_errors=True)
+    return time.perf_counter() - start
+
+
+class _Progress:
+    """``[k/K] NAME: done in S s, about M min left``, estimated from the last build's times."""
+
+    def __init__(self, todo: list[Job], previous: dict[str, float], n_jobs: int):
+        self.total, self.started, self.done, self.n_jobs = len(todo), 0, 0, max(1, n_jobs)
+        self.observed: list[float] = []
+        self.left = {j.folder: previous.get(j.folder) for j in todo}
+        self.lock = threading.Lock()
+
+    def estimate(self) -> str:
+        known = [s for s in self.left.values() if s is not None] or self.observed
+        if not self.left:
+            return ""
+        if not known:
+            return ", time left unknown (no earlier build)"
+        typical = sum(known) / len(known)  # for an execution the last build did not time
+        work = sum(typical if s is None else s for s in self.left.values())
+        minutes = work / self.n_jobs / 60
+        return f", about {minutes:.1f} min left" if minutes >= 0.1 else ", under 10 s left"
+
+    def start(self, job: Job) -> None:
+        with self.lock:
+            self.started += 1
+            k = self.started
+        _log(f"[{k}/{self.total}] {job.name}: executing {job.notebook.name}")
+
+    def finish(self, job: Job, seconds: float | None) -> None:
+        with self.lock:
+            self.done += 1
+            self.left.pop(job.folder, None)
+            if seconds is not None:
+                self.observed.append(seconds)
+            status = "FAILED" if seconds is None else f"done in {seconds:.1f} s"
+            line = f"[{self.done}/{self.total}] {job.name}: {status}{self.estimate()}"
+        _log(line)
+
+
+def _previous_timings(out: Path) -> dict[str, float]:
+    try:
+        return dict(json.loads((out / "timings.json").read_text())["executions"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2,
+                 duration: float | None = None) -> int:
+    """Execute what is missing or stale, then the report. Returns a process exit code."""
+    total = time.perf_counter()
+    try:
+        setup = params.load(params_dir, duration=duration)
+    except params.ParamsError as err:
+        _error(str(err))
+        return 2
+    out = out.resolve()
+    try:
+        lock = ReportsLock(out)
+        lock.acquire()
+    except LockHeld as err:
+        _error(str(err))
+        return 2
+    except OSError as err:
+        _error(f"{out}: cannot write the reports folder ({err.strerror or err})")
+        return 2
+    state = _State()
+    handlers = {s: signal.signal(s, state.stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _build(setup, out, n_jobs, duration, state, total)
+    except OSError as err:
+        _error(f"{getattr(err, 'filename', None) or out}: {err.strerror or err}")
+        return 1
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+        shutil.rmtree(out / ".tmp", ignore_errors=True)
+        lock.release()
+
+
+def _build(setup: params.Setup, out: Path, n_jobs: int, duration: float | None,
+           state: _State, total: float) -> int:
+    run_jobs = jobs(setup, duration)
+    todo = []
+    for job in run_jobs:
+        problem = artifacts.check_manifest(out / job.folder, job.inputs_hash)
+        if problem is None:
+            continue
+        if problem != "missing" and problem != "stale":
+            _log(f"{job.name}: {problem}; executing it again")
+        todo.append(job)
+    up_to_date = len(run_jobs) - len(todo)
+    progress = _Progress(todo, _previous_timings(out), n_jobs)
+    if todo:
+        _log(f"{len(todo)} of {len(run_jobs)} executions to run ({up_to_date} up to date), "
+             f"{max(1, n_jobs)} side by side, the timing alone{progress.estimate()}")
+    else:
+        _log(f"{len(run_jobs)} of {len(run_jobs)} executions up to date")
+    failures: list[str] = []
+    timings: dict[str, float] = {}
+
+    def one(job: Job) -> None:
+        if failures or state.signal is not None:  # start nothing new after a failure or stop
+            return
+        progress.start(job)
+        try:
+            seconds = _execute(job, out, state)
+        except _Interrupted:
+            return
+        except RunFailed as err:
+            failures.append(str(err))
+            progress.finish(job, None)
+            return
+        timings[job.folder] = seconds
+        progress.finish(job, seconds)
+
+    # Everything side by side, then the timing execution alone: it times the filter for the
+    # paper's timing claims, and another execution on the other core would disturb it.
+    with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as pool:
+        list(pool.map(one, [j for j in todo if not j.timed]))
+    for job in todo:
+        if job.timed:
+            one(job)
+    if state.signal is not None:
+        finished = up_to_date + len(timings)
+        _log(f"interrupted; {finished} of {len(run_jobs)} executions finished, the rest will "
+             "run next time")
+        return 128 + state.signal
+    if failures:
+        for f in failures:
+            _error(f)
+        _log("report not rebuilt: earlier results are unchanged")
+        return 1
+    rep = report_job(setup, run_jobs, out)
+    if artifacts.check_manifest(out / rep.folder, rep.inputs_hash) is None and (
+            out / "report.html").is_file():
+        _log(f"report up to date: {out / 'report.html'}")
+    else:
+        _log("report: executing report.py")
+        try:
+            seconds = _build_report(rep, out, state)
+        except _Interrupted:
+            _log(f"interrupted; {len(run_jobs)} of {len(run_jobs)} executions finished, the "
+                 "report will be built next time")
+            return 128 + (state.signal or signal.SIGINT)
+        except RunFailed as err:
+            _error(str(err))
+            return 1
+        timings["report"] = seconds
+        _log(f"report: done in {seconds:.1f} s")
+    elapsed = time.perf_counter() - total
+    if timings:  # where the time went: for the next build's estimates and bench/bench.py
+        artifacts.write_json(out / "timings.json", {
+            "executions": _previous_timings(out) | timings, "total_seconds": elapsed,
+            "jobs": n_jobs, "executed": sorted(timings)})
+    _log(f"finished in {elapsed:.1f} s; the report: {out / 'report.html'}")
+    return 0
+
+
+def _build_report(job: Job, out: Path, state: _State) -> float:
+    """Execute the report notebook, export it to HTML, and install both atomically."""
+    from armlib.pipeline.htmlexport import export_html
+
+    def export(folder: Path) -> None:
+        export_html(folder / job.executed_name, folder / "report.html")
+
+    start = time.perf_counter()
+    _execute(job, out, state, finish=export)
+    html = out / job.folder / "report.html"
+    tmp = Path(tempfile.mkdtemp(prefix="report-html-", dir=out))
+    try:
+        shutil.copy2(html, tmp / "report.html")
+        artifacts.make_readable(tmp)
+        os.replace(tmp / "report.html", out / "report.html")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return time.perf_counter() - start
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point."""
+    ap = argparse.ArgumentParser(
+        prog="python -m armlib.pipeline",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument("command", choices=["report", "check"])
+    ap.add_argument("--params", type=Path, default=ROOT / "params")
+    ap.add_argument("--out", type=Path, default=ROOT / "reports")
+    ap.add_argument("--jobs", type=int, default=int(os.environ.get("ARMLIB_JOBS", "2")))
+    ap.add_argument("--duration", type=float, default=None,
+                    help="override the simulated horizon (s), for quick runs")
+    args = ap.parse_args(argv)
+    if args.command == "check":
+        try:
+            params.load(args.params, duration=args.duration)
+        except params.ParamsError as err:
+            _error(str(err))
+            return 2
+        print(f"{args.params}: ok")
+        return 0
+    return run_pipeline(args.params, args.out, args.jobs, args.duration)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""What an execution runs: the armlib modules a notebook imports, transitively, and their hash.
+
+A run is executed again when the code it executes changes, and only then: the inputs hash of a
+notebook covers the notebook's own text and every ``armlib`` module reachable from its imports
+(found by reading the sources with ``ast``, lazy imports inside functions included). So an edit
+of the HTML exporter or of the report's tables changes the report's hash and no run's.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+from collections.abc import Iterable
+from pathlib import Path
+
+__all__ = ["PACKAGE", "code_hash", "imported_modules", "module_closure"]
+
+#: The armlib package folder (the checkout's, for an editable install).
+PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def _module_file(name: str, package: Path) -> Path | None:
+    """The source file of module ``name`` ("armlib.x.y") under ``package``, or None."""
+    parts = name.split(".")[1:]
+    base = package.joinpath(*parts)
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def imported_modules(source: str, package: Path = PACKAGE) -> set[str]:
+    """Names of the armlib modules that Python ``source`` imports (any depth, any scope)."""
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            # `from armlib.x import y`: y is a module if it has a file, else a name in armlib.x
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        else:
+            continue
+        for name in names:
+            if name == "armlib" or name.startswith("armlib."):
+                if _module_file(name, package) is not None:
+                    found.add(name)
+    return found
+
+
+def module_closure(sources: Iterable[str], package: Path = PACKAGE) -> list[Path]:
+    """Every armlib source file reachable from ``sources`` (Python texts), packages' __init__
+    files included, sorted."""
+    todo = set().union(*(imported_modules(s, package) for s in sources))
+    seen: set[str] = set()
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        parents = [".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)]
+        todo |= {p for p in parents if p not in seen}
+        todo |= imported_modules(_module_file(name, package).read_text(), package) - seen
+    return sorted(_module_file(n, package) for n in seen)
+
+
+def code_hash(notebook_text: str, *, modules: Iterable[str] = (), data: Iterable[Path] = (),
+              package: Path = PACKAGE) -> str:
+    """SHA-256 (hex) of a notebook's text, the armlib code it imports (plus ``modules``, names
+    of modules the driver runs for it) and the files under the ``data`` folders."""
+    extra = "\n".join(f"import {m}" for m in modules)
+    h = hashlib.sha256(notebook_text.encode())
+    files = module_closure([notebook_text, extra], package)
+    for folder in data:
+        files += sorted(p for p in Path(folder).rglob("*") if p.is_file())
+    for path in files:
+        h.update(str(path.relative_to(package.parent)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()

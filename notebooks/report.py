@@ -1,0 +1,209 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python (armlib)
+#     language: python
+#     name: armlib
+# ---
+
+# %% [markdown]
+# # Reproduction: EnKF and EnKF-SR estimation of a two-link arm's joint velocities
+#
+# Herlambang, Muhith, Rahmalia, Nurhadi, *Motion Optimization using Modified Kalman Filter for
+# Invers-Kinematics based Multi DOF Arm Robot*. The paper models a planar shoulder-elbow arm with
+# Lagrangian dynamics and estimates the two joint angular velocities $\omega_1, \omega_2$ with an
+# Ensemble Kalman Filter (EnKF) and a square-root EnKF (EnKF-SR), 200 and 300 members. It gives no
+# time step, horizon, initial state, noise levels or observation operator; every number we chose is
+# in the set-up table below, marked *assumed*, and the paper's equation errors are in the errata.
+#
+# Everything here was produced by `make report` from `params/`; nothing is typed in by hand.
+
+# %% tags=["parameters"]
+params_dir = "../params"
+project_dir = ".."        # the checkout: git commit and environment.lock for provenance
+runs_dir = "../reports/runs"
+runs = []                 # run names; [] means every folder in runs_dir
+mc_dir = "../reports/mc"
+mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
+timing_dir = "../reports/timing"
+reports_dir = "../reports"
+output_dir = "../reports/report"
+inputs_hash = ""
+
+# %%
+# %matplotlib inline
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+from IPython.display import HTML, display
+
+from armlib.pipeline import artifacts, params, report
+
+setup = params.load(params_dir)
+root = Path(project_dir).resolve()
+names = runs or sorted(p.name for p in Path(runs_dir).iterdir()
+                       if (p / artifacts.MANIFEST).exists())
+data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}
+scenarios = [s for s in ("free", "reach") if any(m["scenario"] == s for m, _ in data.values())]
+sizes = sorted({m["ensemble_size"] for m, _ in data.values()})
+mcs = report.load_mc(mc_dir, mc, timing_dir)
+table_sizes = sorted(set(setup.raw["runs.yaml"]["table1"]["ensemble_sizes"]["value"]))
+table_methods = setup.raw["runs.yaml"]["table1"]["methods"]["value"]
+display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte Carlo "
+             f"executions: {', '.join(mcs)}</p>"))
+
+# %% [markdown]
+# ## Table 1 reproduced: the `free` scenario (the paper's eq. 2, $\tau = 0$)
+#
+# The paper's Table 1 comes from one run per cell. Ours is a Monte Carlo: every cell is run over
+# many seeds (each a new truth, new measurements and a new first guess), and shows the mean RMSE
+# over
+# all analysis steps with its 95 % confidence interval (Student t). Filter time is the median CPU
+# time of single runs of the filter alone on this machine (2 cores; the best of a few repeats per
+# seed, so the executions running beside it disturb it less); the paper's time is its whole
+# simulation on its own machine, so only the ratios between cells compare. Accuracy, the paper's
+# undefined "96 %", is defined here as
+# $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$.
+
+# %%
+display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes)))
+
+# %% [markdown]
+# ### The paper's claims, tested on paired differences
+#
+# For each seed, EnKF and EnKF-SR see the same truth, the same measurements and the same first
+# guess, and 200 and 300 members the same truth, so each difference is measured seed by seed. A
+# claim
+# is *supported* when the whole 95 % interval of the mean difference lies on the claimed side of
+# zero, *contradicted* when it lies on the other side, and *not resolved* otherwise. The last column
+# gives the difference in the paper's own Table 1 (one run per cell) and whether our interval
+# excludes a difference that large. Times are CPU times of the filter alone, the best of a few
+# repeats
+# of each timed seed; the Monte Carlo executions run one at a time so that none disturbs another's
+# timing. A time interval reflects the scatter within one execution only: differences of a few
+# per cent between two executions (here, EnKF against EnKF-SR) are within what separate executions
+# of the same code vary by, so read those rows by their relative size (last column).
+
+# %%
+table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
+display(HTML(table))
+
+# %% [markdown]
+# ### Where more members stop helping: the ensemble-size sweep
+
+# %%
+report.sweep_figure(mcs, "free", setup.paper)
+plt.show()
+
+# %% [markdown]
+# ### One sample: the single run shown in the figures and the recording
+#
+# The same table from the one seed (`table1.seed` in `params/runs.yaml`) that the figures below and
+# each run's Rerun recording show: one sample of the Monte Carlo above, like each cell of the
+# paper's table.
+
+# %%
+display(HTML(report.table1(data, setup.paper, "free")))
+
+# %% [markdown]
+# ## Figures 2 and 3 reproduced: truth, EnKF and EnKF-SR at 300 members (as in the paper)
+
+# %%
+big = max(sizes)
+report.velocity_figures(data, "free", big)
+plt.show()
+report.hand_path_figure(data, setup.arm, "free", big)
+plt.show()
+
+# %% [markdown]
+# ## The `reach` scenario (the paper's title: inverse-kinematics reaching)
+#
+# Minimum-jerk hand paths out to four targets 15 cm away and back, joint angles by inverse
+# kinematics, the torque $\tau(t)$ by inverse dynamics $\tau = M\ddot\theta + C\dot\theta +
+# B\dot\theta$, then the same noisy simulation driven by that torque. The paper gives no numbers
+# for this case.
+
+# %%
+if "reach" in scenarios:
+    display(HTML(report.mc_table1(mcs, setup.paper, "reach", table_methods, table_sizes)))
+    table, reach_verdicts = report.claims(mcs, "reach", tuple(table_sizes[:2]))
+    display(HTML(table))
+    report.sweep_figure(mcs, "reach")
+    plt.show()
+    display(HTML(report.table1(data, setup.paper, "reach")))
+    report.velocity_figures(data, "reach", big)
+    plt.show()
+    report.hand_path_figure(data, setup.arm, "reach", big)
+    plt.show()
+
+# %% [markdown]
+# ## Set-up: every parameter, from the paper or assumed
+#
+# From `params/`. The paper gives the model's structure (eqs. 1-34) and Table 1's ensemble sizes;
+# every number below marked *assumed* is ours, with the reason.
+
+# %%
+display(HTML(report.setup_table(setup)))
+
+# %% [markdown]
+# ## Errata: where the paper's equations are wrong, and what we do instead
+#
+# 1. **The sign of $\dot\omega$** (section 2). From $M\dot\omega + (C + B)\omega = \tau$ it is
+#    $\dot\omega = M^{-1}(\tau - C\omega - B\omega)$; the paper prints
+#    $M^{-1}(C\omega + B\omega)$. With the printed sign the damping pumps energy in and the free
+#    arm spins up without bound (figure below).
+# 2. **Eq. 31**, $M_k = \Lambda^{-1/2} U^T S_k^{-1}$: $S_k = H\tilde x$ is $m \times N$ and has no
+#    inverse. Evensen (2004) has $X_2 = \Lambda^{-1/2} U^T S$.
+# 3. **Eq. 33**, $\tilde x V (I - L L^T)^{1/2}$, has shapes that do not match; Evensen's is
+#    $A'_a = A' V_2 \sqrt{I - \Sigma_2^T \Sigma_2}$ with $X_2 = U_2 \Sigma_2 V_2^T$.
+# 4. That literal form moves the ensemble mean (Sakov & Oke 2008). We use the symmetric,
+#    mean-preserving $A'_a = A' V_2 \sqrt{I - \Sigma_2^T\Sigma_2}\, V_2^T$.
+# 5. It never needs the $N \times N$ matrix $V_2$: with the thin SVD,
+#    $A'_a = A' - (A' V_2)(I - \sqrt{I - \Sigma_2^2})V_2^T$, $O(nNm)$ work.
+# 6. **Eqs. 22 and 26**, $x(I - 1_N)$: $1_N$ is the $N\times N$ matrix of $1/N$, so this is the
+#    ensemble minus its mean.
+# 7. **Eq. 28**, $C = SS^T + EE^T$ with sampled perturbations, is the default; Evensen's exact
+#    $C = SS^T + (N-1)R$ is an option (`params/runs.yaml`, `filter.sr_obs_cov`).
+#
+# Also: "accuracy" (abstract, section 5) is never defined; the abstract calls both numbers
+# "shoulder" (0.0195 and 0.02883 rad/s are the shoulder and the elbow of EnKF-SR, 300 members); the
+# text refers to a "Table 2" that does not exist.
+
+# %%
+free = setup.scenario_args["free"]
+report.energy_figure(setup.arm, [*free["theta0"], *free["omega0"]], setup.dt, 3.0)
+plt.show()
+
+# %% [markdown]
+# ## Performance
+#
+# `make bench` times one assimilation step (transition and analysis) of armlib's compiled path
+# against its own pure-numpy path, a plain vectorized numpy EnKF and filterpy's
+# `EnsembleKalmanFilter`, on this machine; its last results are shown if it has been run.
+
+# %%
+bench_file = Path(reports_dir) / "bench.json"
+if bench_file.exists():
+    display(HTML(report.bench_table(json.loads(bench_file.read_text()))))
+else:
+    display(HTML("<p>No benchmark yet: run <code>make bench</code>, then "
+                 "<code>make report</code>.</p>"))
+
+# %% [markdown]
+# ## Provenance and the runs
+#
+# Each run's executed notebook and Rerun recording; open a recording with `make view RUN=<run>`.
+
+# %%
+display(HTML(report.links_table(data, rel="runs", mc=list(mcs))))
+date = artifacts.utc_now()
+display(HTML(report.provenance_table(root, data, artifacts.package_versions(), date)))
+artifacts.write_json(Path(output_dir) / "report.json", {
+    "inputs_hash": inputs_hash, "date": date, "runs": names, "mc": list(mcs),
+    "verdicts": {"free": verdicts, **({"reach": reach_verdicts} if "reach" in scenarios else {})}})
