@@ -5,29 +5,41 @@ SHELL := bash
 .DEFAULT_GOAL := report
 .DELETE_ON_ERROR:
 
-PYTHON ?= python3
+# The interpreter the environment is built with: the first supported one found, or PYTHON=...
+SUPPORTED := 3.11 3.12 3.13
+PYTHON ?= $(shell for v in $(SUPPORTED); do command -v python$$v && break; done 2>/dev/null | head -1)
 VENV := .venv
 PY := $(VENV)/bin/python
 ENV_STAMP := $(VENV)/.installed
 # pip prints a line for every find-links folder it skips on this machine; hide only those.
 QUIET := grep -v 'is ignored: it is neither a file nor a directory' || true
+# pip's "Collecting" lines, counted into one progress line every 20 packages.
+PACKAGES = $(shell grep -c '^[A-Za-z0-9_.-]*==' environment.lock)
+COUNT := awk -v total=$(PACKAGES) '/^Collecting /{n++; if (n % 20 == 0 || n == total) \
+	{printf "[env]   %d of %d packages\n", n, total; fflush()}} /^ERROR|^error/{print; fflush()}'
 RUN ?=
 UV_VERSION := 0.13.14
 
-.PHONY: report test lint lock lab view view-web clean bench env check
+.PHONY: report test test-fast lint lock lab view view-web clean bench env check
 
 env: $(ENV_STAMP)
 
 $(ENV_STAMP): environment.lock pyproject.toml
-	@echo "[env] building $(VENV) from environment.lock (about a minute, once)"
-	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), "Python 3.11 is required, found " + sys.version' 
+	@test -n "$(PYTHON)" || { echo "error: no supported Python found (need one of $(SUPPORTED): python3.11, python3.12 or python3.13 on PATH, or PYTHON=/path/to/python)"; exit 2; }
+	@$(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(0 if v in "$(SUPPORTED)".split() else "error: $(PYTHON) is Python " + v + "; supported: $(SUPPORTED) (set PYTHON=...)")'
+	@echo "[env] building $(VENV) with $$($(PYTHON) -c 'import sys; print(sys.executable, sys.version.split()[0])')"
 	@rm -rf $(VENV)
 	@$(PYTHON) -m venv $(VENV)
-	@$(VENV)/bin/pip install --quiet --require-hashes --no-deps -r environment.lock 2>&1 | { $(QUIET); }
+	@echo "[env] 1/4 installing $(PACKAGES) pinned packages from environment.lock (pip, with hashes; 1-4 min)"
+	@$(VENV)/bin/pip install --progress-bar off --require-hashes --no-deps -r environment.lock 2>&1 | { $(QUIET); } | $(COUNT)
+	@echo "[env] 2/4 installing armlib from the checkout (editable)"
 	@$(VENV)/bin/pip install --quiet --no-deps --no-build-isolation -e . 2>&1 | { $(QUIET); }
+	@$(PY) -m pip check >/dev/null
+	@echo "[env] 3/4 registering the Jupyter kernel 'Python (armlib)'"
 	@$(PY) tools/install_kernel.py >/dev/null
 	@$(VENV)/bin/rerun analytics disable >/dev/null 2>&1 || true
-	@$(PY) -m pip check >/dev/null
+	@echo "[env] 4/4 compiling the numba kernels once (cached for every later run; up to a minute)"
+	@$(PY) tools/warm_kernels.py
 	@touch $@
 	@echo "[env] ready: $(VENV)"
 
@@ -40,28 +52,27 @@ check: $(ENV_STAMP)
 test: $(ENV_STAMP) lint
 	@$(PY) -m pytest -q
 
+# The unit tests alone (seconds to a minute): the edit-run loop.
+test-fast: $(ENV_STAMP)
+	@$(PY) -m pytest -q tests/unit
+
 lint: $(ENV_STAMP)
-	@$(VENV)/bin/ruff check armlib tests tools notebooks $(wildcard bench)
+	@$(VENV)/bin/ruff check armlib tests tools notebooks bench
 
 bench: $(ENV_STAMP)
 	@$(PY) bench/bench.py
 
 lab: $(ENV_STAMP)
-	@$(VENV)/bin/jupyter lab --notebook-dir=notebooks
+	@$(PY) tools/lab.py
 
 view: $(ENV_STAMP)
-	@test -n "$(RUN)" || { echo "usage: make view RUN=<run>, one of: $$(ls reports/runs 2>/dev/null | tr '\n' ' ')"; exit 2; }
-	@test -f reports/runs/$(RUN)/recording.rrd || { echo "no recording reports/runs/$(RUN)/recording.rrd: run make report first"; exit 2; }
-	@$(VENV)/bin/rerun reports/runs/$(RUN)/recording.rrd
+	@$(PY) tools/view.py native "$(RUN)"
 
-# The web viewer on this machine only (Ctrl-C stops it); open the printed address.
 view-web: $(ENV_STAMP)
-	@test -f reports/runs/$(RUN)/recording.rrd || { echo "usage: make view-web RUN=<run> (after make report)"; exit 2; }
-	@echo "open http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy&renderer=webgl"
-	@RERUN_ANALYTICS=0 $(VENV)/bin/rerun reports/runs/$(RUN)/recording.rrd --web-viewer \
-	    --bind 127.0.0.1 --web-viewer-port 9090 --port 9876 --renderer webgl
+	@$(PY) tools/view.py web "$(RUN)"
 
-# Re-resolve the direct dependencies of pyproject.toml into environment.lock (needs PyPI).
+# Re-resolve the direct dependencies of pyproject.toml into environment.lock (needs PyPI): one
+# universal lock with markers for every supported Python, the current pins kept where they fit.
 lock:
 	@$(PYTHON) -m venv .lock-venv && .lock-venv/bin/pip install --quiet uv==$(UV_VERSION) 2>&1 | { $(QUIET); }
 	@.lock-venv/bin/uv pip compile --quiet --generate-hashes --universal --python-version 3.11 \

@@ -1,7 +1,7 @@
 """Error measures of a run, and the statistics of a Monte Carlo over seeds.
 
 All functions take arrays whose second-to-last axis is time, (..., T, n), and reduce over it.
-"Accuracy" is the paper's undefined "96 %"; we define it (design.md section 3) as
+"Accuracy" is the paper's undefined "96 %"; we define it (docs/setup.md, "Metrics") as
 ``100 (1 - RMSE / RMS(true value))`` per state.
 """
 

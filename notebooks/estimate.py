@@ -31,8 +31,8 @@ scenario = "free"          # "free" (paper eq. 2, no torque) or "reach" (inverse
 method = "enkf_sr"         # "enkf" (eqs. 7-16) or "enkf_sr" (eqs. 17-34, corrected)
 ensemble_size = 300        # N, members
 seed = 1                   # one seed: truth, measurements, first guess and filter noise
-params_dir = "../params"
-output_dir = None          # None: ../reports/explore/SCENARIO-METHOD-N-seedS
+params_dir = None          # None: the checkout's params/
+output_dir = None          # None: reports/explore/SCENARIO-METHOD-N-seedS
 duration = None            # s; None: params/scenario.yaml
 record = True              # write the Rerun recording
 inputs_hash = ""           # set by the pipeline: what this run's outputs were made from
@@ -51,7 +51,7 @@ setup = params.load(params_dir)
 params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                  seed=seed, duration=duration)  # one-line errors before anything runs
 name = f"{scenario}-{method}-{ensemble_size}"
-out_dir = Path(output_dir) if output_dir else Path("../reports/explore") / f"{name}-seed{seed}"
+out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"{name}-seed{seed}"
 run_spec = {"scenario": scenario, "method": method, "ensemble_size": ensemble_size,
             "seed": seed, "duration": duration}
 params_hash = setup.inputs_hash("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml",

@@ -24,8 +24,8 @@
 method = "enkf_sr"
 ensemble_size = 300
 seeds = {"free": [1000, 1001, 1002, 1003], "reach": [1000, 1001, 1002, 1003]}
-params_dir = "../params"
-output_dir = None          # None: ../reports/explore/mc-METHOD-N
+params_dir = None          # None: the checkout's params/
+output_dir = None          # None: reports/explore/mc-METHOD-N
 duration = None            # s; None: params/scenario.yaml
 inputs_hash = ""
 
@@ -45,7 +45,7 @@ for scenario, seed_list in seeds.items():
     for s in seed_list:
         params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                          seed=s, duration=duration)
-out_dir = Path(output_dir) if output_dir else Path("../reports/explore") / f"mc-{name}"
+out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"mc-{name}"
 arrays, summary = {}, {}
 for scenario, seed_list in seeds.items():
     scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,

@@ -24,15 +24,15 @@
 # Everything here was produced by `make report` from `params/`; nothing is typed in by hand.
 
 # %% tags=["parameters"]
-params_dir = "../params"
-project_dir = ".."        # the checkout: git commit and environment.lock for provenance
-runs_dir = "../reports/runs"
+params_dir = None         # None: the checkout's params/
+project_dir = None        # None: the checkout (git commit and environment.lock for provenance)
+reports_dir = None        # None: the checkout's reports/
+runs_dir = None           # None: REPORTS/runs
 runs = []                 # run names; [] means every folder in runs_dir
-mc_dir = "../reports/mc"
+mc_dir = None             # None: REPORTS/mc
 mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
-timing_dir = "../reports/timing"
-reports_dir = "../reports"
-output_dir = "../reports/report"
+timing_dir = None         # None: REPORTS/timing
+output_dir = None         # None: REPORTS/explore/report (a hand-run report never touches make's)
 inputs_hash = ""
 
 # %%
@@ -46,7 +46,12 @@ from IPython.display import HTML, display
 from armlib.pipeline import artifacts, params, report
 
 setup = params.load(params_dir)
-root = Path(project_dir).resolve()
+root = Path(project_dir).resolve() if project_dir else artifacts.PROJECT
+reports_dir = Path(reports_dir) if reports_dir else artifacts.REPORTS
+runs_dir = Path(runs_dir) if runs_dir else reports_dir / "runs"
+mc_dir = Path(mc_dir) if mc_dir else reports_dir / "mc"
+timing_dir = Path(timing_dir) if timing_dir else reports_dir / "timing"
+output_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "report"
 names = runs or sorted(p.name for p in Path(runs_dir).iterdir()
                        if (p / artifacts.MANIFEST).exists())
 data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}

@@ -24,8 +24,8 @@
 cells = [{"method": "enkf", "ensemble_size": 300, "seeds": {"free": [1000, 1001]}},
          {"method": "enkf_sr", "ensemble_size": 300, "seeds": {"free": [1000, 1001]}}]
 best_of = 3                # runs per timed seed; the fastest is kept
-params_dir = "../params"
-output_dir = None          # None: ../reports/explore/timing
+params_dir = None          # None: the checkout's params/
+output_dir = None          # None: reports/explore/timing
 duration = None            # s; None: params/scenario.yaml
 inputs_hash = ""
 
@@ -40,7 +40,7 @@ from armlib import experiment
 from armlib.pipeline import artifacts, params
 
 setup = params.load(params_dir)
-out_dir = Path(output_dir) if output_dir else Path("../reports/explore") / "timing"
+out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "timing"
 out_dir.mkdir(parents=True, exist_ok=True)
 found = {}
 scenarios = sorted({sc for c in cells for sc in c["seeds"]})

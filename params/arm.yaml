@@ -1,5 +1,5 @@
 # The two-link arm of the paper's section 2. The paper gives no numbers; these are the arm of
-# Li & Todorov (2004), the most reproduced parameter set of this exact model (design.md section 1).
+# Li & Todorov (2004), the most reproduced parameter set of this exact model (docs/setup.md, "The arm").
 # Inertias are about each link's centre of mass: I = I_joint - m Lg^2 (Li & Todorov give 0.025 and
 # 0.045 kg m^2 about the joints).
 m1:  {value: 1.4,     unit: kg,        source: "assumed: Li & Todorov (2004), upper arm mass"}

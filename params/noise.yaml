@@ -1,4 +1,4 @@
-# Noise of eqs. 4-6 and the first guess of eq. 7 (design.md section 3). State order:
+# Noise of eqs. 4-6 and the first guess of eq. 7 (docs/setup.md). State order:
 # [theta1, theta2, omega1, omega2]. The velocities are not measured: estimating them is the point.
 H:
   value: [[1, 0, 0, 0], [0, 1, 0, 0]]

@@ -1,4 +1,4 @@
-# Time grid and the two scenarios (design.md section 3). The paper gives no time step, horizon
+# Time grid and the two scenarios (docs/setup.md). The paper gives no time step, horizon
 # or initial state.
 dt:       {value: 0.01, unit: s, source: "assumed: 100 Hz encoders, RK4 step"}
 duration: {value: 10.0, unit: s, source: "assumed: 1000 steps"}

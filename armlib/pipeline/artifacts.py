@@ -20,11 +20,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MANIFEST", "PACKAGES", "Corrupt", "check_manifest", "install", "load_run",
-           "make_readable", "package_versions", "save_npz", "utc_now", "verified", "write_json",
-           "write_manifest"]
+__all__ = ["EXPLORE", "MANIFEST", "PACKAGES", "PROJECT", "REPORTS", "Corrupt", "check_manifest",
+           "install", "load_run", "make_readable", "package_versions", "save_npz", "utc_now",
+           "verified", "write_json", "write_manifest"]
 
 MANIFEST = "manifest.json"
+#: The checkout, its reports folder, and where notebooks run by hand put their outputs.
+PROJECT = Path(__file__).resolve().parents[2]
+REPORTS = PROJECT / "reports"
+EXPLORE = REPORTS / "explore"
 
 PACKAGES = ("armlib", "numpy", "scipy", "numba", "matplotlib", "papermill", "nbconvert",
             "rerun-sdk", "pyyaml")

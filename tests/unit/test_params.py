@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from armlib.pipeline import params
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture

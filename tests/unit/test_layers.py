@@ -1,0 +1,145 @@
+"""The README's import map is the code's: no module imports a layer above its own, no import
+circle exists (imports inside functions count), and the library imports only its packages."""
+
+import ast
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PACKAGE = ROOT / "armlib"
+
+
+def _map() -> tuple[list[list[str]], dict[str, set[str]]]:
+    """Layers (top first, each a list of module prefixes) and the library's allowed packages
+    (package -> the module prefixes allowed to import it; empty: any library module)."""
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"```text\nimport map \(top to bottom\)\n(.*?)```", text, re.S)
+    assert block, "README.md has no import map"
+    layers, allowed = [], {}
+    for line in block.group(1).strip().splitlines():
+        if line.startswith("library packages:"):
+            for item in line.split(":", 1)[1].split():
+                name, _, who = item.partition("(")
+                allowed[name] = set(who.rstrip(")").split(",")) - {""}
+            continue
+        words = line.split()
+        names = [w for w in words if w.startswith("armlib")]
+        if names and names[0].count(".") == 1 and len(names) == 1 and len(words) > 1 \
+                and not words[1].startswith(("armlib", "(")):
+            names = [names[0]] + [f"{names[0]}.{w}" for w in words[1:]]
+        layers.append(names)
+    return layers, allowed
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in PACKAGE.rglob("*.py"):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = path
+    return out
+
+
+def _imports(path: Path) -> set[str]:
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module)
+            found |= {f"{node.module}.{a.name}" for a in node.names}
+    return found
+
+
+def _layer_of(name: str, layers: list[list[str]]) -> int | None:
+    best = None
+    for i, prefixes in enumerate(layers):
+        for p in prefixes:
+            if name == p or name.startswith(p + "."):
+                if best is None or len(p) > best[1]:
+                    best = (i, len(p))
+    return None if best is None else best[0]
+
+
+MODULES = _modules()
+
+
+def _graph() -> dict[str, set[str]]:
+    graph = {}
+    for name, path in MODULES.items():
+        graph[name] = {m for m in _imports(path) if m in MODULES and m != name}
+    return graph
+
+
+def test_every_module_has_a_layer():
+    layers, _ = _map()
+    missing = [m for m in MODULES if m != "armlib" and _layer_of(m, layers) is None]
+    assert missing == []
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    layers, _ = _map()
+    upward = []
+    for name, targets in _graph().items():
+        mine = _layer_of(name, layers)
+        for target in targets:
+            theirs = _layer_of(target, layers)
+            if mine is not None and theirs is not None and theirs < mine:
+                upward.append(f"{name} -> {target}")
+    assert upward == []
+
+
+def test_no_import_circles():
+    graph = _graph()
+    # Tarjan's strongly connected components: any component of two or more is a circle
+    index, low, stack, on, circles, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = set()
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                component.add(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                circles.append(sorted(component))
+
+    for v in graph:
+        if v not in index:
+            visit(v)
+    assert circles == []
+
+
+def test_the_library_imports_only_its_packages():
+    _, allowed = _map()
+    bad = []
+    for name, path in MODULES.items():
+        if name.startswith("armlib.pipeline"):
+            continue
+        for target in _imports(path):
+            top = target.split(".")[0]
+            if top in ("armlib", "__future__") or top in sys.stdlib_module_names:
+                continue
+            who = allowed.get(top)
+            if who is None or (who and not any(name.startswith(w) for w in who)):
+                bad.append(f"{name} imports {target}")
+    assert bad == []
+
+
+def test_the_map_check_would_catch_an_upward_import(monkeypatch):
+    layers, _ = _map()
+    assert _layer_of("armlib.pipeline.report", layers) < _layer_of("armlib.filters", layers)
+    assert _layer_of("armlib.arm", layers) == len(layers) - 1

@@ -1,0 +1,79 @@
+"""``make view`` / ``make view-web``: a run's recording in the Rerun viewer.
+
+    python tools/view.py native RUN      the native viewer (needs a display)
+    python tools/view.py web RUN         the web viewer, served on 127.0.0.1 only
+
+Without RUN, or with a run that has no recording, it lists the recorded runs. Without a display
+the native viewer cannot start: it says so and points to ``make view-web``. The web viewer runs
+in its own process group, which is stopped whole when this process stops (Ctrl-C, SIGTERM, or
+the end of make), so no server is left on its ports.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "reports" / "runs"
+RERUN = Path(sys.executable).parent / "rerun"
+WEB_PORT, DATA_PORT = 9090, 9876
+
+
+def _runs() -> list[str]:
+    return sorted(p.name for p in RUNS.glob("*") if (p / "recording.rrd").is_file())
+
+
+def _usage(mode: str, run: str) -> int:
+    runs = _runs()
+    target = "view" if mode == "native" else "view-web"
+    if not runs:
+        print(f"no recordings under {RUNS.relative_to(ROOT)}: run `make report` first")
+    else:
+        what = f"no recording for RUN={run}" if run else "which run?"
+        print(f"{what}; usage: make {target} RUN=<run>, one of: {' '.join(runs)}")
+    return 2
+
+
+def main(mode: str, run: str) -> int:
+    rrd = RUNS / run / "recording.rrd"
+    if not run or not rrd.is_file():
+        return _usage(mode, run)
+    env = os.environ | {"RERUN_ANALYTICS": "0"}
+    if mode == "native":
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            print("no display here (neither DISPLAY nor WAYLAND_DISPLAY is set): use "
+                  f"`make view-web RUN={run}` and open the address it prints")
+            return 2
+        return subprocess.call([str(RERUN), str(rrd)], env=env)
+    url = (f"http://127.0.0.1:{WEB_PORT}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{DATA_PORT}"
+           "%2Fproxy&renderer=webgl")
+    print(f"[view-web] {run}: open {url}  (Ctrl-C stops the server)", flush=True)
+    proc = subprocess.Popen(
+        [str(RERUN), str(rrd), "--web-viewer", "--bind", "127.0.0.1",
+         "--web-viewer-port", str(WEB_PORT), "--port", str(DATA_PORT), "--renderer", "webgl"],
+        env=env, start_new_session=True, stdout=subprocess.DEVNULL)
+
+    def stop(signum, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=5)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        print("[view-web] server stopped")
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1], sys.argv[2] if len(sys.argv) > 2 else ""))
