@@ -102,12 +102,12 @@ def test_report_holds_every_run_and_no_outside_url(built):
 
 def test_second_report_does_no_work(built):
     params_dir, out, _ = built
-    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     proc = pipeline(params_dir, out)
     assert "executing" not in proc.stdout
     assert "13 of 13 executions up to date" in proc.stdout and "report up to date" in proc.stdout
-    after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
-    assert after == before
+    after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
+    assert after == before  # (the lock file only says who holds it)
 
 
 def test_bad_params_stop_before_any_notebook(tmp_path):
