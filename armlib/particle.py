@@ -139,7 +139,8 @@ def particle_filter(
         if not np.all(np.isfinite(flat)):
             raise FilterError(METHOD, k, "forecast particles are not finite (NaN or inf)")
         y = (z_flat[:, k, None, :] - flat @ H.T) @ r_inv_factor.T   # L^-1 (z - H x_i)
-        log_w = log_w - 0.5 * np.sum(y * y, axis=-1)
+        with np.errstate(over="ignore"):  # an overflow is -inf: caught just below
+            log_w = log_w - 0.5 * np.sum(y * y, axis=-1)
         top = log_w.max(axis=-1, keepdims=True)
         if not np.all(np.isfinite(top)):
             raise FilterError(METHOD, k, "all particle weights vanished (likelihood underflow)")
