@@ -19,10 +19,17 @@ numbers by real, then imaginary part), so batch member b's positions only ever m
 weights: no float offset, hence a batch gives the single runs' numbers bit for bit.
 
 A singular Q (here: no noise on the angles) means resampled copies share their angles; they
-separate again at the next step through their (noisy) velocities, theta <- theta + dt omega, so
-the angle spread does not collapse for good. Roughening (Gordon et al. 1993, section 4) is
-therefore off by default; ``roughening=K`` adds after each resampling a jitter of standard
-deviation K E P^(-1/n) per component, E the component's range over the particles.
+separate again at the next step through their velocities, theta <- theta + dt omega, so the
+angle spread does not collapse for good. The velocities are the weak point: with the arm's
+tiny process noise (0.001 rad/s per step against a first-guess spread of 1 rad/s) resampled
+copies separate by sqrt(Q) only, the cloud impoverishes, and the plain filter converges very
+slowly in P (on the free arm, 10 seeds, omega RMSE after 1 s: 0.032 / 0.020 rad/s at
+P = 10^4 against 0.0057 / 0.0036 for the EKF, UKF and EnKF). Roughening (Gordon et al. 1993,
+section 4) cures that: ``roughening=K`` adds after each resampling a jitter N(0, s_j^2) with
+s_j = K E_j P^(-1/n) per component j, E_j the component's range over the resampled particles;
+with Gordon's K = 0.2 the PF reaches the EKF's RMSE from P ~ 3000 on. It is off by default
+(K = 0: the textbook bootstrap filter, which converges to the exact posterior as P grows;
+roughening adds a little spread of its own and is a tuning choice).
 """
 
 from __future__ import annotations
@@ -146,7 +153,8 @@ def particle_filter(
             raise FilterError(METHOD, k, "all particle weights vanished (likelihood underflow)")
         w = np.exp(log_w - top)
         w /= w.sum(axis=-1, keepdims=True)
-        log_w = np.log(w)
+        with np.errstate(divide="ignore"):  # a weight that underflowed is log 0 = -inf
+            log_w = np.log(w)
         mu = np.sum(w[..., None] * flat, axis=-2)
         mean[:, k] = mu
         spread[:, k] = np.sqrt(np.sum(w[..., None] * (flat - mu[:, None, :]) ** 2, axis=-2))
