@@ -37,7 +37,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, montecarlo, params
 
 setup = params.load(params_dir)
 name = f"{method}-{ensemble_size}"
@@ -46,19 +46,15 @@ for scenario, seed_list in seeds.items():
         params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                          seed=s, duration=duration)
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"mc-{name}"
-arrays, summary = {}, {}
+arrays, steps = {}, {}
 for scenario, seed_list in seeds.items():
     scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,
                                                    seed_list, duration=duration)
     for k, v in scores.items():
         arrays[f"{scenario}/{k}"] = v
     arrays[f"{scenario}/seeds"] = np.array(seed_list)
-    steps = setup.scenario(scenario, duration).steps
-    summary[scenario] = {
-        "seeds": len(seed_list), "steps": steps,
-        "rmse_mean": dict(zip(experiment.STATE_NAMES, scores["rmse"].mean(0), strict=True)),
-        "batch_seconds_per_run_step": batch_seconds / (len(seed_list) * steps),
-    }
+    arrays[f"{scenario}/batch_seconds"] = np.array(batch_seconds)
+    steps[scenario] = setup.scenario(scenario, duration).steps
     print(f"{scenario}: {len(seed_list)} seeds, mean RMSE omega = "
           f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s")
 
@@ -77,7 +73,8 @@ plt.show()
 # %%
 artifacts.save_npz(out_dir / "mc.npz", **arrays)
 artifacts.write_json(out_dir / "mc.json", {
-    "name": name, "method": method, "ensemble_size": ensemble_size, "scenarios": summary,
+    "name": name, "method": method, "ensemble_size": ensemble_size,
+    "scenarios": montecarlo.summary(arrays, steps),
     "inputs_hash": inputs_hash,
     "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
 print(f"wrote {out_dir}")

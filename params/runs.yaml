@@ -14,6 +14,7 @@ monte_carlo:
   seeds:          {value: 100, unit: runs, source: "assumed: seeds per Table 1 cell; each seed a new truth, new measurements and a new first guess"}
   first_seed:     {value: 1000, unit: "1", source: "assumed: seeds first_seed, first_seed + 1, ...; shared by every method and size (paired comparisons)"}
   timing_repeats: {value: 7, unit: runs, source: "assumed: single runs timed per Table 1 cell (the first seeds), for the median filter time"}
+  block_seeds:    {value: 100, unit: runs, source: "assumed: seeds per Monte Carlo execution; a cell with more is split into blocks of this many seeds (separate executions, e.g. on a cluster), merged in seed order into the same numbers"}
   timing_best_of: {value: 2, unit: runs, source: "assumed: each timed seed is run this many times and the fastest kept (as timeit does): outliers from the machine drop out"}
 sweep:
   scenarios:      {value: [free, reach], unit: "1", source: "assumed: both scenarios"}

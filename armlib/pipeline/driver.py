@@ -35,14 +35,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, montecarlo, params
+from armlib.pipeline.executors import DaskExecutor, LocalExecutor
 from armlib.pipeline.lock import LockHeld, ReportsLock
 from armlib.pipeline.sources import code_hash
 
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = ROOT / "notebooks"
 TEMPLATES = Path(__file__).resolve().parent / "templates"
-KERNEL = "armlib"
 
 __all__ = ["Job", "jobs", "main", "run_pipeline"]
 
@@ -85,16 +85,17 @@ class Job:
     output folder (relative to the reports folder)."""
 
     name: str
-    notebook: Path
+    notebook: Path | None  # None: a merge of Monte Carlo blocks, done by the driver itself
     parameters: dict[str, Any]
     inputs_hash: str
     folder: str = ""
     timed: bool = False  # measures filter times for comparison: runs alone on the machine
+    blocks: tuple[str, ...] = ()  # a merge's block folders, in seed order
 
     @property
     def executed_name(self) -> str:
         """File name of the executed notebook in the output folder, e.g. 'estimate.ipynb'."""
-        return self.notebook.with_suffix(".ipynb").name
+        return "merge" if self.notebook is None else self.notebook.with_suffix(".ipynb").name
 
 
 def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
@@ -115,11 +116,23 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             {"scenario": run.scenario, "method": run.method,
              "ensemble_size": run.ensemble_size, "seed": run.seed},
             f"runs/{run.name}", parts=(*model, "runs.yaml:recording"))
+    block = setup.options["monte_carlo"]["block_seeds"]
     for mc in setup.monte_carlo:
-        add(f"mc-{mc.name}", NOTEBOOKS / "montecarlo.py",
-            {"method": mc.method, "ensemble_size": mc.ensemble_size,
-             "seeds": {sc: list(seeds) for sc, seeds in mc.seeds}},
-            f"mc/{mc.name}")
+        n_blocks = max(-(-len(seeds) // block) for _, seeds in mc.seeds)
+        parts = []
+        for b in range(n_blocks):
+            seeds = {sc: list(s[b * block:(b + 1) * block]) for sc, s in mc.seeds}
+            one = n_blocks == 1
+            add(f"mc-{mc.name}" if one else f"mc-{mc.name}-part{b + 1}of{n_blocks}",
+                NOTEBOOKS / "montecarlo.py",
+                {"method": mc.method, "ensemble_size": mc.ensemble_size,
+                 "seeds": {sc: v for sc, v in seeds.items() if v}},
+                f"mc/{mc.name}" if one else f"mc-blocks/{mc.name}/{b + 1}")
+            parts.append(out[-1])
+        if n_blocks > 1:
+            digest = hashlib.sha256(" ".join(j.inputs_hash for j in parts).encode())
+            out.append(Job(f"mc-{mc.name}", None, {}, digest.hexdigest()[:16], f"mc/{mc.name}",
+                           blocks=tuple(j.folder for j in parts)))
     cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
               "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
              for mc in setup.monte_carlo]
@@ -174,12 +187,15 @@ class _State:
 
     def __init__(self) -> None:
         self.signal: int | None = None
+        self.executor: LocalExecutor | DaskExecutor | None = None
 
     def stop(self, signum: int, _frame: Any = None) -> None:
         if self.signal is None:
             self.signal = signum
-            _log("stopping: interrupting the running kernels ...")
+            _log("stopping: interrupting the running executions ...")
         _kill_children()
+        if self.executor is not None:
+            self.executor.cancel()
 
 
 def _kill_children() -> None:
@@ -198,13 +214,12 @@ def _kill_children() -> None:
                 pass
 
 
-def _execute(job: Job, out: Path, state: _State, extra: dict[str, Any] | None = None,
+def _execute(job: Job, out: Path, state: _State, executor, extra: dict[str, Any] | None = None,
              finish=None) -> float:
     """Execute ``job`` into a fresh temporary folder, write its manifest, install it at
     ``out / job.folder``. ``finish(tmp)`` runs on the finished folder before the manifest.
     Returns the seconds it took."""
-    import jupytext
-    import papermill  # imported here: `python -m armlib.pipeline` with nothing to do stays fast
+    import jupytext  # imported here: `python -m armlib.pipeline` with nothing to do stays fast
 
     tmp_root = out / ".tmp"
     tmp_root.mkdir(parents=True, exist_ok=True)
@@ -214,10 +229,11 @@ def _execute(job: Job, out: Path, state: _State, extra: dict[str, Any] | None = 
     parameters |= extra or {}
     try:
         try:
-            nb = jupytext.read(job.notebook)
-            papermill.execute_notebook(
-                nb, str(tmp / job.executed_name), parameters=parameters, kernel_name=KERNEL,
-                cwd=str(NOTEBOOKS), progress_bar=False, log_output=False)
+            if job.notebook is None:
+                montecarlo.merge_blocks([out / b for b in job.blocks], tmp, job.inputs_hash)
+            else:
+                executor.execute(jupytext.read(job.notebook), tmp / job.executed_name,
+                                 parameters, NOTEBOOKS)
             if finish is not None:
                 finish(tmp)
             artifacts.write_manifest(tmp, job.inputs_hash)
@@ -231,6 +247,7 @@ def _execute(job: Job, out: Path, state: _State, extra: dict[str, Any] | None = 
                 artifacts.make_readable(tmp)
                 os.replace(tmp, failed)
             raise RunFailed(job.name, failed / job.executed_name, err) from err
+
         artifacts.make_readable(tmp)
         artifacts.install(tmp, out / job.folder)
     finally:
@@ -263,7 +280,9 @@ class _Progress:
         with self.lock:
             self.started += 1
             k = self.started
-        _log(f"[{k}/{self.total}] {job.name}: executing {job.notebook.name}")
+        what = f"merging {len(job.blocks)} blocks" if job.notebook is None else \
+            f"executing {job.notebook.name}"
+        _log(f"[{k}/{self.total}] {job.name}: {what}")
 
     def finish(self, job: Job, seconds: float | None) -> None:
         with self.lock:
@@ -283,9 +302,13 @@ def _previous_timings(out: Path) -> dict[str, float]:
         return {}
 
 
-def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2,
-                 duration: float | None = None) -> int:
-    """Execute what is missing or stale, then the report. Returns a process exit code."""
+def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float | None = None,
+                 scheduler: str | None = None) -> int:
+    """Execute what is missing or stale, then the report. Returns a process exit code.
+
+    scheduler: the address of a Dask scheduler; every notebook execution then runs there as a
+    task (the report is still built here). None: everything runs on this machine.
+    """
     total = time.perf_counter()
     try:
         setup = params.load(params_dir, duration=duration)
@@ -305,7 +328,15 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2,
     state = _State()
     handlers = {s: signal.signal(s, state.stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _build(setup, out, n_jobs, duration, state, total)
+        if scheduler:
+            try:
+                state.executor = DaskExecutor(scheduler, setup.folder)
+            except OSError as err:
+                _error(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({err})")
+                return 2
+        else:
+            state.executor = LocalExecutor(n_jobs)
+        return _build(setup, out, duration, state, total)
     except OSError as err:
         _error(f"{getattr(err, 'filename', None) or out}: {err.strerror or err}")
         return 1
@@ -313,11 +344,15 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2,
         for s, h in handlers.items():
             signal.signal(s, h)
         shutil.rmtree(out / ".tmp", ignore_errors=True)
+        if state.executor is not None:
+            state.executor.close()
         lock.release()
 
 
-def _build(setup: params.Setup, out: Path, n_jobs: int, duration: float | None,
-           state: _State, total: float) -> int:
+def _build(setup: params.Setup, out: Path, duration: float | None, state: _State,
+           total: float) -> int:
+    executor = state.executor
+    n_jobs = executor.slots
     run_jobs = jobs(setup, duration)
     todo = []
     for job in run_jobs:
@@ -331,7 +366,7 @@ def _build(setup: params.Setup, out: Path, n_jobs: int, duration: float | None,
     progress = _Progress(todo, _previous_timings(out), n_jobs)
     if todo:
         _log(f"{len(todo)} of {len(run_jobs)} executions to run ({up_to_date} up to date), "
-             f"{max(1, n_jobs)} side by side, the timing alone{progress.estimate()}")
+             f"{executor.describe()}, the timing alone{progress.estimate()}")
     else:
         _log(f"{len(run_jobs)} of {len(run_jobs)} executions up to date")
     failures: list[str] = []
@@ -342,7 +377,7 @@ def _build(setup: params.Setup, out: Path, n_jobs: int, duration: float | None,
             return
         progress.start(job)
         try:
-            seconds = _execute(job, out, state)
+            seconds = _execute(job, out, state, executor)
         except _Interrupted:
             return
         except RunFailed as err:
@@ -354,8 +389,11 @@ def _build(setup: params.Setup, out: Path, n_jobs: int, duration: float | None,
 
     # Everything side by side, then the timing execution alone: it times the filter for the
     # paper's timing claims, and another execution on the other core would disturb it.
-    with ThreadPoolExecutor(max_workers=max(1, n_jobs)) as pool:
-        list(pool.map(one, [j for j in todo if not j.timed]))
+    with ThreadPoolExecutor(max_workers=n_jobs) as pool:
+        list(pool.map(one, [j for j in todo if not j.timed and not j.blocks]))
+    for job in todo:  # the Monte Carlo blocks merged, then the timing alone
+        if job.blocks:
+            one(job)
     for job in todo:
         if job.timed:
             one(job)
@@ -403,7 +441,7 @@ def _build_report(job: Job, out: Path, state: _State) -> float:
         export_html(folder / job.executed_name, folder / "report.html")
 
     start = time.perf_counter()
-    _execute(job, out, state, finish=export)
+    _execute(job, out, state, LocalExecutor(1), finish=export)
     html = out / job.folder / "report.html"
     tmp = Path(tempfile.mkdtemp(prefix="report-html-", dir=out))
     try:
@@ -428,6 +466,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=int(os.environ.get("ARMLIB_JOBS", "2")))
     ap.add_argument("--duration", type=float, default=None,
                     help="override the simulated horizon (s), for quick runs")
+    ap.add_argument("--scheduler", default=os.environ.get("ARMLIB_SCHEDULER") or None,
+                    help="run the executions on the Dask cluster at this address "
+                         "(e.g. tcp://HOST:8786; env ARMLIB_SCHEDULER)")
     args = ap.parse_args(argv)
     if args.command == "check":
         try:
@@ -437,7 +478,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print(f"{args.params}: ok")
         return 0
-    return run_pipeline(args.params, args.out, args.jobs, args.duration)
+    return run_pipeline(args.params, args.out, args.jobs, args.duration, args.scheduler)
 
 
 if __name__ == "__main__":

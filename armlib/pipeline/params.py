@@ -256,6 +256,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "first_seed": Leaf(integer(0), "1"),
             "timing_repeats": Leaf(integer(2), "runs"),
             "timing_best_of": Leaf(integer(1), "runs"),
+            "block_seeds": Leaf(integer(1), "runs"),
         },
         "sweep": {
             "scenarios": Leaf(choices(SCENARIOS), "1"),
