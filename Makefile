@@ -7,8 +7,10 @@ SHELL := bash
 
 # The interpreter the environment is built with: the first supported one found, or PYTHON=...
 SUPPORTED := 3.11 3.12 3.13
-PYTHON ?= $(shell for v in $(SUPPORTED); do command -v python$$v && break; done 2>/dev/null | head -1)
-VENV := .venv
+PYTHON ?= $(shell for p in $(foreach v,$(SUPPORTED),python$(v)) python3; do \
+	"$$p" -c 'import sys; sys.exit(sys.version_info[:2] not in [(3, 11), (3, 12), (3, 13)])' \
+	2>/dev/null && command -v "$$p" && break; done | head -1)
+VENV ?= .venv
 PY := $(VENV)/bin/python
 ENV_STAMP := $(VENV)/.installed
 # pip prints a line for every find-links folder it skips on this machine; hide only those.

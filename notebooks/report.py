@@ -33,6 +33,7 @@ mc_dir = None             # None: REPORTS/mc
 mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
 timing_dir = None         # None: REPORTS/timing
 output_dir = None         # None: REPORTS/explore/report (a hand-run report never touches make's)
+execution = {}            # how the pipeline ran the executions (set by the pipeline)
 inputs_hash = ""
 
 # %%
@@ -68,16 +69,15 @@ display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte 
 #
 # The paper's Table 1 comes from one run per cell. Ours is a Monte Carlo: every cell is run over
 # many seeds (each a new truth, new measurements and a new first guess), and shows the mean RMSE
-# over
-# all analysis steps with its 95 % confidence interval (Student t). Filter time is the median CPU
-# time of single runs of the filter alone on this machine (2 cores; the best of a few repeats per
-# seed, so the executions running beside it disturb it less); the paper's time is its whole
-# simulation on its own machine, so only the ratios between cells compare. Accuracy, the paper's
-# undefined "96 %", is defined here as
+# over all analysis steps with its 95 % confidence interval (Student t). Filter time is the
+# median CPU time of the filter alone in single runs (how they were run: below the table); the
+# paper's time is its whole simulation on its own machine, so only the ratios between cells
+# compare. Accuracy, the paper's undefined "96 %", is defined here as
 # $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$.
 
 # %%
 display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes)))
+display(HTML(report.execution_text(execution, setup)))
 
 # %% [markdown]
 # ### The paper's claims, tested on paired differences
@@ -88,12 +88,10 @@ display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_siz
 # is *supported* when the whole 95 % interval of the mean difference lies on the claimed side of
 # zero, *contradicted* when it lies on the other side, and *not resolved* otherwise. The last column
 # gives the difference in the paper's own Table 1 (one run per cell) and whether our interval
-# excludes a difference that large. Times are CPU times of the filter alone, the best of a few
-# repeats
-# of each timed seed; the Monte Carlo executions run one at a time so that none disturbs another's
-# timing. A time interval reflects the scatter within one execution only: differences of a few
-# per cent between two executions (here, EnKF against EnKF-SR) are within what separate executions
-# of the same code vary by, so read those rows by their relative size (last column).
+# excludes a difference that large. Times are CPU times of the filter alone, measured as said
+# under Table 1. A time interval reflects the scatter within that one timing execution only:
+# differences of a few per cent (here, EnKF against EnKF-SR) are within what separate builds of
+# the same code vary by, so read those rows by their relative size (last column).
 
 # %%
 table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
@@ -104,6 +102,18 @@ display(HTML(table))
 
 # %%
 report.sweep_figure(mcs, "free", setup.paper)
+plt.show()
+
+# %% [markdown]
+# ### Does the ensemble know how wrong it is? Spread against error
+#
+# A filter's ensemble spread is its own estimate of its error. For every method and ensemble
+# size of the sweep, the mean spread over seeds against the mean RMSE: on the dashed line the
+# ensemble is consistent, below it overconfident (the spread understates the error), above it
+# underconfident.
+
+# %%
+report.consistency_figure(mcs, "free")
 plt.show()
 
 # %% [markdown]
@@ -140,6 +150,8 @@ if "reach" in scenarios:
     table, reach_verdicts = report.claims(mcs, "reach", tuple(table_sizes[:2]))
     display(HTML(table))
     report.sweep_figure(mcs, "reach")
+    plt.show()
+    report.consistency_figure(mcs, "reach")
     plt.show()
     display(HTML(report.table1(data, setup.paper, "reach")))
     report.velocity_figures(data, "reach", big)

@@ -142,7 +142,8 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     return out
 
 
-def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
+def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
+               execution: dict[str, Any] | None = None) -> Job:
     """The report notebook's job; its hash covers every run's hash, the report's code (its
     notebook, the tables and figures, the HTML exporter and its template) and the benchmark."""
     notebook = NOTEBOOKS / "report.py"
@@ -155,6 +156,7 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
         "reports_dir": str(out),
         "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
         "mc": [j.folder.split("/", 1)[1] for j in run_jobs if j.folder.startswith("mc/")],
+        "execution": execution or {},
     }
     bench = out / "bench.json"
     digest = setup.inputs_hash(
@@ -164,6 +166,7 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path) -> Job:
             notebook_hash(notebook, ("armlib.pipeline.htmlexport",), (TEMPLATES,)),
             _file_hash(ROOT / "environment.lock"),
             _file_hash(bench) if bench.is_file() else None,
+            execution,
         ],
     )
     return Job("report", notebook, parameters, digest, "report")
@@ -407,7 +410,8 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
             _error(f)
         _log("report not rebuilt: earlier results are unchanged")
         return 1
-    rep = report_job(setup, run_jobs, out)
+    rep = report_job(setup, run_jobs, out, {"side_by_side": n_jobs,
+                                            "where": executor.describe()})
     if artifacts.check_manifest(out / rep.folder, rep.inputs_hash) is None and (
             out / "report.html").is_file():
         _log(f"report up to date: {out / 'report.html'}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import html
+import json
 import subprocess
 from pathlib import Path
 from typing import Any
@@ -160,11 +161,45 @@ def energy_figure(arm: Arm, x0: np.ndarray, dt: float, seconds: float) -> plt.Fi
     return fig
 
 
+def _whole(value: Any) -> Any:
+    """A parameter's value for the set-up table: matrices row by row, nothing cut off."""
+    if isinstance(value, list) and value and all(isinstance(r, list) for r in value):
+        return Raw("<br>".join(html.escape(json.dumps(r)) for r in value))
+    return json.dumps(value) if isinstance(value, list) else value
+
+
+def _raw_value(setup: Setup, file: str, key: str) -> Any:
+    node: Any = setup.raw.get(file, {})
+    for part in key.split("."):
+        node = node.get(part, {}) if isinstance(node, dict) else {}
+    return node.get("value") if isinstance(node, dict) else None
+
+
 def setup_table(setup: Setup) -> str:
-    """Every parameter with its unit, and whether it is the paper's or assumed."""
-    rows = [[r["file"], r["key"], r["value"], r["unit"], r["origin"], r["source"]]
-            for r in setup.table]
+    """Every parameter (matrices whole) with its unit, and whether it is the paper's or
+    assumed."""
+    rows = []
+    for r in setup.table:
+        value = _raw_value(setup, r["file"], r["key"])
+        rows.append([r["file"], r["key"], _whole(value) if value is not None else r["value"],
+                     r["unit"], r["origin"], r["source"]])
     return html_table(["file", "key", "value", "unit", "paper / assumed", "source"], rows)
+
+
+def execution_text(execution: dict[str, Any], setup: Setup) -> str:
+    """How this build ran its executions and timed the filter, from what the pipeline did."""
+    mc = setup.options["monte_carlo"]
+    side = execution.get("side_by_side")
+    where = execution.get("where")
+    if side is None:
+        ran = "This report was run by hand: how the executions ran is not known here."
+    else:
+        ran = (f"The single runs and the Monte Carlo executions ran {where}; the timing "
+               "execution ran after them, alone, going seed by seed through every cell.")
+    return (f"<p>{html.escape(ran)} Each timed seed's filter was run {mc['timing_best_of']} "
+            f"times and the fastest kept; {mc['timing_repeats']} seeds are timed per Table 1 "
+            "cell. The times are CPU seconds of the filter alone, after its compiled kernels "
+            "were loaded (no compilation is ever timed).</p>")
 
 
 def sha256_file(path: str | Path) -> str:
@@ -224,8 +259,6 @@ def load_mc(mc_dir: str | Path, names: list[str] | None = None,
     With ``timing_dir`` (timing.ipynb's output), each cell also gets its filter times as
     'SCENARIO/seconds' (CPU, best of repeats, per timed seed) and 'SCENARIO/wall_seconds'.
     """
-    import json
-
     from armlib.pipeline.artifacts import MANIFEST, verified
 
     mc_dir = Path(mc_dir)
@@ -256,7 +289,8 @@ def _mc_cell(mc: MC, scenario: str, method: str, size: int) -> dict[str, np.ndar
     if entry is None or f"{scenario}/rmse" not in entry[1]:
         return None
     a = entry[1]
-    return {k.split("/", 1)[1]: v for k, v in a.items() if k.startswith(f"{scenario}/")}
+    return {k.split("/", 1)[1]: v for k, v in a.items()
+            if k.startswith(f"{scenario}/") and np.ndim(v) > 0}  # per-seed arrays only
 
 
 def _fmt_interval(samples: np.ndarray, digits: int = 4) -> str:
@@ -276,7 +310,8 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
     rows = []
     for key, label in ((2, "RMSE ω1 shoulder (rad/s)"), (3, "RMSE ω2 elbow (rad/s)"),
                        ("time", "median filter time (CPU s)"),
-                       ("acc", "accuracy ω1, ω2 (%; the paper: > 96)")):
+                       ("acc", "accuracy ω1, ω2 (%; the paper: > 96)" if scenario == "free"
+                        else "accuracy ω1, ω2 (%)")):
         row = [label]
         for n, m in cells:
             a = _mc_cell(mc, scenario, m, n)
@@ -298,8 +333,10 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
     reps = {len(_mc_cell(mc, scenario, m, n)["seconds"]) for n, m in cells}
     caption = (f"Table 1, {scenario} scenario, Monte Carlo over {'/'.join(map(str, seeds))} "
                "seeds: mean RMSE [95 % confidence interval]; median CPU time of the filter "
-               f"over {'/'.join(map(str, reps))} single runs (best of repeats each); the paper's "
-               "single-run value below (its time: the whole simulation on its machine)")
+               f"over {'/'.join(map(str, reps))} single runs (best of repeats each)")
+    if scenario == "free":
+        caption += ("; the paper's single-run value below (its time: the whole simulation on "
+                    "its machine)")
     return html_table(header, rows, caption=caption)
 
 
@@ -377,10 +414,16 @@ def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
                      str(len(d)), v, size_cell])
         out.append({"claim": text, "mean": mean, "low": low, "high": high, "n": len(d),
                     "verdict": v, "paper_difference": theirs})
-    table = html_table(["the paper's claim", "paired difference", "mean", "95 % interval",
-                        "seeds", "verdict", "the paper's own difference"], rows,
-                       caption=f"Paired comparisons, {scenario} scenario, on common random "
-                       "numbers (same truth, measurements and first guess per seed)")
+    if paper is None:  # no claim of the paper's: the same comparisons, as our own questions
+        header = ["comparison", "paired difference", "mean", "95 % interval", "seeds",
+                  "verdict", "relative size"]
+    else:
+        header = ["the paper's claim", "paired difference", "mean", "95 % interval", "seeds",
+                  "verdict", "the paper's own difference"]
+    table = html_table(header, rows, caption=f"Paired comparisons, {scenario} scenario, on "
+                       "common random numbers (same truth, measurements and first guess per "
+                       "seed)" + ("" if paper is not None else "; the paper makes no claim "
+                                  "about this scenario"))
     return table, out
 
 
@@ -427,6 +470,40 @@ def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> 
     fig.suptitle(f"Ensemble-size sweep, {scenario} scenario, {common} seeds per point "
                  "(the same at every N)" + (" — the paper's Table 1: stars"
                                             if scenario == "free" else ""))
+    return fig
+
+
+def consistency_figure(mc: MC, scenario: str) -> plt.Figure:
+    """Does the ensemble know how wrong it is? Mean spread against mean RMSE of omega1 and
+    omega2 for every method and ensemble size, with the ideal line spread = RMSE."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
+    top = 0.0
+    for k, method in enumerate(METHOD_LABELS):
+        sizes = sorted(int(n.split("-")[-1]) for n in mc if n.rsplit("-", 1)[0] == method
+                       and _mc_cell(mc, scenario, method, int(n.split("-")[-1])) is not None)
+        for ax, key in zip(axes, (2, 3), strict=True):
+            cells = [_mc_cell(mc, scenario, method, n) for n in sizes]
+            rmse = np.array([c["rmse"][:, key].mean() for c in cells])
+            spread = np.array([c["spread"][:, key].mean() for c in cells])
+            if not len(rmse):
+                continue
+            top = max(top, rmse.max(), spread.max())
+            ax.plot(rmse, spread, "o-", ms=4, color=f"C{k + 1}", label=METHOD_LABELS[method])
+            for n, x, y in zip(sizes, rmse, spread, strict=True):
+                ax.annotate(f"{n}", (x, y), textcoords="offset points", xytext=(4, -10),
+                            fontsize=7, color=f"C{k + 1}")
+    for ax, title in zip(axes, ("ω1 shoulder", "ω2 elbow"), strict=True):
+        ax.plot([0, 1.1 * top], [0, 1.1 * top], "k--", lw=1, label="spread = RMSE (ideal)")
+        ax.set_xlim(0, 1.1 * top)
+        ax.set_ylim(0, 1.1 * top)
+        ax.set_aspect("equal")
+        ax.set_xlabel("mean RMSE over seeds (rad/s)")
+        ax.set_ylabel("mean ensemble spread (rad/s)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"Consistency, {scenario} scenario: below the line the ensemble is "
+                 "overconfident, above it underconfident (labels: N)")
     return fig
 
 

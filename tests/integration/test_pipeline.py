@@ -39,6 +39,19 @@ def test_every_run_has_complete_metrics(built):
         assert (folder / "estimate.ipynb").exists()
 
 
+def test_filter_times_of_one_size_agree_no_compilation_inside(built):
+    # The kernels are compiled before any timer starts: every run of one ensemble size takes
+    # about the same filter time, the first ones included (a compilation takes seconds). The
+    # floor of 20 ms keeps the check off the machine's scheduling noise on these tiny runs.
+    _, out, _ = built
+    by_size: dict[int, list[float]] = {}
+    for name in RUNS:
+        m = json.loads((out / "runs" / name / "metrics.json").read_text())
+        by_size.setdefault(m["ensemble_size"], []).append(m["filter_cpu_seconds"])
+    for size, seconds in by_size.items():
+        assert max(seconds) <= 3 * max(min(seconds), 0.02), (size, seconds)
+
+
 def test_recordings_verify_and_hold_the_entities(built):
     _, out, _ = built
     rrd = out / "runs" / "free-enkf_sr-30" / "recording.rrd"
@@ -94,6 +107,9 @@ def test_report_holds_every_run_and_no_outside_url(built):
     for label in ("EnKF, N = 20", "EnKF-SR, N = 30", "Monte Carlo over 5 seeds",
                   "Paired comparisons", "The sign of", "environment.lock sha256"):
         assert label in text, label
+    for stale in ("one at a time", "disturb it less", "0, ..."):  # untrue text, cut matrices
+        assert stale not in text, stale
+    assert "ran 2 side by side" in text and "the timing execution ran after them, alone" in text
     stamp = json.loads((out / "report" / "report.json").read_text())
     verdicts = [v["verdict"] for v in stamp["verdicts"]["free"]]
     assert len(verdicts) == 12

@@ -1,0 +1,114 @@
+"""The pipeline on a real Dask cluster: a scheduler and two workers started with the dask CLI on
+127.0.0.1, the tiny pipeline sent through them with its Monte Carlo split into seed blocks, one
+worker killed mid-run; the numbers equal the local build's (apart from timings)."""
+
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from helpers import DURATION, ROOT
+
+BIN = Path(sys.executable).parent
+TIMINGS = {"filter_seconds", "filter_cpu_seconds", "date", "versions"}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _start(*argv: str) -> subprocess.Popen:
+    return subprocess.Popen([str(BIN / "dask"), *argv], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(timeout=30)
+
+
+@pytest.fixture
+def cluster():
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    scheduler = _start("scheduler", "--host", "127.0.0.1", "--port", str(port),
+                       "--no-dashboard")
+    workers = [_start("worker", address, "--nthreads", "1", "--host", "127.0.0.1",
+                      "--no-dashboard", "--name", f"w{i}") for i in range(2)]
+    try:
+        from distributed import Client
+
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address, workers
+    finally:
+        for proc in [*workers, scheduler]:
+            _stop(proc)
+
+
+def _blocks(params_dir: Path, seeds: int) -> None:
+    data = yaml.safe_load((params_dir / "runs.yaml").read_text())
+    data["monte_carlo"]["block_seeds"]["value"] = seeds
+    (params_dir / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def test_pipeline_on_a_dask_cluster_with_a_killed_worker(built, cluster, tmp_path):
+    local_params, local, _ = built
+    address, workers = cluster
+    params_dir = Path(shutil.copytree(local_params, tmp_path / "params"))
+    _blocks(params_dir, 2)  # 5 seeds per cell: blocks of 2, 2 and 1, merged in seed order
+    out = tmp_path / "reports"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
+         "--out", str(out), "--duration", str(DURATION), "--scheduler", address],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
+    lines, killed, deadline = [], False, time.monotonic() + 900
+    for line in proc.stdout:
+        lines.append(line)
+        if not killed and re.search(r"\] \S+: done in ", line):
+            _stop(workers[0])  # mid-run: its running task must be run again elsewhere
+            killed = True
+        assert time.monotonic() < deadline, "".join(lines)
+    assert proc.wait() == 0, "".join(lines)
+    text = "".join(lines)
+    assert killed and "on the Dask cluster" in text and "merging 3 blocks" in text
+    for folder in sorted((local / "runs").iterdir()):
+        a = json.loads((folder / "metrics.json").read_text())
+        b = json.loads((out / "runs" / folder.name / "metrics.json").read_text())
+        assert {k: v for k, v in a.items() if k not in TIMINGS} == \
+            {k: v for k, v in b.items() if k not in TIMINGS}, folder.name
+    for folder in sorted((local / "mc").iterdir()):
+        with np.load(folder / "mc.npz") as x, np.load(out / "mc" / folder.name / "mc.npz") as y:
+            assert sorted(x.files) == sorted(y.files)
+            for k in x.files:
+                if not k.endswith("seconds"):
+                    assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
+    assert (out / "report.html").is_file()
+
+
+def test_an_unreachable_scheduler_is_one_line(built, tmp_path):
+    params_dir, _, _ = built
+    port = _free_port()
+    proc = subprocess.run(
+        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
+         "--out", str(tmp_path / "r"), "--duration", str(DURATION),
+         "--scheduler", f"tcp://127.0.0.1:{port}"], capture_output=True, text=True, cwd=ROOT,
+        timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith(f"error: --scheduler tcp://127.0.0.1:{port}: cannot "
+                                          "reach the Dask scheduler")
+    assert len(proc.stderr.strip().splitlines()) == 1
