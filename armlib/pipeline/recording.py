@@ -2,17 +2,44 @@
 
 Entities written by :func:`write_recording` (timeline ``t``, a duration in seconds):
 
+    error/{theta1,theta2,omega1,omega2}/error        Scalars, estimate - truth, T rows each
+    error/{theta1,theta2,omega1,omega2}/plus_2sd     Scalars, +2 spread ("+2sd"), T rows each
+    error/{theta1,theta2,omega1,omega2}/minus_2sd    Scalars, -2 spread ("-2sd"), T rows each
+    residual/{theta1,theta2}          Scalars, measured - estimated angle z_k - H x_k (rad), T rows
     state/{theta1,theta2}/{truth,estimate,upper,lower,measurement}   Scalars, T rows each
     state/{omega1,omega2}/{truth,estimate,upper,lower}                Scalars, T rows each
     arm/truth, arm/estimate           LineStrips2D shoulder-elbow-hand (m), one strip per step
     arm/ensemble                      Points2D, the ensemble members' hands (m), N points per step
     arm/hand_path/truth, arm/hand_path/estimate     static LineStrips2D, the whole hand path
+    phase/{theta1_omega1,theta2_omega2}/members     Points2D, members - estimate, N per step
+    phase/{theta1_omega1,theta2_omega2}/truth       Points2D, truth - estimate, 1 per step
+    phase/{theta1_omega1,theta2_omega2}/estimate    static Points2D at the origin
 
-Every ``arm/...`` entity also carries a static ``Transform3D(scale=[1, -1, 1])``, see below.
+``arm/ensemble`` and ``phase/...`` are written only when ensembles are given (and hold at most
+``max_ensemble_points`` members a step). Every ``arm/...`` and ``phase/...`` entity also carries a
+static ``Transform3D(scale=[1, -1, 1])``, see below.
 
-``upper``/``lower`` are estimate +- spread (the ensemble standard deviation). Series styling
-(``SeriesLines``/``SeriesPoints``, strip and point colours) is logged static on the same entities.
-Every time series is sent with ``rec.send_columns``; nothing is logged once per time step.
+``upper``/``lower`` are estimate +- spread (the ensemble standard deviation); the error band is
++-2 spread around zero, so a filter whose spread matches its error keeps ``error`` inside it
+about 95 % of the time. The residual uses the analysis mean (the forecast mean, which the
+innovation z_k - H x_k^f would need, is not passed in), so it is smaller than the innovation.
+The ``phase`` views are centred on the estimate and in the states' own units (x theta_j in rad,
+y omega_j in rad/s); their bounds are +-:data:`PHASE_HALF_WIDTH_SD` median spreads per axis.
+
+Styling: truth near-black and thick, estimate orange and thin, the +-sd band light translucent
+orange, measurements blue points, errors dark red with a blue +-2 sd band, the ensemble
+translucent purple. It is logged static (``SeriesLines``/``SeriesPoints``, colours, radii) on
+the same entities. Every time series is sent with ``rec.send_columns``; nothing is logged once
+per time step.
+
+Layout (:func:`default_blueprint`): tab "errors" first, with the omega1/omega2 error views on
+top, the two state-space scatters and the arm below, the angle errors and residuals at the
+bottom; tab "states" holds the arm beside the plain state plots.
+
+Writing: the recording is encoded by rerun's in-memory sink and the bytes are then written
+by plain Python (free-space check, temporary file, fsync, rename). So a full disk, a missing or
+read-only directory or an I/O error raises an ``OSError`` naming the path at once; rerun's
+file sink instead logs "No space left on device" and then blocks forever in ``disconnect``.
 
 Reproducibility: ``log_time`` is disabled, the wall-clock recording start time is not sent
 (``send_properties=False``; only the recording name, ``recording_id``, is sent as a property) and
@@ -26,23 +53,26 @@ environment variable of the SDK turns these off.
 
 Display orientation: the logged arm coordinates are metres with y up (the paper's convention;
 shoulder at the origin, the start posture's hand at about (-0.02, 0.45) m). Rerun's 2D view draws
-+y downwards and ignores ``ViewCoordinates`` (rerun issue #1387), an inverted ``VisualBounds2D``
-y range is normalised away, and a transform on the view's origin entity ``arm`` is not applied to
-the view itself. So each ``arm/...`` leaf entity carries a static ``Transform3D(scale=[1, -1, 1])``
-(:data:`DISPLAY_FLIP`): the viewer draws the arm the right way up (hand above the shoulder,
-checked in the rerun 0.41 web viewer), while the stored positions, and the component values the
++y downwards and ignores ``ViewCoordinates`` (a known rerun limitation), an inverted
+``VisualBounds2D`` y range is normalised away, and a transform on the view's origin entity
+``arm`` is not applied to the view itself. So each ``arm/...`` and ``phase/...`` leaf entity
+carries a static ``Transform3D(scale=[1, -1, 1])`` (:data:`DISPLAY_FLIP`): the viewer draws the
+arm the right way up (hand above the shoulder, checked in the rerun 0.41 web viewer) and omega
+upwards in the state-space views, while the stored positions, and the component values the
 viewer lists for an entity, stay y-up. Two places show the display frame instead: the 2D view's
 "Hover position" readout (its y has the opposite sign) and any 3D view of ``arm``. Whoever reads
 positions out of the file gets y-up metres as long as they do not apply that transform.
 
-Limitations: if the process is killed outright (SIGKILL, power loss before the rename), a hidden
+Limitations: the whole file is held in memory once (rerun's buffer, then the bytes) before it is
+written. If the process is killed outright (SIGKILL, power loss before the rename), a hidden
 ``.<name>.<hex>.tmp`` file may be left next to ``path``; ``path`` itself is never half-written.
 """
 
 from __future__ import annotations
 
-import contextlib
+import errno
 import os
+import shutil
 import subprocess
 import sys
 import uuid
@@ -59,10 +89,14 @@ from armlib.kinematics import forward
 __all__ = [
     "ARM_ENTITIES",
     "DISPLAY_FLIP",
+    "PHASE_ENTITIES",
+    "PHASE_HALF_WIDTH_SD",
+    "PHASE_PAIRS",
     "STATE_NAMES",
     "compare",
     "default_blueprint",
     "entity_time_counts",
+    "phase_bounds",
     "verify",
     "write_recording",
 ]
@@ -72,16 +106,21 @@ STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "omega1", "omega2"
 _UNITS = ("rad", "rad", "rad/s", "rad/s")
 _TIMELINE = "t"
 
-_TRUTH = (46, 204, 113)  # green
-_ESTIMATE = (52, 152, 219)  # blue
-_BOUND = (52, 152, 219, 140)  # translucent blue
-_MEASUREMENT = (231, 76, 60)  # red
+# Truth dark and thick, estimate orange and thin, bands in lighter, translucent shades.
+_TRUTH = (20, 20, 20)  # near-black
+_ESTIMATE = (230, 126, 34)  # orange
+_BAND = (243, 156, 18, 150)  # translucent light orange: estimate +- sd in the state plots
+_MEASUREMENT = (41, 128, 185)  # blue
 _ENSEMBLE = (155, 89, 182, 150)  # translucent purple
+_ERROR = (192, 57, 43)  # dark red: estimate - truth
+_BAND_2SD = (52, 152, 219)  # blue: +-2 sd around zero in the error views
+_RESIDUAL = (142, 68, 173)  # purple: measured - estimated
+_TRUTH_WIDTH, _ESTIMATE_WIDTH, _BAND_WIDTH = 3.0, 1.5, 1.0
 
-#: Display-only transform logged (static) on every ``arm/...`` entity: mirrors y so that Rerun's
-#: y-down 2D view shows the y-up data the right way up (see the module docstring).
+#: Display-only transform logged (static) on every ``arm/...`` and ``phase/...`` entity: mirrors
+#: y so that Rerun's y-down 2D view shows the y-up data the right way up (module docstring).
 DISPLAY_FLIP: tuple[float, float, float] = (1.0, -1.0, 1.0)
-#: The entities that carry :data:`DISPLAY_FLIP` (``arm/ensemble`` only when ensembles are given).
+#: The arm entities that carry :data:`DISPLAY_FLIP` (``arm/ensemble`` only with ensembles).
 ARM_ENTITIES: tuple[str, ...] = (
     "arm/truth",
     "arm/estimate",
@@ -89,6 +128,14 @@ ARM_ENTITIES: tuple[str, ...] = (
     "arm/hand_path/truth",
     "arm/hand_path/estimate",
 )
+#: The (theta_j, omega_j) state-space pairs, by state index, and their ``phase/...`` names.
+PHASE_PAIRS: dict[str, tuple[int, int]] = {"theta1_omega1": (0, 2), "theta2_omega2": (1, 3)}
+#: The state-space scatter entities (only with ensembles); they carry :data:`DISPLAY_FLIP` too.
+PHASE_ENTITIES: tuple[str, ...] = tuple(
+    f"phase/{pair}/{leaf}" for pair in PHASE_PAIRS for leaf in ("members", "truth", "estimate")
+)
+#: Half-width of a state-space view, in ensemble standard deviations (median over time).
+PHASE_HALF_WIDTH_SD = 5.0
 # 2D draw order (higher on top): hand paths, then the truth arm, the thinner estimate arm inside
 # it, and the ensemble's hands above all.
 _DRAW_ORDER = {"hand_path": 10.0, "truth": 20.0, "estimate": 21.0, "ensemble": 30.0}
@@ -126,6 +173,20 @@ def _send_scalars(
     rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=values))
 
 
+def _send_series(
+    rec: rr.RecordingStream,
+    path: str,
+    index: list[rr.TimeColumn],
+    values: np.ndarray,
+    colour: tuple[int, ...],
+    width: float,
+    label: str,
+) -> None:
+    """One styled line series: static ``SeriesLines``, then the (T,) values, columnar."""
+    rec.log(path, rr.SeriesLines(colors=[colour], widths=[width], names=[label]), static=True)
+    _send_scalars(rec, path, index, values)
+
+
 def _log_state(
     rec: rr.RecordingStream,
     index: list[rr.TimeColumn],
@@ -138,20 +199,15 @@ def _log_state(
     for i, name in enumerate(STATE_NAMES):
         base = f"state/{name}"
         series = {
-            "truth": (truth[:, i], _TRUTH, 2.0, "truth"),
-            "estimate": (estimate[:, i], _ESTIMATE, 2.0, "estimate"),
-            "upper": (estimate[:, i] + spread[:, i], _BOUND, 1.0, "estimate ± sd"),
-            "lower": (estimate[:, i] - spread[:, i], _BOUND, 1.0, "estimate ± sd"),
+            "truth": (truth[:, i], _TRUTH, _TRUTH_WIDTH, "truth"),
+            "estimate": (estimate[:, i], _ESTIMATE, _ESTIMATE_WIDTH, "estimate"),
+            "upper": (estimate[:, i] + spread[:, i], _BAND, _BAND_WIDTH, "estimate ± sd"),
+            "lower": (estimate[:, i] - spread[:, i], _BAND, _BAND_WIDTH, "estimate ± sd"),
         }
         # Short legend names (the view title carries the variable and unit) so the legend covers
         # less of the plot; upper and lower share one name, hence one legend entry.
         for leaf, (values, colour, width, label) in series.items():
-            rec.log(
-                f"{base}/{leaf}",
-                rr.SeriesLines(colors=[colour], widths=[width], names=[label]),
-                static=True,
-            )
-            _send_scalars(rec, f"{base}/{leaf}", index, values)
+            _send_series(rec, f"{base}/{leaf}", index, values, colour, width, label)
         if i < observations.shape[1]:  # only the angles are measured
             rec.log(
                 f"{base}/measurement",
@@ -164,6 +220,93 @@ def _log_state(
                 static=True,
             )
             _send_scalars(rec, f"{base}/measurement", index, observations[:, i])
+
+
+def _log_errors(
+    rec: rr.RecordingStream,
+    index: list[rr.TimeColumn],
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    spread: np.ndarray,
+    observations: np.ndarray,
+) -> None:
+    """``error/<state>/{error,plus_2sd,minus_2sd}`` and ``residual/<angle>``, columnar.
+
+    error = estimate - truth with the band +-2 spread around zero: a consistent filter keeps
+    the error inside the band about 95 % of the time. The residual is measured minus estimated
+    angle, z_k - H x_k with the analysis mean x_k (the forecast mean, hence the innovation, is
+    not stored): it should look like white noise of the measurement's size.
+    """
+    for i, name in enumerate(STATE_NAMES):
+        base = f"error/{name}"
+        _send_series(rec, f"{base}/error", index, estimate[:, i] - truth[:, i], _ERROR, 2.0,
+                     "estimate − truth")
+        _send_series(rec, f"{base}/plus_2sd", index, 2.0 * spread[:, i], _BAND_2SD, 1.5, "+2sd")
+        _send_series(rec, f"{base}/minus_2sd", index, -2.0 * spread[:, i], _BAND_2SD, 1.5,
+                     "-2sd")
+    for i, name in enumerate(STATE_NAMES[: observations.shape[1]]):
+        _send_series(rec, f"residual/{name}", index, observations[:, i] - estimate[:, i],
+                     _RESIDUAL, 1.5, "measured − estimated")
+
+
+def phase_bounds(spread: np.ndarray) -> dict[str, tuple[float, float]]:
+    """Half-widths (x, y) of each ``phase/<pair>`` view: :data:`PHASE_HALF_WIDTH_SD` times the
+    median spread of theta_j and omega_j over time (1.0 where that median is zero)."""
+    median = np.median(spread, axis=0)
+    median = np.where(median > 0, median, 1.0)
+    return {
+        pair: (float(PHASE_HALF_WIDTH_SD * median[ix]), float(PHASE_HALF_WIDTH_SD * median[iy]))
+        for pair, (ix, iy) in PHASE_PAIRS.items()
+    }
+
+
+def _log_phase(
+    rec: rr.RecordingStream,
+    index: list[rr.TimeColumn],
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    ensembles: np.ndarray,
+    max_points: int | None,
+) -> None:
+    """``phase/<pair>/{members,truth,estimate}``: the ensemble in (theta_j, omega_j) at each step.
+
+    Centred on the estimate and in the states' own units (rad, rad/s): members - estimate as a
+    cloud, truth - estimate as one large black marker, the estimate itself a static orange
+    marker at the origin. truth, estimate: (T, 4); ensembles: (T, N, 4).
+    """
+    members = ensembles if max_points is None else ensembles[:, :max_points]
+    n_steps, n_members = members.shape[:2]
+    for pair, (ix, iy) in PHASE_PAIRS.items():
+        base = f"phase/{pair}"
+        cols = [ix, iy]
+        rec.log(
+            f"{base}/members",
+            rr.Points2D.from_fields(colors=[_ENSEMBLE], radii=[rr.Radius.ui_points(2.5)],
+                                    draw_order=30.0),
+            static=True,
+        )
+        deviations = members[..., cols] - estimate[:, None, cols]  # (T, N, 2)
+        columns = rr.Points2D.columns(positions=deviations.reshape(-1, 2)).partition(
+            np.full(n_steps, n_members, dtype=np.int64)
+        )
+        rec.send_columns(f"{base}/members", indexes=index, columns=columns)
+        rec.log(
+            f"{base}/truth",
+            rr.Points2D.from_fields(colors=[_TRUTH], radii=[rr.Radius.ui_points(7.0)],
+                                    labels=["truth"], show_labels=False, draw_order=40.0),
+            static=True,
+        )
+        offset = truth[:, cols] - estimate[:, cols]  # (T, 2): one point a step
+        rec.send_columns(f"{base}/truth", indexes=index,
+                         columns=rr.Points2D.columns(positions=offset))
+        rec.log(
+            f"{base}/estimate",
+            rr.Points2D([[0.0, 0.0]], colors=[_ESTIMATE], radii=[rr.Radius.ui_points(4.0)],
+                        labels=["estimate"], show_labels=False, draw_order=35.0),
+            static=True,
+        )
+        for leaf in ("members", "truth", "estimate"):
+            _log_display_flip(rec, f"{base}/{leaf}")
 
 
 def _arm_strips(arm: Arm, theta: np.ndarray) -> np.ndarray:
@@ -186,7 +329,7 @@ def _log_arm(
     """
     for leaf, state, colour, radius in (
         ("truth", truth, _TRUTH, 0.008),
-        ("estimate", estimate, _ESTIMATE, 0.004),
+        ("estimate", estimate, _ESTIMATE, 0.003),
     ):
         strips = _arm_strips(arm, state[:, :2])  # (T, 3, 2)
         path = f"arm/{leaf}"
@@ -253,31 +396,78 @@ def _stable_ids(parts: Iterable[rrb.View | rrb.Container], namespace: str) -> No
         part.id = uuid.uuid5(root, f"{k}:{type(part).__name__}:{part.name}")
 
 
-def default_blueprint(arm: Arm, *, namespace: str = "armlib/run") -> rrb.Blueprint:
-    """The default layout: the arm (2D, metres) beside omega1/omega2 plots and angle tabs.
+def default_blueprint(
+    arm: Arm,
+    *,
+    namespace: str = "armlib/run",
+    phase_half_widths: dict[str, tuple[float, float]] | None = None,
+) -> rrb.Blueprint:
+    """The default layout: two tabs, "errors" (shown first) and "states".
 
-    The arm view frames the whole reachable disk around the shoulder (the free arm swings below
-    it); it is symmetric, so the display flip does not move it. View titles carry the units.
+    "errors" answers how wrong the filter is and whether it knows it: on top the omega1/omega2
+    errors with their +-2 sd band; below them the two state-space scatters (when
+    ``phase_half_widths``, from :func:`phase_bounds`, is given) and the arm; at the bottom the
+    angle errors and the measurement residuals. "states" is the arm beside the plain state plots
+    (truth, estimate +- sd, measurements). The arm views frame the whole reachable disk around
+    the shoulder; it is symmetric, so the display flip does not move it. Titles carry the units.
     """
     reach = 1.15 * (arm.L1 + arm.L2)
-    arm_view = rrb.Spatial2DView(
-        origin="arm",
-        name="arm (m, y up)",
-        visual_bounds=rrb.VisualBounds2D(x_range=[-reach, reach], y_range=[-reach, reach]),
-    )
-    series = {
+    legend = rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop)
+
+    def arm_view() -> rrb.Spatial2DView:
+        return rrb.Spatial2DView(
+            origin="arm",
+            name="arm (m, y up)",
+            visual_bounds=rrb.VisualBounds2D(x_range=[-reach, reach], y_range=[-reach, reach]),
+        )
+
+    errors = {
         name: rrb.TimeSeriesView(
-            origin=f"state/{name}",
-            name=f"{name} ({unit})",
-            plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop),
+            origin=f"error/{name}", name=f"error {name} = estimate − truth ({unit}), ±2 sd",
+            plot_legend=legend,
         )
         for name, unit in zip(STATE_NAMES, _UNITS, strict=True)
     }
+    residuals = [
+        rrb.TimeSeriesView(origin=f"residual/{name}",
+                           name=f"residual {name} = measured − estimated (rad)", plot_legend=legend)
+        for name in STATE_NAMES[:2]
+    ]
+    phases = [
+        rrb.Spatial2DView(
+            origin=f"phase/{pair}",
+            name=f"ensemble − estimate: {pair.replace('_', ' (rad) vs ')} (rad/s)",
+            visual_bounds=rrb.VisualBounds2D(x_range=[-hx, hx], y_range=[-hy, hy]),
+        )
+        for pair, (hx, hy) in (phase_half_widths or {}).items()
+    ]
+    arm_first = arm_view()
+    top = rrb.Horizontal(errors["omega1"], errors["omega2"])
+    middle = rrb.Horizontal(*phases, arm_first)
+    bottom = rrb.Horizontal(errors["theta1"], errors["theta2"], *residuals)
+    errors_tab = rrb.Vertical(top, middle, bottom, row_shares=[3, 3, 2], name="errors")
+
+    series = {
+        name: rrb.TimeSeriesView(origin=f"state/{name}", name=f"{name} ({unit})",
+                                 plot_legend=legend)
+        for name, unit in zip(STATE_NAMES, _UNITS, strict=True)
+    }
+    arm_second = arm_view()
     angles = rrb.Tabs(series["theta1"], series["theta2"], name="angles")
     column = rrb.Vertical(series["omega1"], series["omega2"], angles, row_shares=[2, 2, 1.5])
-    root = rrb.Horizontal(arm_view, column, column_shares=[1, 1])
-    _stable_ids([arm_view, *series.values(), angles, column, root], namespace)
-    return rrb.Blueprint(root, collapse_panels=False)
+    states_tab = rrb.Horizontal(arm_second, column, column_shares=[1, 1], name="states")
+    root = rrb.Tabs(errors_tab, states_tab, active_tab=0)
+    _stable_ids(
+        [*errors.values(), *residuals, *phases, arm_first, top, middle, bottom, errors_tab,
+         *series.values(), arm_second, angles, column, states_tab, root],
+        namespace,
+    )
+    return rrb.Blueprint(
+        root,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="expanded"),
+    )
 
 
 def _temp_path(path: Path) -> Path:
@@ -340,31 +530,100 @@ def write_recording(
     if max_ensemble_points is not None and max_ensemble_points < 1:
         raise ValueError(f"max_ensemble_points must be >= 1, got {max_ensemble_points}")
 
-    target = Path(path)
-    tmp = _temp_path(target)
-    rec: rr.RecordingStream | None = None
+    blueprint = default_blueprint(
+        arm,
+        namespace=f"{application_id}/{recording_id}",
+        phase_half_widths=None if ens_arr is None else phase_bounds(spread_arr),
+    )
+    data = _encode(
+        application_id, recording_id, blueprint, t_arr, truth_arr, estimate_arr, spread_arr,
+        obs_arr, arm, ens_arr, max_ensemble_points,
+    )
+    _write_atomically(Path(path), data)
+
+
+def _encode(
+    application_id: str,
+    recording_id: str,
+    blueprint: rrb.Blueprint,
+    t: np.ndarray,
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    spread: np.ndarray,
+    observations: np.ndarray,
+    arm: Arm,
+    ensembles: np.ndarray | None,
+    max_ensemble_points: int | None,
+) -> bytes:
+    """The whole ``.rrd`` (blueprint, data, footer) as bytes, from rerun's in-memory sink.
+
+    Nothing here touches the disk, so nothing here can block on it (a rerun file sink that hits
+    a full disk logs the error and then blocks forever in ``disconnect``).
+    """
+    rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
     try:
-        rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=False)
         rec.set_log_time_enabled(False)
+        memory = rec.memory_recording()
+        rec.send_blueprint(blueprint, make_active=False, make_default=True)  # as save() does
         rec.send_recording_name(recording_id)  # shown in the viewer's source list
-        blueprint = default_blueprint(arm, namespace=f"{application_id}/{recording_id}")
-        rec.save(tmp, default_blueprint=blueprint)
-        index = _time_index(t_arr)
-        _log_state(rec, index, truth_arr, estimate_arr, spread_arr, obs_arr)
-        _log_arm(rec, index, arm, truth_arr, estimate_arr)
-        if ens_arr is not None:
-            _log_ensemble(rec, index, arm, ens_arr, max_ensemble_points)
-        rec.disconnect()  # flushes and writes the footer; after flush() alone it is missing
-        rec = None
-        _fsync(tmp)
+        index = _time_index(t)
+        _log_state(rec, index, truth, estimate, spread, observations)
+        _log_errors(rec, index, truth, estimate, spread, observations)
+        _log_arm(rec, index, arm, truth, estimate)
+        if ensembles is not None:
+            _log_ensemble(rec, index, arm, ensembles, max_ensemble_points)
+            _log_phase(rec, index, truth, estimate, ensembles, max_ensemble_points)
+        return memory.drain_as_bytes()  # a complete stream: header ... footer
+    finally:
+        rec.disconnect()
+
+
+def _write_atomically(target: Path, data: bytes) -> None:
+    """Write ``data`` to ``target`` through a temporary file in the same directory.
+
+    Checks the free space first, then writes, fsyncs and renames. Every failure (no space left,
+    unwritable or missing directory, I/O error) is an ``OSError`` naming ``target``, raised at
+    once; the temporary file is removed and an existing ``target`` is left untouched.
+    """
+    directory = target.parent
+    try:
+        free = shutil.disk_usage(directory).free
+    except OSError as exc:
+        raise OSError(exc.errno, _reason(exc), str(target)) from exc
+    if free < len(data):
+        raise OSError(
+            errno.ENOSPC,
+            f"cannot write recording: {os.strerror(errno.ENOSPC)}"
+            f" ({len(data)} bytes needed, {free} free)",
+            str(target),
+        )
+    try:
+        tmp = _temp_path(target)
+    except OSError as exc:
+        raise OSError(exc.errno, _reason(exc), str(target)) from exc
+    try:
+        _write_file(tmp, data)
         os.replace(tmp, target)
-        _fsync(target.parent, directory=True)
+        _fsync(directory, directory=True)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, _reason(exc), str(target)) from exc
     except BaseException:
-        if rec is not None:
-            with contextlib.suppress(Exception):  # the original error matters more
-                rec.disconnect()  # close the file handle before removing the file
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _reason(exc: OSError) -> str:
+    """The one-line message of a write failure."""
+    return f"cannot write recording: {exc.strerror or exc}"
+
+
+def _write_file(path: Path, data: bytes) -> None:
+    """Write ``data`` to the existing file ``path`` and fsync it (the write point of the file)."""
+    with open(path, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def _rerun_cli() -> str:
