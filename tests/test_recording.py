@@ -1,7 +1,15 @@
-"""Tests of armlib.recording: entities, time points, file integrity, reproducibility, atomicity."""
+"""Tests of armlib.recording: entities, time points, file integrity, reproducibility, atomicity,
+and that disk errors (full, read-only, missing) raise at once instead of hanging."""
 
 from __future__ import annotations
 
+import errno
+import os
+import shutil
+import subprocess
+import threading
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +30,17 @@ SCALAR_ENTITIES = [
     for name in ("theta1", "theta2", "omega1", "omega2")
     for leaf in ("truth", "estimate", "upper", "lower")
 ] + ["state/theta1/measurement", "state/theta2/measurement"]
-TIMED_ENTITIES = [*SCALAR_ENTITIES, "arm/truth", "arm/estimate", "arm/ensemble"]
-STATIC_ENTITIES = ["arm/hand_path/truth", "arm/hand_path/estimate"]
+ERROR_ENTITIES = [
+    f"error/{name}/{leaf}"
+    for name in ("theta1", "theta2", "omega1", "omega2")
+    for leaf in ("error", "plus_2sd", "minus_2sd")
+] + ["residual/theta1", "residual/theta2"]
+PHASE_TIMED = [f"phase/{p}/{leaf}" for p in ("theta1_omega1", "theta2_omega2")
+               for leaf in ("members", "truth")]
+TIMED_ENTITIES = [*SCALAR_ENTITIES, *ERROR_ENTITIES, "arm/truth", "arm/estimate",
+                  "arm/ensemble", *PHASE_TIMED]
+STATIC_ENTITIES = ["arm/hand_path/truth", "arm/hand_path/estimate",
+                   "phase/theta1_omega1/estimate", "phase/theta2_omega2/estimate"]
 
 
 def synthetic_run(n_steps: int = T, n_members: int = N, seed: int = 0) -> dict[str, np.ndarray]:
@@ -103,9 +120,15 @@ def test_values_round_trip(rrd: Path, run: dict[str, np.ndarray]) -> None:
         np.testing.assert_allclose(_values(rrd, f"state/{name}/truth"), run["truth"][:, i])
         np.testing.assert_allclose(_values(rrd, f"state/{name}/upper"), est[:, i] + sd[:, i])
         np.testing.assert_allclose(_values(rrd, f"state/{name}/lower"), est[:, i] - sd[:, i])
+        error = _values(rrd, f"error/{name}/error")
+        np.testing.assert_allclose(error, est[:, i] - run["truth"][:, i])
+        np.testing.assert_allclose(_values(rrd, f"error/{name}/plus_2sd"), 2 * sd[:, i])
+        np.testing.assert_allclose(_values(rrd, f"error/{name}/minus_2sd"), -2 * sd[:, i])
     for i, name in enumerate(("theta1", "theta2")):
         measured = _values(rrd, f"state/{name}/measurement")
         np.testing.assert_allclose(measured, run["observations"][:, i])
+        residual = _values(rrd, f"residual/{name}")
+        np.testing.assert_allclose(residual, run["observations"][:, i] - est[:, i])
     # Arm strips: shoulder, elbow, hand for each step (float32 in the file).
     _, hand = forward(ARM, run["truth"][:, :2])
     parts = _component(rrd, "arm/truth", "LineStrips2D:strips")
@@ -118,24 +141,56 @@ def test_values_round_trip(rrd: Path, run: dict[str, np.ndarray]) -> None:
     np.testing.assert_allclose(points[:, 2], hand, atol=1e-6)
 
 
-def _ensemble_point_counts(path: Path) -> np.ndarray:
+def _ensemble_point_counts(path: Path, entity: str = "arm/ensemble") -> np.ndarray:
     lengths = [
         col.value_lengths().to_numpy()
-        for _, col in _component(path, "arm/ensemble", "Points2D:positions")
+        for _, col in _component(path, entity, "Points2D:positions")
     ]
     return np.concatenate(lengths)
 
 
+def _points(path: Path, entity: str) -> np.ndarray:
+    """All Points2D positions of ``entity`` in time order: (T, n, 2)."""
+    parts = _component(path, entity, "Points2D:positions")
+    order = np.argsort(np.concatenate([tt for tt, _ in parts]))
+    per_row = [np.asarray(row, dtype=float) for _, col in parts for row in col.to_pylist()]
+    return np.stack(per_row)[order]
+
+
 def test_ensemble_points(rrd: Path, tmp_path: Path, run: dict[str, np.ndarray]) -> None:
-    per_step = _ensemble_point_counts(rrd)
-    assert per_step.shape == (T,) and per_step.sum() == T * N
+    for entity in ("arm/ensemble", "phase/theta1_omega1/members", "phase/theta2_omega2/members"):
+        per_step = _ensemble_point_counts(rrd, entity)
+        assert per_step.shape == (T,) and per_step.sum() == T * N, entity
     capped = tmp_path / "capped.rrd"
     recording.write_recording(capped, arm=ARM, max_ensemble_points=3, **run)
     assert _ensemble_point_counts(capped).sum() == T * 3
+    assert _ensemble_point_counts(capped, "phase/theta2_omega2/members").sum() == T * 3
     without = tmp_path / "without.rrd"
     run_without = {k: v for k, v in run.items() if k != "ensembles"}
     recording.write_recording(without, arm=ARM, **run_without)
-    assert "arm/ensemble" not in recording.entity_time_counts(without)
+    counts = recording.entity_time_counts(without)
+    assert "arm/ensemble" not in counts
+    assert not [e for e in counts if e.startswith("phase/")]
+    assert "error/omega1/error" in counts  # the error views need no ensemble
+    blueprint = "\n".join(_blueprint_rows(without))
+    assert "phase/" not in blueprint
+
+
+def test_phase_scatter_centred_in_own_units(rrd: Path, run: dict[str, np.ndarray]) -> None:
+    est, truth, ens = run["estimate"], run["truth"], run["ensembles"]
+    for pair, (ix, iy) in recording.PHASE_PAIRS.items():
+        members = _points(rrd, f"phase/{pair}/members")  # (T, N, 2)
+        np.testing.assert_allclose(members, ens[..., [ix, iy]] - est[:, None, [ix, iy]],
+                                   atol=1e-6)
+        marker = _points(rrd, f"phase/{pair}/truth")  # (T, 1, 2)
+        np.testing.assert_allclose(marker[:, 0], truth[:, [ix, iy]] - est[:, [ix, iy]],
+                                   atol=1e-6)
+    assert recording.PHASE_PAIRS == {"theta1_omega1": (0, 2), "theta2_omega2": (1, 3)}
+    bounds = recording.phase_bounds(run["spread"])
+    median = np.median(run["spread"], axis=0)
+    k = recording.PHASE_HALF_WIDTH_SD
+    assert bounds["theta1_omega1"] == pytest.approx((k * median[0], k * median[2]))
+    assert recording.phase_bounds(np.zeros((3, 4)))["theta2_omega2"] == (k, k)
 
 
 def _blueprint_rows(path: Path) -> list[str]:
@@ -153,9 +208,27 @@ def _blueprint_rows(path: Path) -> list[str]:
 def test_blueprint_layout(rrd: Path) -> None:
     rows = "\n".join(_blueprint_rows(rrd))
     assert "'ViewBlueprint:class_identifier': ['2D']" in rows
-    assert "'ViewBlueprint:space_origin': ['arm']" in rows
+    assert rows.count("'ViewBlueprint:space_origin': ['arm']") == 2  # one per tab
     for name in ("omega1", "omega2", "theta1", "theta2"):
         assert f"'ViewBlueprint:space_origin': ['state/{name}']" in rows
+        assert f"'ViewBlueprint:space_origin': ['error/{name}']" in rows
+    for origin in ("residual/theta1", "residual/theta2", "phase/theta1_omega1",
+                   "phase/theta2_omega2"):
+        assert f"'ViewBlueprint:space_origin': ['{origin}']" in rows
+    # The root is a Tabs container of "errors" (the active, first tab) and "states".
+    reader = rr.chunk.RrdReader(str(rrd))
+    (store,) = reader.blueprints()
+    containers = {}
+    for chunk in reader.stream(store=store):
+        if chunk.entity_path.startswith("/container/"):
+            batch = chunk.to_record_batch()
+            keep = [n for n in batch.schema.names if n.startswith("ContainerBlueprint:")]
+            containers[chunk.entity_path.lstrip("/")] = batch.select(keep).to_pylist()[0]
+    (root,) = [c for c in containers.values() if c.get("ContainerBlueprint:active_tab")]
+    names = [containers[p].get("ContainerBlueprint:display_name")
+             for p in root["ContainerBlueprint:contents"]]
+    assert names == [["errors"], ["states"]]
+    assert root["ContainerBlueprint:active_tab"] == root["ContainerBlueprint:contents"][:1]
 
 
 def test_same_inputs_same_content(rrd: Path, tmp_path: Path, run: dict[str, np.ndarray]) -> None:
@@ -180,16 +253,152 @@ def test_failure_mid_write_leaves_old_file(
     path.write_bytes(b"previous contents")
     seen: list[str] = []
 
-    def boom(*args: object, **kwargs: object) -> None:
+    def half_then_boom(tmp: Path, data: bytes) -> None:
+        tmp.write_bytes(data[: len(data) // 2])
         seen.extend(p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp"))
         raise OSError("disk on fire")
 
-    monkeypatch.setattr(recording, "_log_arm", boom)
+    monkeypatch.setattr(recording, "_write_file", half_then_boom)
     with pytest.raises(OSError, match="disk on fire"):
         recording.write_recording(path, arm=ARM, **run)
     assert len(seen) == 1 and seen[0].startswith(".run.rrd.")  # the temp file did exist
     assert path.read_bytes() == b"previous contents"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]
+
+
+def test_failure_while_encoding_writes_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run: dict[str, np.ndarray]
+) -> None:
+    def boom(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("encoder broke")
+
+    monkeypatch.setattr(recording, "_log_arm", boom)
+    with pytest.raises(RuntimeError, match="encoder broke"):
+        recording.write_recording(tmp_path / "run.rrd", arm=ARM, **run)
+    assert list(tmp_path.iterdir()) == []
+
+
+def _within(seconds: float, call: Callable[[], object]) -> BaseException | None:
+    """Run ``call`` in a daemon thread; the exception it raised, None if it returned. Fails the
+    test (instead of hanging it) if the call has not finished after ``seconds``."""
+    outcome: list[BaseException | None] = []
+
+    def target() -> None:
+        try:
+            call()
+        except BaseException as exc:  # noqa: BLE001 - handed back to the test
+            outcome.append(exc)
+        else:
+            outcome.append(None)
+
+    worker = threading.Thread(target=target, daemon=True)
+    started = time.monotonic()
+    worker.start()
+    worker.join(seconds)
+    if worker.is_alive():
+        pytest.fail(f"write_recording still running after {seconds} s (hung)")
+    assert time.monotonic() - started < seconds
+    return outcome[0]
+
+
+def _assert_enospc(exc: BaseException | None, path: Path) -> None:
+    assert isinstance(exc, OSError), exc
+    assert exc.errno == errno.ENOSPC
+    message = str(exc)
+    assert "\n" not in message and "No space left on device" in message
+    assert str(path) in message
+
+
+def test_injected_enospc_raises_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run: dict[str, np.ndarray]
+) -> None:
+    path = tmp_path / "run.rrd"
+
+    def full(tmp: Path, data: bytes) -> None:
+        tmp.write_bytes(data[:100])  # some bytes made it, then the disk was full
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(recording, "_write_file", full)
+    exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
+    _assert_enospc(exc, path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_too_little_free_space_checked_before_writing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run: dict[str, np.ndarray]
+) -> None:
+    path = tmp_path / "run.rrd"
+    monkeypatch.setattr(recording.shutil, "disk_usage",
+                        lambda _: shutil._ntuple_diskusage(10**6, 10**6 - 1000, 1000))
+    exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
+    _assert_enospc(exc, path)
+    assert "bytes needed, 1000 free" in str(exc)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_directory_raises_naming_the_path(
+    tmp_path: Path, run: dict[str, np.ndarray]
+) -> None:
+    path = tmp_path / "no" / "such" / "dir" / "run.rrd"
+    exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
+    assert isinstance(exc, OSError) and exc.errno == errno.ENOENT
+    assert str(path) in str(exc)
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path: Path) -> Iterator[Callable[[str], Path]]:
+    """Mount small tmpfs file systems (``mount -o OPTIONS``) under ``tmp_path``; root only,
+    skipped where mount is not permitted; every one is unmounted at teardown."""
+    mounted: list[Path] = []
+
+    def mount(options: str = "size=200k") -> Path:
+        where = tmp_path / f"tmpfs{len(mounted)}"
+        where.mkdir()
+        opts = options
+        try:
+            proc = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
+                                  capture_output=True, text=True, timeout=10, check=False)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            pytest.skip(f"cannot mount a tmpfs: {exc}")
+        if proc.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs: {proc.stderr.strip()}")
+        mounted.append(where)
+        return where
+
+    try:
+        yield mount
+    finally:
+        for where in reversed(mounted):
+            subprocess.run(["umount", str(where)], capture_output=True, timeout=30, check=False)
+
+
+def test_full_tmpfs_raises_at_once_and_leaves_nothing(
+    small_tmpfs: Callable[[str], Path], monkeypatch: pytest.MonkeyPatch,
+    run: dict[str, np.ndarray],
+) -> None:
+    disk = small_tmpfs("size=200k")
+    path = disk / "run.rrd"
+    # The free-space check refuses up front ...
+    exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
+    _assert_enospc(exc, path)
+    assert list(disk.iterdir()) == []
+    # ... and with the check fooled, the real write hits the full disk and still raises at once.
+    monkeypatch.setattr(recording.shutil, "disk_usage",
+                        lambda _: shutil._ntuple_diskusage(2**40, 0, 2**40))
+    exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
+    _assert_enospc(exc, path)
+    assert list(disk.iterdir()) == []
+
+
+def test_read_only_tmpfs_raises_at_once(
+    small_tmpfs: Callable[[str], Path], run: dict[str, np.ndarray]
+) -> None:
+    disk = small_tmpfs("size=4m,ro")
+    path = disk / "run.rrd"
+    exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
+    assert isinstance(exc, OSError) and exc.errno == errno.EROFS, exc
+    assert str(path) in str(exc) and "\n" not in str(exc)
+    assert list(disk.iterdir()) == []
 
 
 def test_bad_inputs_rejected_without_files(tmp_path: Path, run: dict[str, np.ndarray]) -> None:
@@ -225,9 +434,11 @@ def test_arm_display_flip_keeps_data_y_up(rrd: Path, tmp_path: Path) -> None:
     # Rerun's 2D view draws +y down: every arm entity carries a static y-mirror for display ...
     assert set(recording.ARM_ENTITIES) == {e for e in TIMED_ENTITIES + STATIC_ENTITIES
                                            if e.startswith("arm/")}
-    for entity in recording.ARM_ENTITIES:
+    assert set(recording.PHASE_ENTITIES) == {e for e in TIMED_ENTITIES + STATIC_ENTITIES
+                                             if e.startswith("phase/")}
+    for entity in recording.ARM_ENTITIES + recording.PHASE_ENTITIES:
         assert _static_rows(rrd, entity)["Transform3D:scale"] == [[1.0, -1.0, 1.0]], entity
-    for entity in SCALAR_ENTITIES:
+    for entity in SCALAR_ENTITIES + ERROR_ENTITIES:
         assert "Transform3D:scale" not in _static_rows(rrd, entity), entity
     # ... while the logged positions stay y-up: the elbow of theta = (45 deg, 90 deg) is above
     # the shoulder and the hand at about (-0.02, 0.45) m for this arm.
@@ -255,6 +466,9 @@ def test_arm_styling_draw_order_and_labels(rrd: Path) -> None:
     truth, estimate = _static_rows(rrd, "arm/truth"), _static_rows(rrd, "arm/estimate")
     assert truth["LineStrips2D:radii"][0] > estimate["LineStrips2D:radii"][0]
     assert _static_rows(rrd, "arm/ensemble")["Points2D:radii"][0] < 0  # screen points
+    phase = {leaf: _static_rows(rrd, f"phase/theta1_omega1/{leaf}")["Points2D:radii"][0]
+             for leaf in ("members", "truth", "estimate")}
+    assert phase["truth"] < phase["estimate"] < phase["members"] < 0  # the truth marker largest
     for leaf in ("truth", "estimate"):
         hand_path = _static_rows(rrd, f"arm/hand_path/{leaf}")
         assert hand_path["LineStrips2D:labels"] == [f"hand path {leaf}"]
@@ -272,3 +486,21 @@ def test_recording_name_and_view_titles(rrd: Path) -> None:
     names = {tuple(_static_rows(rrd, f"state/omega1/{leaf}")["SeriesLines:names"])
              for leaf in ("upper", "lower")}
     assert names == {("estimate ± sd",)}  # one legend entry for both bounds
+    assert _static_rows(rrd, "error/omega1/plus_2sd")["SeriesLines:names"] == ["+2sd"]
+    assert _static_rows(rrd, "error/omega1/minus_2sd")["SeriesLines:names"] == ["-2sd"]
+    for title in ("error omega1 = estimate − truth (rad/s), ±2 sd",
+                  "residual theta1 = measured − estimated (rad)"):
+        assert f"'{title}'" in blueprint, title
+
+
+def test_truth_and_estimate_styled_apart(rrd: Path) -> None:
+    truth = _static_rows(rrd, "state/omega1/truth")
+    estimate = _static_rows(rrd, "state/omega1/estimate")
+    band = _static_rows(rrd, "state/omega1/upper")
+    assert truth["SeriesLines:colors"] != estimate["SeriesLines:colors"]
+    assert band["SeriesLines:colors"] not in (truth["SeriesLines:colors"],
+                                             estimate["SeriesLines:colors"])
+    assert truth["SeriesLines:widths"][0] > estimate["SeriesLines:widths"][0]
+    assert estimate["SeriesLines:widths"][0] > band["SeriesLines:widths"][0]
+    error = _static_rows(rrd, "error/omega2/error")["SeriesLines:colors"]
+    assert error != _static_rows(rrd, "error/omega2/plus_2sd")["SeriesLines:colors"]
