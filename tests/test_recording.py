@@ -504,3 +504,17 @@ def test_truth_and_estimate_styled_apart(rrd: Path) -> None:
     assert estimate["SeriesLines:widths"][0] > band["SeriesLines:widths"][0]
     error = _static_rows(rrd, "error/omega2/error")["SeriesLines:colors"]
     assert error != _static_rows(rrd, "error/omega2/plus_2sd")["SeriesLines:colors"]
+
+
+def test_error_axes_fit_the_later_steps(rrd: Path, run: dict[str, np.ndarray]) -> None:
+    # A large first-guess spread must not squash the rest of the error plot.
+    spread = run["spread"].copy()
+    spread[:3] *= 100.0
+    bounds = recording.error_bounds(run["truth"], run["estimate"], spread)
+    size = np.maximum(np.abs(run["estimate"] - run["truth"]), 2 * spread)
+    assert bounds["omega1"] == pytest.approx(1.5 * np.quantile(size[:, 2], 0.9))
+    assert bounds["omega1"] < 0.1 * 2 * spread[0, 2]
+    zero = np.zeros((4, 4))
+    assert recording.error_bounds(zero, zero, zero) == dict.fromkeys(recording.STATE_NAMES, 1.0)
+    rows = "\n".join(_blueprint_rows(rrd))
+    assert rows.count("ScalarAxis:range") >= 4  # one per error view

@@ -40,6 +40,8 @@ Writing: the recording is encoded by rerun's in-memory sink and the bytes are th
 by plain Python (free-space check, temporary file, fsync, rename). So a full disk, a missing or
 read-only directory or an I/O error raises an ``OSError`` naming the path at once; rerun's
 file sink instead logs "No space left on device" and then blocks forever in ``disconnect``.
+The blueprint is sent as both default and active: in the memory stream the recording comes
+before it, and the web viewer, given a default only, had already laid out its own views.
 
 Reproducibility: ``log_time`` is disabled, the wall-clock recording start time is not sent
 (``send_properties=False``; only the recording name, ``recording_id``, is sent as a property) and
@@ -96,6 +98,7 @@ __all__ = [
     "compare",
     "default_blueprint",
     "entity_time_counts",
+    "error_bounds",
     "phase_bounds",
     "verify",
     "write_recording",
@@ -260,6 +263,17 @@ def phase_bounds(spread: np.ndarray) -> dict[str, tuple[float, float]]:
     }
 
 
+def error_bounds(
+    truth: np.ndarray, estimate: np.ndarray, spread: np.ndarray
+) -> dict[str, float]:
+    """Half-height of each ``error/<state>`` view's y axis: 1.5 times the 90th percentile over
+    time of max(|estimate - truth|, 2 spread), so the first steps' large spread (the first guess)
+    does not squash the rest; zooming out shows them. Arrays (T, 4); 1.0 where that is zero."""
+    size = np.maximum(np.abs(estimate - truth), 2.0 * spread)
+    half = 1.5 * np.quantile(size, 0.9, axis=0)
+    return {name: float(h) if h > 0 else 1.0 for name, h in zip(STATE_NAMES, half, strict=True)}
+
+
 def _log_phase(
     rec: rr.RecordingStream,
     index: list[rr.TimeColumn],
@@ -401,14 +415,17 @@ def default_blueprint(
     *,
     namespace: str = "armlib/run",
     phase_half_widths: dict[str, tuple[float, float]] | None = None,
+    error_half_heights: dict[str, float] | None = None,
 ) -> rrb.Blueprint:
     """The default layout: two tabs, "errors" (shown first) and "states".
 
     "errors" answers how wrong the filter is and whether it knows it: on top the omega1/omega2
     errors with their +-2 sd band; below them the two state-space scatters (when
     ``phase_half_widths``, from :func:`phase_bounds`, is given) and the arm; at the bottom the
-    angle errors and the measurement residuals. "states" is the arm beside the plain state plots
-    (truth, estimate +- sd, measurements). The arm views frame the whole reachable disk around
+    angle errors and the measurement residuals. ``error_half_heights`` (from
+    :func:`error_bounds`) fixes the error views' y ranges; without it they fit all the data.
+    "states" is the arm beside the plain state plots (truth, estimate +- sd, measurements).
+    The arm views frame the whole reachable disk around
     the shoulder; it is symmetric, so the display flip does not move it. Titles carry the units.
     """
     reach = 1.15 * (arm.L1 + arm.L2)
@@ -421,10 +438,13 @@ def default_blueprint(
             visual_bounds=rrb.VisualBounds2D(x_range=[-reach, reach], y_range=[-reach, reach]),
         )
 
+    heights = error_half_heights or {}
     errors = {
         name: rrb.TimeSeriesView(
             origin=f"error/{name}", name=f"error {name} = estimate − truth ({unit}), ±2 sd",
             plot_legend=legend,
+            axis_y=rrb.ScalarAxis(range=(-heights[name], heights[name]))
+            if name in heights else None,
         )
         for name, unit in zip(STATE_NAMES, _UNITS, strict=True)
     }
@@ -466,7 +486,7 @@ def default_blueprint(
         root,
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="expanded"),
+        rrb.TimePanel(state="collapsed"),  # the time bar (scrub, play) without the streams
     )
 
 
@@ -534,6 +554,7 @@ def write_recording(
         arm,
         namespace=f"{application_id}/{recording_id}",
         phase_half_widths=None if ens_arr is None else phase_bounds(spread_arr),
+        error_half_heights=error_bounds(truth_arr, estimate_arr, spread_arr),
     )
     data = _encode(
         application_id, recording_id, blueprint, t_arr, truth_arr, estimate_arr, spread_arr,
@@ -564,7 +585,8 @@ def _encode(
     try:
         rec.set_log_time_enabled(False)
         memory = rec.memory_recording()
-        rec.send_blueprint(blueprint, make_active=False, make_default=True)  # as save() does
+        # Active too: sent after the recording's start, a default alone is not used (module doc).
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
         rec.send_recording_name(recording_id)  # shown in the viewer's source list
         index = _time_index(t)
         _log_state(rec, index, truth, estimate, spread, observations)
