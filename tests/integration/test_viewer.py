@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REQUIRED = os.environ.get("ARMLIB_REQUIRE_BROWSER") == "1"  # set by .ci/run
 SHOT = ROOT / "reports" / "recording-check.png"
 
