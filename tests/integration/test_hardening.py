@@ -1,0 +1,165 @@
+"""Hardening of the pipeline: one pipeline per reports folder, Ctrl-C and SIGTERM end in one
+line and resume, an unwritable reports folder is one line, and a finished execution is trusted
+only while it matches its manifest."""
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from helpers import DURATION, ROOT, pipeline
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from armlib.pipeline import artifacts
+from armlib.pipeline.lock import ReportsLock
+
+
+def _copy(built, tmp_path):
+    params_dir, out, _ = built
+    shutil.copytree(params_dir, tmp_path / "params")
+    shutil.copytree(out, tmp_path / "reports", symlinks=True)
+    return tmp_path / "params", tmp_path / "reports"
+
+
+def _stale_singles(params_dir: Path) -> None:
+    data = yaml.safe_load((params_dir / "runs.yaml").read_text())
+    data["table1"]["seed"]["value"] = 7  # the 8 single runs are stale now
+    (params_dir / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def _kernels() -> set[int]:
+    found = set()
+    for cmd in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            if b"ipykernel_launcher" in cmd.read_bytes():
+                found.add(int(cmd.parent.name))
+        except OSError:
+            pass
+    return found
+
+
+def test_a_second_pipeline_stops_at_once_naming_the_holder(built, tmp_path):
+    params_dir, out = _copy(built, tmp_path)
+    lock = ReportsLock(out)
+    lock.acquire()
+    try:
+        start = time.monotonic()
+        proc = pipeline(params_dir, out, check=False)
+        assert time.monotonic() - start < 30
+    finally:
+        lock.release()
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stdout
+    assert re.fullmatch(rf"error: {re.escape(str(out))}: another pipeline is working on this "
+                        rf"folder \(pid {os.getpid()}, since \S+\); wait for it or stop it",
+                        lines[0]), lines[0]
+    # a lock whose holder is gone (the file stays, the flock died with it) is simply taken over
+    (out / ".lock").write_text("pid 999999, since 2026-01-01T00:00:00+00:00\n")
+    proc = pipeline(params_dir, out)
+    assert "up to date" in proc.stdout
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_build_ends_in_one_line_and_resumes(built, tmp_path, signum, code):
+    params_dir, out = _copy(built, tmp_path)
+    _stale_singles(params_dir)
+    kernels_before = _kernels()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
+         "--out", str(out), "--duration", str(DURATION)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        start_new_session=True)
+    for line in proc.stdout:
+        if re.search(r"\] \S+: done in ", line):
+            break
+    time.sleep(1.0)  # the next executions are running now
+    os.killpg(proc.pid, signum)  # as a terminal's Ctrl-C does: the whole foreground group
+    rest, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, (rest, err)
+    assert "Traceback" not in rest + err and err.strip() == ""
+    last = rest.strip().splitlines()[-1]
+    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 13 executions finished, the rest "
+                         r"will run next time", last)
+    assert found, last
+    assert not (out / ".tmp").exists()
+    time.sleep(1.0)
+    assert _kernels() <= kernels_before  # the running kernels were stopped
+    again = pipeline(params_dir, out)
+    done = int(found.group(1))
+    assert f"{13 - done} of 13 executions to run ({done} up to date)" in again.stdout
+
+
+def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):
+    params_dir, _, _ = built
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    proc = pipeline(params_dir, blocker / "reports", check=False)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {blocker / 'reports'}: cannot write")
+
+
+@pytest.mark.parametrize(("damage", "says"), [
+    (lambda p: p.unlink(), "is missing"),
+    (lambda p: p.write_bytes(p.read_bytes()[:-10]), "is truncated or grown"),
+    (lambda p: p.write_text(p.read_text().replace('"seed": 1', '"seed": 4')), "was changed"),
+])
+def test_a_damaged_run_is_executed_again_and_says_so(built, tmp_path, damage, says):
+    params_dir, out = _copy(built, tmp_path)
+    name = "free-enkf-20"
+    target = out / "runs" / name / ("metrics.json" if "changed" in says else "trajectory.npz")
+    damage(target)
+    proc = pipeline(params_dir, out)
+    assert f"[pipeline] {name}: {target} {says}; executing it again" in proc.stdout
+    executed = set(re.findall(r"\] (\S+): executing ", proc.stdout))
+    assert executed == {name, "report"}  # that run, and the report that reads it
+    assert artifacts.check_manifest(out / "runs" / name) is None
+    assert '"seed": 1' in (out / "runs" / name / "metrics.json").read_text()
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_any_byte_corruption_of_a_finished_run_is_detected(built, data):
+    _, out, _ = built
+    folder = out / "runs" / "reach-enkf_sr-30"
+    files = sorted(p for p in folder.rglob("*") if p.is_file() and p.name != artifacts.MANIFEST)
+    path = data.draw(st.sampled_from(files))
+    blob = bytearray(path.read_bytes())
+    i = data.draw(st.integers(0, len(blob) - 1))
+    new = data.draw(st.integers(0, 255).filter(lambda b: b != blob[i]))
+    kind = data.draw(st.sampled_from(["flip", "cut", "append"]))
+    original = bytes(blob)
+    if kind == "flip":
+        blob[i] = new
+    elif kind == "cut":
+        del blob[i:]
+    else:
+        blob += bytes([new])
+    try:
+        path.write_bytes(bytes(blob))
+        assert artifacts.check_manifest(folder) is not None
+        with pytest.raises(artifacts.Corrupt):
+            for name in ("metrics.json", "trajectory.npz", "recording.rrd", "estimate.ipynb"):
+                artifacts.verified(folder, name)
+    finally:
+        path.write_bytes(original)
+    assert artifacts.check_manifest(folder) is None
+
+
+def test_a_corrupt_manifest_means_executing_again(built, tmp_path):
+    params_dir, out = _copy(built, tmp_path)
+    (out / "mc" / "enkf-20" / artifacts.MANIFEST).write_bytes(b"\xff\x00 not json")
+    proc = pipeline(params_dir, out)
+    assert "mc-enkf-20: " in proc.stdout and "is unreadable; executing it again" in proc.stdout
+    with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
+        assert a["free/rmse"].shape == (5, 4)
