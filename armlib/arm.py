@@ -17,18 +17,26 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 __all__ = [
     "Arm",
+    "accelerations",
+    "arm_constants",
+    "arm_derivative",
+    "arm_rk4",
     "coriolis_matrix",
     "inverse_mass_matrix",
     "kinetic_energy",
     "mass_matrix",
     "omega_dot",
     "omega_dot_as_printed",
+    "numpy_sincos",
+    "rk4_arm",
     "rk4_step",
+    "stage_torques",
     "state_derivative",
 ]
 
@@ -103,21 +111,97 @@ def coriolis_matrix(arm: Arm, theta2: np.ndarray, omega: np.ndarray) -> np.ndarr
     )
 
 
-def _omega_dot(arm: Arm, theta2, w1, w2, rhs_sign, tau1, tau2):
-    """Shared closed form: M^-1 (tau + rhs_sign (C omega + B omega)), all (...,) arrays."""
-    c, s = np.cos(theta2), np.sin(theta2)
-    a = arm.alpha + 2.0 * arm.beta * c
-    b = arm.delta + arm.beta * c
-    d = arm.delta
+#: The arm's constants in the order the scalar-form functions take them (see arm_constants).
+ArmConstants = tuple[float, float, float, float, float, float, float]
+#: Stage torques of one RK4 step: (tau1, tau2) at t, t + dt/2 and t + dt.
+StageTorques = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+#: theta -> (sin theta, cos theta), elementwise: numpy's on arrays, a compiled one on scalars.
+SinCos = Callable[[Any], tuple[Any, Any]]
+
+
+def arm_constants(arm: Arm) -> ArmConstants:
+    """(alpha, beta, delta, B11, B12, B21, B22), the constants of ``accelerations``."""
     (b11, b12), (b21, b22) = arm.B
-    bs = arm.beta * s
+    return (arm.alpha, arm.beta, arm.delta, b11, b12, b21, b22)
+
+
+def accelerations(s, c, w1, w2, tau1, tau2, p: ArmConstants, sign: float = -1.0):
+    """omega_dot = M^-1 (tau + sign (C omega + B omega)) in scalar form (eq. 1 solved).
+
+    s, c: sin and cos of theta2; w1, w2: omega; tau1, tau2: torque; all scalars or arrays of
+    one shape (...,). p: arm_constants. sign -1 is the corrected eq. 1 (erratum 1), +1 the
+    paper's printed form. Pure arithmetic: numpy runs it on arrays, armlib.compiled compiles
+    this very function for its kernels. Returns (omega1_dot, omega2_dot).
+    """
+    alpha, beta, delta, b11, b12, b21, b22 = p
+    a = alpha + 2.0 * beta * c
+    b = delta + beta * c
+    bs = beta * s
     # C omega + B omega, written out (eqs. 2 and 3).
     h1 = -bs * (2.0 * w1 * w2 + w2 * w2) + b11 * w1 + b12 * w2
     h2 = bs * w1 * w1 + b21 * w1 + b22 * w2
-    r1 = tau1 + rhs_sign * h1
-    r2 = tau2 + rhs_sign * h2
-    inv_det = 1.0 / (a * d - b * b)
-    return (d * r1 - b * r2) * inv_det, (a * r2 - b * r1) * inv_det
+    r1 = tau1 + sign * h1
+    r2 = tau2 + sign * h2
+    inv_det = 1.0 / (a * delta - b * b)
+    return (delta * r1 - b * r2) * inv_det, (a * r2 - b * r1) * inv_det
+
+
+def numpy_sincos(theta):
+    """(np.sin(theta), np.cos(theta)): the SinCos of the numpy path."""
+    return np.sin(theta), np.cos(theta)
+
+
+def arm_derivative(th2, w1, w2, tau, p: ArmConstants, sincos: SinCos):
+    """d/dt (theta1, theta2, omega1, omega2) in scalar form; tau = (tau1, tau2). Eqs. 1-3."""
+    s, c = sincos(th2)
+    a1, a2 = accelerations(s, c, w1, w2, tau[0], tau[1], p)
+    return w1, w2, a1, a2
+
+
+def arm_rk4(x, dt: float, tau: StageTorques, p: ArmConstants, sincos: SinCos):
+    """One classical RK4 step of the arm (f of eq. 4) in scalar form, the only copy of it.
+
+    x = (theta1, theta2, omega1, omega2), scalars or arrays (...,); tau: the stage torques
+    (zeros for the free arm, eq. 2); p: arm_constants; sincos: see SinCos. Used by numpy on
+    arrays of components (``rk4_arm``) and compiled on one member's scalars. Returns the
+    4-tuple of the new state's components.
+    """
+    th1, th2, w1, w2 = x
+    half = 0.5 * dt
+    k1 = arm_derivative(th2, w1, w2, tau[0], p, sincos)
+    k2 = arm_derivative(th2 + half * k1[1], w1 + half * k1[2], w2 + half * k1[3], tau[1], p,
+                        sincos)
+    k3 = arm_derivative(th2 + half * k2[1], w1 + half * k2[2], w2 + half * k2[3], tau[1], p,
+                        sincos)
+    k4 = arm_derivative(th2 + dt * k3[1], w1 + dt * k3[2], w2 + dt * k3[3], tau[2], p, sincos)
+    sixth = dt / 6.0
+    return (th1 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            th2 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            w1 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            w2 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
+
+
+def stage_torques(tau: np.ndarray | None) -> StageTorques:
+    """A (3, 2) array of stage torques (or None: tau = 0) as the StageTorques tuple."""
+    if tau is None:
+        return ((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+    tau = np.asarray(tau, dtype=float)
+    if tau.shape != (3, 2):
+        raise ValueError(f"tau must be (3, 2) (the RK4 stage torques), got {tau.shape}")
+    return tuple((float(t1), float(t2)) for t1, t2 in tau)
+
+
+def rk4_arm(x: np.ndarray, arm: Arm, dt: float, tau: np.ndarray | None = None) -> np.ndarray:
+    """One RK4 step of the arm for states x (..., 4), numpy; tau (3, 2) stage torques or None.
+
+    ``arm_rk4`` on the arrays of components. Returns a new (..., 4) array.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.shape[-1:] != (4,):
+        raise ValueError(f"the arm's state is (..., 4), got {x.shape}")
+    out = arm_rk4(tuple(np.moveaxis(x, -1, 0)), float(dt), stage_torques(tau),
+                  arm_constants(arm), numpy_sincos)
+    return np.stack(out, -1)
 
 
 def omega_dot(
@@ -128,16 +212,20 @@ def omega_dot(
     theta, omega: (..., 2); tau: (..., 2) or None for the free arm (eq. 2). Returns (..., 2).
     """
     t1, t2 = (0.0, 0.0) if tau is None else (tau[..., 0], tau[..., 1])
-    a1, a2 = _omega_dot(arm, theta[..., 1], omega[..., 0], omega[..., 1], -1.0, t1, t2)
+    s, c = numpy_sincos(theta[..., 1])
+    a1, a2 = accelerations(s, c, omega[..., 0], omega[..., 1], t1, t2, arm_constants(arm))
     return np.stack([a1, a2], -1)
 
 
 def omega_dot_as_printed(arm: Arm, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """The paper's printed ``M^-1 (C omega + B omega)`` with tau = 0 (wrong sign; erratum 1).
 
-    Kept only to demonstrate the erratum: with it the damping pumps energy in.
+    theta, omega: (..., 2). Returns (..., 2). Kept only to demonstrate the erratum: with it the
+    damping pumps energy in.
     """
-    a1, a2 = _omega_dot(arm, theta[..., 1], omega[..., 0], omega[..., 1], +1.0, 0.0, 0.0)
+    s, c = numpy_sincos(theta[..., 1])
+    a1, a2 = accelerations(s, c, omega[..., 0], omega[..., 1], 0.0, 0.0, arm_constants(arm),
+                           +1.0)
     return np.stack([a1, a2], -1)
 
 
@@ -156,7 +244,11 @@ def kinetic_energy(arm: Arm, x: np.ndarray) -> np.ndarray:
 def rk4_step(
     f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, t: float, dt: float
 ) -> np.ndarray:
-    """One classical fourth-order Runge-Kutta step of dx/dt = f(x, t). x: (..., n). (..., n)."""
+    """One classical fourth-order Runge-Kutta step of any dx/dt = f(x, t). x: (..., n). (..., n).
+
+    General ODEs only (the report's erratum demonstration integrates the printed omega_dot with
+    it); the arm's transition is ``arm_rk4``.
+    """
     k1 = f(x, t)
     k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)
     k3 = f(x + 0.5 * dt * k2, t + 0.5 * dt)

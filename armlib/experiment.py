@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from armlib import metrics
+from armlib import compiled, metrics  # noqa: F401  (compiled: registers the "numba" backend)
 from armlib.filters import Assimilation, assimilate
 from armlib.params import Setup
 from armlib.scenario import Scenario, Truth, first_guess, simulate
@@ -22,7 +22,7 @@ from armlib.scenario import Scenario, Truth, first_guess, simulate
 __all__ = ["Outcome", "generators", "run", "run_batch", "score"]
 
 STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
-#: The experiments' backend: armlib.fast (issue 5). backend="numpy" runs the reference code.
+#: The experiments' backend: armlib.compiled. backend="numpy" runs the reference code.
 BACKEND = "numba"
 
 
@@ -70,7 +70,7 @@ def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int,
         backend: str = BACKEND) -> Outcome:
     """One run. duration overrides the horizon (s), e.g. for quick tests.
 
-    backend: "numba" (armlib.fast) or "numpy" (the reference code), for the truth's RK4 and
+    backend: "numba" (armlib.compiled) or "numpy" (the reference code), for the truth's RK4 and
     the filter; both give the same numbers (to ~1e-15).
     """
     sc = setup.scenario(scenario, duration)

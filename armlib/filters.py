@@ -7,10 +7,14 @@ Public entry point::
 
     result = assimilate(method, transition, H, Q, R, ensemble, observations, rng)
 
-``method`` is ``"enkf"`` (stochastic EnKF, eqs. 7-16) or ``"enkf_sr"`` (Evensen's square-root
-analysis, eqs. 17-34 as corrected in design.md section 2). Each step k = 0 .. T-1 is the time
-update (eqs. 9 / 23) ``x_i <- transition(x, k)_i + w_i`` with ``w_i ~ N(0, Q)``, then the
-measurement update with ``observations[..., k, :]``.
+``method`` names an entry of ``METHODS``: ``"enkf"`` (stochastic EnKF, eqs. 7-16) or
+``"enkf_sr"`` (Evensen's square-root analysis, eqs. 17-34 as corrected in design.md section 2).
+Each step k = 0 .. T-1 is the time update (eqs. 9 / 23) ``x_i <- transition(x, k)_i + w_i``
+with ``w_i ~ N(0, Q)``, then the measurement update with ``observations[..., k, :]``.
+
+The step is a backend's (``BACKENDS``): "numpy", this module's ``NumpyStep``, always there;
+"numba", armlib.compiled's fused step, registered when ``armlib.compiled`` is imported (this
+module never imports it). The m x m algebra of both is ``armlib.algebra``'s.
 """
 
 from __future__ import annotations
@@ -20,22 +24,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from armlib import algebra
+
 __all__ = [
     "BACKENDS",
+    "CAUSES",
     "METHODS",
     "Assimilation",
     "FilterError",
+    "Method",
+    "NumpyStep",
     "analysis_enkf",
     "analysis_enkf_sr",
     "assimilate",
+    "innovation_singular",
     "kalman_filter",
     "noise_factor",
 ]
 
-METHODS = ("enkf", "enkf_sr")
-#: "numpy": the reference code of this module; "numba": armlib.fast, the same maths compiled
-#: (one fused call per step, the same results to ~1e-15 and the same errors).
-BACKENDS = ("numpy", "numba")
+# The faults a filter step reports (FilterError.cause), in the order the step checks them.
+FORECAST_NOT_FINITE = "forecast ensemble is not finite (NaN or inf)"
+COV_NOT_FINITE = "innovation covariance is not finite"
+COV_SINGULAR = "innovation covariance is singular"
+ANALYSED_NOT_FINITE = "analysed ensemble is not finite (NaN or inf)"
+CAUSES = (FORECAST_NOT_FINITE, COV_NOT_FINITE, COV_SINGULAR, ANALYSED_NOT_FINITE)
+#: C is singular if its smallest eigenvalue is below this fraction of its largest ...
+EIG_FLOOR = 1e-13
+#: ... or an innovation standard deviation below this fraction of 1 + |z|_max.
+SD_FLOOR = 1e-8
 
 #: Noise is drawn this many steps at a time (the draws do not depend on it being chunked, only
 #: on its value, which is fixed so that a seed always gives the same numbers).
@@ -101,19 +117,50 @@ def _anomalies(ensemble: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, ensemble - mean
 
 
-def _check_innovation_cov(c: np.ndarray, z: np.ndarray, scale: float, method: str,
-                          step: int) -> None:
-    """Raise FilterError if any innovation covariance (..., m, m) is singular or not finite.
+def innovation_singular(lam_min, lam_max, z_max, scale):
+    """Whether an innovation covariance C is singular, from its extreme eigenvalues.
 
-    Singular: an eigenvalue below 1e-13 of the largest, or an innovation standard deviation
-    below 1e-8 of the observation's magnitude (``scale`` is the factor C carries, 1 or N - 1).
+    Singular: lam_min below EIG_FLOOR of |lam_max|, or an innovation standard deviation below
+    SD_FLOOR of the observation's magnitude 1 + z_max (``scale`` is the factor C carries, 1 or
+    N - 1). Scalars or arrays (...,); armlib.compiled compiles this same function.
     """
+    floor = scale * (SD_FLOOR * (1.0 + z_max)) ** 2
+    return (lam_min <= EIG_FLOOR * abs(lam_max)) | (lam_min <= floor)
+
+
+def _check_innovation_cov(c: np.ndarray, lam: np.ndarray, z: np.ndarray, scale: float,
+                          method: str, step: int) -> None:
+    """Raise FilterError if any innovation covariance c (..., m, m) with eigenvalues lam
+    (..., m), ascending, is not finite or singular (``innovation_singular``). z: (..., m)."""
     if not np.all(np.isfinite(c)):
-        raise FilterError(method, step, "innovation covariance is not finite")
-    lam = np.linalg.eigvalsh(c)
-    floor = scale * (1e-8 * (1.0 + np.abs(z).max(axis=-1))) ** 2
-    if np.any((lam[..., 0] <= 1e-13 * np.abs(lam[..., -1])) | (lam[..., 0] <= floor)):
-        raise FilterError(method, step, "innovation covariance is singular")
+        raise FilterError(method, step, COV_NOT_FINITE)
+    if np.any(innovation_singular(lam[..., 0], lam[..., -1], np.abs(z).max(axis=-1), scale)):
+        raise FilterError(method, step, COV_SINGULAR)
+
+
+def _eigh(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (..., m) and eigenvectors (..., m, m) of c, or NaNs if c is not finite."""
+    if not np.all(np.isfinite(c)):
+        return np.full(c.shape[:-1], np.nan), np.full(c.shape, np.nan)
+    return np.linalg.eigh(c)
+
+
+def _last(a: np.ndarray, k: int) -> np.ndarray:
+    """a (..., *core) with its k core axes moved first: algebra's batch-last layout."""
+    return np.moveaxis(a, tuple(range(-k, 0)), tuple(range(k)))
+
+
+def _first(a: np.ndarray, k: int) -> np.ndarray:
+    """The inverse of ``_last``: the k leading core axes moved back to the end."""
+    return np.moveaxis(a, tuple(range(k)), tuple(range(-k, 0)))
+
+
+def _gathered(ensemble: np.ndarray, H: np.ndarray):
+    """Mean (..., 1, n), anomalies A, S = A H^T (..., N, m), S^T S (..., m, m), S^T A (m, n)."""
+    mean, a = _anomalies(ensemble)
+    s = a @ H.T
+    st = np.swapaxes(s, -1, -2)
+    return mean, a, s, st @ s, st @ a
 
 
 def analysis_enkf(
@@ -123,26 +170,27 @@ def analysis_enkf(
     z: np.ndarray,
     perturbations: np.ndarray,
     *,
+    exact_obs_cov: bool = False,
     step: int = 0,
 ) -> np.ndarray:
     """Stochastic EnKF analysis with perturbed observations (eqs. 11-14).
 
     ensemble: (..., N, n) forecast; H: (m, n); R: (m, m); z: (..., m) the observation;
     perturbations: (..., N, m) draws v_i ~ N(0, R). Returns the analysed ensemble (..., N, n).
+    exact_obs_cov is accepted for a common signature with analysis_enkf_sr and has no effect
+    (this C carries R itself).
 
         P = A^T A / (N - 1)                       (eq. 11, A the anomalies)
-        K = P H^T (H P H^T + R)^-1                (eq. 13)
+        K = P H^T (H P H^T + R)^-1                (eq. 13, algebra.enkf_gain)
         x_i <- x_i + K (z + v_i - H x_i)          (eqs. 12, 14)
     """
     n_members = ensemble.shape[-2]
-    _, a = _anomalies(ensemble)
-    s = a @ H.T                                           # H A'          (..., N, m)
-    pht = np.swapaxes(a, -1, -2) @ s / (n_members - 1)    # P H^T         (..., n, m)
-    c = np.swapaxes(s, -1, -2) @ s / (n_members - 1) + R  # H P H^T + R   (..., m, m)
-    _check_innovation_cov(c, z, 1.0, "enkf", step)
+    _, _, _, sts, sta = _gathered(ensemble, H)
+    c = sts / (n_members - 1) + R                         # H P H^T + R   (..., m, m)
+    _check_innovation_cov(c, _eigh(c)[0], z, 1.0, "enkf", step)
+    gain = _first(algebra.enkf_gain(_last(sta, 2), _last(np.linalg.inv(c), 2), n_members), 2)
     d = z[..., None, :] + perturbations - ensemble @ H.T  # innovations   (..., N, m)
-    y = np.linalg.solve(c, np.swapaxes(d, -1, -2))        # C^-1 d_i      (..., m, N)
-    return ensemble + np.swapaxes(y, -1, -2) @ np.swapaxes(pht, -1, -2)
+    return ensemble + d @ np.swapaxes(gain, -1, -2)
 
 
 def analysis_enkf_sr(
@@ -160,40 +208,84 @@ def analysis_enkf_sr(
     ensemble: (..., N, n); H: (m, n); R: (m, m); z: (..., m); perturbations: (..., N, m) draws
     v_i ~ N(0, R), used only for C = S S^T + E E^T (eq. 28; their sample mean is removed, as S's
     is). With ``exact_obs_cov`` C = S S^T + (N - 1) R instead and perturbations are not needed.
-    Returns the analysed ensemble (..., N, n). In members-in-rows form, with A the anomalies:
+    Returns the analysed ensemble (..., N, n). In members-in-rows form, with A the anomalies,
+    in the m x m form of armlib.algebra (the compiled kernel's algorithm):
 
         S = A H^T                       (eq. 28: S_k = H x~, here (N, m))
         x_mean <- x_mean + (z - H x_mean) C^-1 S^T A            (eq. 29)
         C = U Lambda U^T                                        (eq. 30)
-        X2 = Lambda^-1/2 U^T S^T = U2 Sigma2 V2^T, V2 (N, m)    (eqs. 31-32, erratum 2)
-        A <- A - V2 (I - sqrt(I - Sigma2^2)) V2^T A             (eq. 33, errata 3-5)
+        X2 X2^T = Lambda^-1/2 U^T S^T S U Lambda^-1/2 = U2 Sigma^2 U2^T   (eqs. 31-32)
+        A <- A - S (W S^T A),  W = (U Lambda^-1/2 U2) f(Sigma^2) (...)^T  (eq. 33, errata 3-5)
 
-    The last line is the symmetric transform A V2 sqrt(I - Sigma2^T Sigma2) V2^T written with
-    the thin SVD: O(n N m) work, no N x N matrix. Its posterior covariance is exactly
-    A^T (I - S C^-1 S^T) A / (N - 1), the Kalman update of the ensemble's own covariance.
+    the symmetric transform A V2 sqrt(I - Sigma2^T Sigma2) V2^T without an SVD: O(n N m) work,
+    no N x N matrix. Its posterior covariance is exactly A^T (I - S C^-1 S^T) A / (N - 1), the
+    Kalman update of the ensemble's own covariance.
     """
     n_members = ensemble.shape[-2]
-    mean, a = _anomalies(ensemble)
-    s = a @ H.T                                                    # (..., N, m)
-    st = np.swapaxes(s, -1, -2)                                    # (..., m, N)
+    mean, a, s, sts, sta = _gathered(ensemble, H)
     if exact_obs_cov:
-        c = st @ s + (n_members - 1) * R
+        c = sts + (n_members - 1) * R
     else:
         if perturbations is None:
             raise ValueError("enkf_sr with C = S S^T + E E^T needs the perturbations E")
         e = perturbations - perturbations.mean(axis=-2, keepdims=True)
-        c = st @ s + np.swapaxes(e, -1, -2) @ e                    # eq. 28
-    _check_innovation_cov(c, z, n_members - 1.0, "enkf_sr", step)
-    innovation = z[..., None, :] - mean @ H.T                      # (..., 1, m)
-    mean = mean + np.swapaxes(np.linalg.solve(c, np.swapaxes(innovation, -1, -2)), -1, -2) @ (
-        st @ a
-    )                                                              # eq. 29
-    lam, u = np.linalg.eigh(c)                                     # eq. 30
-    x2 = np.swapaxes(u, -1, -2) @ st / np.sqrt(lam)[..., :, None]  # eq. 31 corrected (m, N)
-    _, sigma, v2t = np.linalg.svd(x2, full_matrices=False)         # eq. 32, V2^T (m, N)
-    shrink = 1.0 - np.sqrt(np.clip(1.0 - sigma**2, 0.0, None))     # I - sqrt(I - Sigma2^2)
-    a = a - np.swapaxes(v2t, -1, -2) @ (shrink[..., :, None] * (v2t @ a))  # eq. 33 corrected
-    return mean + a                                                # eq. 34
+        c = sts + np.swapaxes(e, -1, -2) @ e                       # eq. 28
+    lam, u = _eigh(c)                                              # eq. 30
+    _check_innovation_cov(c, lam, z, n_members - 1.0, "enkf_sr", step)
+    xbar, sta_l = _last(mean[..., 0, :], 1), _last(sta, 2)
+    d = algebra.innovation(_last(z, 1), H, xbar)
+    new_mean = _first(algebra.analysed_mean(xbar, _last(np.linalg.inv(c), 2), d, sta_l), 1)
+    ell, g = algebra.sr_whitened(_last(lam, 1), _last(u, 2), _last(sts, 2))  # eqs. 31-32
+    sig2, u2 = np.linalg.eigh(_first(g, 2))
+    w = algebra.sr_weights(ell, _last(sig2, 1), _last(u2, 2))
+    tmat = _first(algebra.times_sta(w, sta_l), 2)                  # W S^T A   (..., m, n)
+    return new_mean[..., None, :] + (a - s @ tmat)                 # eqs. 33-34
+
+
+Analysis = Callable[..., np.ndarray]
+
+
+@dataclass(frozen=True)
+class Method:
+    """A filter of the registry ``METHODS``: add a method by adding one entry there.
+
+    name: the key (params files, recordings); label: for tables and figures. An ensemble
+    analysis method gives ``analysis(ensemble, H, R, z, perturbations, *, exact_obs_cov, step)``
+    -> analysed ensemble (..., N, n), run by ``assimilate``'s loop, and ``kernel``, the name of
+    the compiled step kernel's analysis ("stochastic" or "square_root"; None: numpy only).
+    Any other estimator gives ``run(transition, H, Q, R, ensemble, observations, rng,
+    **options) -> Assimilation`` (mean, spread (..., T, n)) for a whole run instead; options
+    are assimilate's keyword arguments (keep_ensembles, exact_obs_cov, backend).
+    """
+
+    name: str
+    label: str
+    analysis: Analysis | None = None
+    kernel: str | None = None
+    run: Callable[..., Assimilation] | None = None
+
+
+class Registry(dict[str, Method]):
+    """name -> Method, in the order of registration; ``index`` as a tuple of names has it."""
+
+    def register(self, method: Method) -> Method:
+        """Add a method (its name must be new). Returns it."""
+        if method.name in self:
+            raise ValueError(f"method {method.name!r} is registered already")
+        if (method.analysis is None) == (method.run is None):
+            raise ValueError("a Method gives either an analysis or a whole-run function")
+        self[method.name] = method
+        return method
+
+    def index(self, name: str) -> int:
+        """The position of ``name`` among the registered methods."""
+        return list(self).index(name)
+
+
+#: The filters, by name. ``tuple(METHODS)`` are the names, ``name in METHODS`` works.
+METHODS = Registry()
+METHODS.register(Method("enkf", "EnKF", analysis_enkf, "stochastic"))
+METHODS.register(Method("enkf_sr", "EnKF-SR", analysis_enkf_sr, "square_root"))
 
 
 def _as_generators(rng, batch: tuple[int, ...]) -> list[np.random.Generator]:
@@ -248,6 +340,39 @@ class _NoiseStream:
         return self.w[..., i, :, :], self.v[..., i, :, :]
 
 
+class NumpyStep:
+    """One assimilation step in numpy: transition + w, checks, analysis, mean and spread.
+
+    ``step = NumpyStep(method, transition, H, R, exact_obs_cov=...)``, then for each step k
+    ``ensemble, mean, spread = step(ensemble, k, w, v, z)`` with ensemble, w (..., N, n),
+    v (..., N, m), z (..., m); mean and spread (..., n). Raises FilterError. A backend's
+    step (``BACKENDS``) has this interface.
+    """
+
+    def __init__(self, method: Method, transition: Transition, H: np.ndarray, R: np.ndarray,
+                 *, exact_obs_cov: bool = False):
+        self.method, self.transition, self.H, self.R = method, transition, H, R
+        self.exact_obs_cov = exact_obs_cov
+
+    def __call__(self, ensemble: np.ndarray, k: int, w: np.ndarray, v: np.ndarray,
+                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        name = self.method.name
+        ensemble = self.transition(ensemble, k) + w                    # eqs. 9 / 23
+        if not np.all(np.isfinite(ensemble)):
+            raise FilterError(name, k, FORECAST_NOT_FINITE)
+        ensemble = self.method.analysis(ensemble, self.H, self.R, z, v,
+                                        exact_obs_cov=self.exact_obs_cov, step=k)
+        if not np.all(np.isfinite(ensemble)):
+            raise FilterError(name, k, ANALYSED_NOT_FINITE)
+        return ensemble, ensemble.mean(axis=-2), ensemble.std(axis=-2, ddof=1)  # eqs. 15 / 34
+
+
+#: Backend name -> step factory ``(method, transition, H, R, *, exact_obs_cov) -> step``.
+#: "numba" is added by ``import armlib.compiled`` (the same maths compiled, one fused call per
+#: step, the same results to ~1e-15 and the same errors).
+BACKENDS: dict[str, Callable[..., Callable]] = {"numpy": NumpyStep}
+
+
 def assimilate(
     method: str,
     transition: Transition,
@@ -262,24 +387,32 @@ def assimilate(
     exact_obs_cov: bool = False,
     backend: str = "numpy",
 ) -> Assimilation:
-    """Run an ensemble filter over T observations.
+    """Run a filter of ``METHODS`` over T observations.
 
-    method: "enkf" or "enkf_sr"; transition(ensemble (..., N, n), k) -> (..., N, n), the
-    deterministic model f of eq. 4 from step k to k + 1 (the filter adds w ~ N(0, Q));
-    H: (m, n); Q: (n, n) PSD, may be singular or zero; R: (m, m) SPD;
+    method: a name in METHODS ("enkf", "enkf_sr"); transition(ensemble (..., N, n), k) ->
+    (..., N, n), the deterministic model f of eq. 4 from step k to k + 1 (the filter adds
+    w ~ N(0, Q)); H: (m, n); Q: (n, n) PSD, may be singular or zero; R: (m, m) SPD;
     ensemble: (..., N, n) the first guess (eq. 7); observations: (..., T, m), one analysis after
     each transition; rng: a numpy Generator, or one Generator per batch member for a batch.
     keep_ensembles: also return every analysed ensemble; exact_obs_cov: enkf_sr with
-    C = S S^T + (N - 1) R instead of S S^T + E E^T. backend: "numpy" (this module's analyses)
-    or "numba" (armlib.fast: transition, checks, analysis, mean and spread in one compiled call
-    per step when transition is a scenario.ArmTransition; same noise, same results).
+    C = S S^T + (N - 1) R instead of S S^T + E E^T. backend: a name in BACKENDS, "numpy" (this
+    module's analyses) or "numba" (armlib.compiled, once imported: transition, checks, analysis,
+    mean and spread in one compiled call per step when transition is a scenario.ArmTransition;
+    same noise, same results). A method with a whole-run function is handed everything.
     Returns an Assimilation (mean and spread (..., T, n)). Raises FilterError on a NaN or
     infinite ensemble or a singular innovation covariance, naming the step.
     """
-    if method not in METHODS:
+    spec = METHODS.get(method)
+    if spec is None:
         raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
+        hint = " (import armlib.compiled to register it)" if backend == "numba" else ""
+        raise ValueError(f"unknown backend {backend!r}{hint}; expected one of "
+                         f"{', '.join(BACKENDS)}")
+    if spec.run is not None:
+        return spec.run(transition, H, Q, R, ensemble, observations, rng,
+                        keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov,
+                        backend=backend)
     ensemble = np.array(ensemble, dtype=float)  # a copy: the caller's array is never touched
     observations = np.asarray(observations, dtype=float)
     H, Q, R = (np.asarray(a, dtype=float) for a in (H, Q, R))
@@ -303,29 +436,11 @@ def assimilate(
     mean = np.empty(batch + (steps, n))
     spread = np.empty(batch + (steps, n))
     kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None
-    fused = None
-    if backend == "numba":
-        from armlib import fast  # numba is imported (and compiles, once) only when asked for
-
-        fused = fast.Stepper(method, transition, H, R, exact_obs_cov=exact_obs_cov)
+    step = BACKENDS[backend](spec, transition, H, R, exact_obs_cov=exact_obs_cov)
     for k in range(steps):
         w, v = noise.at(k)
-        z = observations[..., k, :]
-        if fused is not None:
-            ensemble, mean[..., k, :], spread[..., k, :] = fused(ensemble, k, w, v, z)
-        else:
-            ensemble = transition(ensemble, k) + w                     # eqs. 9 / 23
-            if not np.all(np.isfinite(ensemble)):
-                raise FilterError(method, k, "forecast ensemble is not finite (NaN or inf)")
-            if method == "enkf":
-                ensemble = analysis_enkf(ensemble, H, R, z, v, step=k)
-            else:
-                ensemble = analysis_enkf_sr(ensemble, H, R, z, v, exact_obs_cov=exact_obs_cov,
-                                            step=k)
-            if not np.all(np.isfinite(ensemble)):
-                raise FilterError(method, k, "analysed ensemble is not finite (NaN or inf)")
-            mean[..., k, :] = ensemble.mean(axis=-2)                   # eqs. 15 / 34
-            spread[..., k, :] = ensemble.std(axis=-2, ddof=1)
+        ensemble, mean[..., k, :], spread[..., k, :] = step(ensemble, k, w, v,
+                                                            observations[..., k, :])
         if kept is not None:
             kept[..., k, :, :] = ensemble
     return Assimilation(method=method, mean=mean, spread=spread, ensembles=kept)

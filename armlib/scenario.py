@@ -11,16 +11,17 @@ Both are vectorized over a leading batch of seeds: ``simulate`` with a sequence 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from armlib import kinematics
-from armlib.arm import Arm, coriolis_matrix, mass_matrix, rk4_step, state_derivative
+from armlib.arm import Arm, coriolis_matrix, mass_matrix, rk4_arm
 from armlib.filters import noise_factor
 
 __all__ = [
+    "RK4_BACKENDS",
     "ArmTransition",
     "Noise",
     "Scenario",
@@ -76,14 +77,18 @@ class Scenario:
         return ArmTransition(self.arm, self.dt, self.tau_stages)
 
 
+#: Backend name -> the arm's RK4 step ``(x (..., 4), arm, dt, tau (3, 2) or None) -> (..., 4)``:
+#: "numpy" is ``arm.rk4_arm``; ``import armlib.compiled`` adds "numba" (the same to ~1e-16).
+RK4_BACKENDS: dict[str, Callable[..., np.ndarray]] = {"numpy": rk4_arm}
+
+
 @dataclass(frozen=True, eq=False)
 class ArmTransition:
     """f of eq. 4: one RK4 step of the arm, x_k -> x_{k+1}, for any batch (..., 4).
 
     Called as ``transition(x, k)``; k selects the torque of step k (None means tau = 0).
-    backend "numba" computes the same step with armlib.fast.rk4_arm (the same to ~1e-16).
-    ``filters.assimilate(..., backend="numba")`` fuses any ArmTransition into its compiled
-    step, whatever its backend.
+    backend: a name in RK4_BACKENDS. ``filters.assimilate(..., backend="numba")`` fuses any
+    ArmTransition into its compiled step, whatever its backend.
     """
 
     arm: Arm
@@ -92,23 +97,9 @@ class ArmTransition:
     backend: str = "numpy"
 
     def __call__(self, x: np.ndarray, k: int) -> np.ndarray:
-        if self.backend == "numba":
-            from armlib import fast
-
-            tau = None if self.tau_stages is None else self.tau_stages[k]
-            return fast.rk4_arm(x, self.arm, self.dt, tau)
-        if self.tau_stages is None:
-            return rk4_step(lambda y, _t: state_derivative(self.arm, y), x, 0.0, self.dt)
-        return _rk4_tau(self.arm, x, self.dt, self.tau_stages[k])
-
-
-def _rk4_tau(arm: Arm, x: np.ndarray, dt: float, tau: np.ndarray) -> np.ndarray:
-    """RK4 with the torque at the stage times: tau (3, 2) at t, t + dt/2, t + dt."""
-    k1 = state_derivative(arm, x, tau[0])
-    k2 = state_derivative(arm, x + 0.5 * dt * k1, tau[1])
-    k3 = state_derivative(arm, x + 0.5 * dt * k2, tau[1])
-    k4 = state_derivative(arm, x + dt * k3, tau[2])
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        """x (..., 4) at step k -> (..., 4) at step k + 1."""
+        tau = None if self.tau_stages is None else self.tau_stages[k]
+        return RK4_BACKENDS[self.backend](x, self.arm, self.dt, tau)
 
 
 def make_free(arm: Arm, theta0: Sequence[float], omega0: Sequence[float], dt: float,
@@ -211,7 +202,7 @@ def simulate(
 
     rng: one Generator, or a sequence of B Generators for a batch (leading axis B). Each batch
     member draws from its own Generator only, so a batch equals the single runs seed by seed.
-    backend: the ArmTransition's, "numpy" or "numba" (the same truth, to ~1e-16).
+    backend: the ArmTransition's, a name in RK4_BACKENDS (the same truth, to ~1e-16).
     """
     single = isinstance(rng, np.random.Generator)
     rngs = [rng] if single else list(rng)

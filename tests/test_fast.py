@@ -1,9 +1,9 @@
-"""The numba fast path (armlib.fast) against the pure-numpy reference, on the same seeds."""
+"""The compiled backend (armlib.compiled) against the pure-numpy reference, on the same seeds."""
 
 import numpy as np
 import pytest
 
-from armlib import fast, filters
+from armlib import compiled, filters
 from armlib.experiment import generators
 from armlib.filters import FilterError
 from armlib.scenario import ArmTransition, first_guess, simulate
@@ -18,7 +18,7 @@ def _close(actual, desired, rtol=RTOL):
 
 
 def assimilate_fast(*args, **kwargs):
-    """A whole run through the fast path: filters.assimilate(backend="numba")."""
+    """A whole run through the compiled path: filters.assimilate(backend="numba")."""
     return filters.assimilate(*args, backend="numba", **kwargs)
 
 
@@ -29,7 +29,7 @@ def assimilate_fast(*args, **kwargs):
 def test_rk4_matches_numpy_free(arm, shape):
     x = np.random.default_rng(0).standard_normal(shape) * [1.0, 1.0, 3.0, 3.0]
     desired = ArmTransition(arm, 0.01)(x, 0)
-    actual = fast.rk4_arm(x, arm, 0.01)
+    actual = compiled.rk4_arm(x, arm, 0.01)
     assert actual.shape == shape
     _close(actual, desired, 1e-12)
 
@@ -38,12 +38,12 @@ def test_rk4_far_angles_and_nan(arm):
     # Angles beyond the vectorized sin/cos range fall back to libm's, block by block.
     x = np.random.default_rng(2).standard_normal((200, 4))
     x[70, 1], x[150, 1] = 3e5, -1e9
-    np.testing.assert_allclose(fast.rk4_arm(x, arm, 0.01), ArmTransition(arm, 0.01)(x, 0),
+    np.testing.assert_allclose(compiled.rk4_arm(x, arm, 0.01), ArmTransition(arm, 0.01)(x, 0),
                                rtol=1e-12, atol=1e-12)
     x[3, 0] = np.nan
     with np.errstate(invalid="ignore"):
         desired = ArmTransition(arm, 0.01)(x, 0)
-    actual = fast.rk4_arm(x, arm, 0.01)
+    actual = compiled.rk4_arm(x, arm, 0.01)
     np.testing.assert_array_equal(np.isnan(actual), np.isnan(desired))
 
 
@@ -51,7 +51,7 @@ def test_rk4_matches_numpy_with_torque(setup):
     sc = setup.scenario("reach", 2.0)
     x = sc.x0 + np.random.default_rng(1).standard_normal((200, 4)) * 0.1
     for k in (0, 57, sc.steps - 1):
-        _close(fast.rk4_arm(x, sc.arm, sc.dt, sc.tau_stages[k]), sc.transition(x, k), 1e-12)
+        _close(compiled.rk4_arm(x, sc.arm, sc.dt, sc.tau_stages[k]), sc.transition(x, k), 1e-12)
 
 
 # ------------------------------------------------------------------------------ the analyses
@@ -73,11 +73,11 @@ def _problem(m, n, batch, n_members=40, seed=0):
 def test_analyses_match_numpy(m, batch):
     x, H, R, z, v = _problem(m, 4, batch)
     x0 = x.copy()
-    _close(fast.analysis_enkf(x, H, R, z, v, step=3), filters.analysis_enkf(x, H, R, z, v))
+    _close(compiled.analysis_enkf(x, H, R, z, v, step=3), filters.analysis_enkf(x, H, R, z, v))
     for exact in (False, True):
-        _close(fast.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact),
+        _close(compiled.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact),
                filters.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact))
-    _close(fast.analysis_enkf_sr(x, H, R, z, exact_obs_cov=True),
+    _close(compiled.analysis_enkf_sr(x, H, R, z, exact_obs_cov=True),
            filters.analysis_enkf_sr(x, H, R, z, exact_obs_cov=True))
     np.testing.assert_array_equal(x, x0)  # inputs untouched
 
@@ -89,14 +89,14 @@ def test_analyses_match_numpy_arm_sizes(setup):
     x = rng.standard_normal((300, 4)) * [0.05, 0.05, 1.0, 1.0]
     v = rng.standard_normal((300, 2)) * 0.005
     z = np.array([0.01, -0.02])
-    _close(fast.analysis_enkf(x, n_.H, n_.R, z, v), filters.analysis_enkf(x, n_.H, n_.R, z, v))
-    _close(fast.analysis_enkf_sr(x, n_.H, n_.R, z, v),
+    _close(compiled.analysis_enkf(x, n_.H, n_.R, z, v), filters.analysis_enkf(x, n_.H, n_.R, z, v))
+    _close(compiled.analysis_enkf_sr(x, n_.H, n_.R, z, v),
            filters.analysis_enkf_sr(x, n_.H, n_.R, z, v))
     # Fewer members than observations: rank(S) = 3 < m = 5, Sigma has zeros. (Not with the
     # sampled E E^T: its null space gives sigma = 1, where sqrt(1 - sigma^2) is ill-conditioned
     # for any implementation.)
     xs, H, R, zs, _ = _problem(5, 3, (), n_members=4)
-    _close(fast.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True),
+    _close(compiled.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True),
            filters.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True))
 
 
@@ -117,10 +117,10 @@ def test_fault_messages_match_numpy(m):
         for name in ("analysis_enkf", "analysis_enkf_sr"):
             kwargs = {"step": 7}
             numpy_msg = _message(getattr(filters, name), ens, H, r, z, v * (r.any()), **kwargs)
-            fast_msg = _message(getattr(fast, name), ens, H, r, z, v * (r.any()), **kwargs)
+            fast_msg = _message(getattr(compiled, name), ens, H, r, z, v * (r.any()), **kwargs)
             assert fast_msg == numpy_msg
-    assert "not finite" in _message(fast.analysis_enkf, bad, H, R, z, v)
-    assert "singular" in _message(fast.analysis_enkf_sr, singular, H, 0.0 * R, z, 0.0 * v)
+    assert "not finite" in _message(compiled.analysis_enkf, bad, H, R, z, v)
+    assert "singular" in _message(compiled.analysis_enkf_sr, singular, H, 0.0 * R, z, 0.0 * v)
 
 
 # ------------------------------------------------------------------------------- whole runs
@@ -169,7 +169,7 @@ def test_batch_is_thread_count_independent(setup, monkeypatch):
     n_ = setup.noise
     outs = []
     for threads in (1, 2, 3):
-        monkeypatch.setattr(fast, "THREADS", threads)
+        monkeypatch.setattr(compiled.threads, "THREADS", threads)
         outs.append(assimilate_fast("enkf_sr", sc.transition, n_.H, n_.Q, n_.R, ens, obs,
                                     rngs(), keep_ensembles=True).ensembles)
         outs.append(assimilate_fast("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0],
@@ -179,11 +179,12 @@ def test_batch_is_thread_count_independent(setup, monkeypatch):
     for a, b in zip(outs[:2], outs[4:], strict=True):
         np.testing.assert_array_equal(a, b)
     # one large ensemble: its RK4 split by rows over the threads
-    sc, obs, ens, rngs = _arm_problem(setup, "free", fast.PARALLEL_ROWS + 100, [7], 0.03)
+    big_n = compiled.threads.PARALLEL_ROWS + 100
+    sc, obs, ens, rngs = _arm_problem(setup, "free", big_n, [7], 0.03)
     args = ("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0])
     big = []
     for threads in (1, 2):
-        monkeypatch.setattr(fast, "THREADS", threads)
+        monkeypatch.setattr(compiled.threads, "THREADS", threads)
         big.append(assimilate_fast(*args, rngs()[0], keep_ensembles=True).ensembles)
     np.testing.assert_array_equal(big[0], big[1])
     _close(big[1], filters.assimilate(*args, rngs()[0], keep_ensembles=True).ensembles)

@@ -1,0 +1,27 @@
+"""The compiled (numba) backend: the library's maths compiled, one fused call per filter step.
+
+Importing it registers the backend "numba" in ``filters.BACKENDS`` (the fused ``Stepper``) and
+in ``scenario.RK4_BACKENDS`` (the arm's ``rk4_arm``); armlib.experiment imports it. Modules:
+
+- ``trig``: fdlibm's sin and cos, which vectorize, and libm's fallback;
+- ``jit``: the library's scalar-form maths (armlib.arm, armlib.algebra, the filters'
+  thresholds) made callable from kernels, and one-signature compilation;
+- ``arm``: the arm's RK4 (armlib.arm.arm_rk4) over the members of an ensemble;
+- ``threads``: the pool and how a step is split (results independent of the thread count);
+- ``linalg``: m x m symmetric eigen-decomposition and inverse without LAPACK;
+- ``analysis`` (and ``unrolled``, its n = 4, m = 2 member passes): both analyses' passes;
+- ``stepper``: the fused step and the drop-in compiled analyses.
+"""
+
+from __future__ import annotations
+
+from armlib import filters, scenario
+from armlib.compiled import threads
+from armlib.compiled.arm import arm_parameters, rk4_arm
+from armlib.compiled.stepper import Stepper, analysis_enkf, analysis_enkf_sr
+
+__all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters", "rk4_arm",
+           "threads"]
+
+filters.BACKENDS["numba"] = Stepper
+scenario.RK4_BACKENDS["numba"] = rk4_arm

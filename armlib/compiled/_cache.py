@@ -1,0 +1,36 @@
+"""Numba's on-disk cache for armlib.compiled, invalidated when any of the maths' sources changes.
+
+numba keys a cached kernel to its own source file only, but these kernels compile functions
+of armlib.arm, armlib.algebra and armlib.filters too: this locator stamps a kernel with every
+one of those files (and of this package), so an edit to the maths recompiles them.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from numba.core import caching
+
+_PACKAGE = Path(__file__).resolve().parent
+_SOURCES = (_PACKAGE.parent / "arm.py", _PACKAGE.parent / "algebra.py",
+            _PACKAGE.parent / "filters.py", *sorted(_PACKAGE.glob("*.py")))
+
+
+class MathsLocator(caching.InTreeCacheLocator):
+    """In-tree cache (``__pycache__``) stamped with all of the maths' source files."""
+
+    def get_source_stamp(self) -> tuple:
+        """(mtime, size) of every source the kernels compile."""
+        return tuple((st.st_mtime, st.st_size) for st in map(os.stat, _SOURCES))
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        """Only for this package's kernels; others keep numba's locators."""
+        if Path(py_file).resolve().parent != _PACKAGE:
+            return None
+        return super().from_function(py_func, py_file)
+
+
+if MathsLocator not in caching.CacheImpl._locator_classes:
+    caching.CacheImpl._locator_classes.insert(0, MathsLocator)

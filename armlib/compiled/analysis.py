@@ -1,0 +1,236 @@
+"""The two analyses' member passes for one ensemble x (N, n), members in rows, and their glue.
+
+A first pass (``gather``) collects the mean, S^T S, S^T A (and E^T E) and the innovation
+covariance C; the m x m algebra in between is armlib.algebra's (compiled) and ``linalg``'s; a
+second pass updates the members (``enkf_members``, ``sr_members``); a last one gives the mean
+and spread. O(N n m) work and memory, no N x N matrix. ``analyse`` is one ensemble's analysis
+and returns a status: OK or the code of a ``filters.CAUSES`` entry (``cause``).
+
+The arm's sizes, n = 4 states and m = 2 observations, have hand-unrolled member passes
+(``unrolled``); same sums in the same order as the generic ones here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from armlib import algebra, filters
+from armlib.compiled import jit, unrolled  # noqa: F401  (jit: the maths made callable)
+from armlib.compiled.linalg import sym_eig, sym_inv
+
+__all__ = ["ANALYSED", "COV_NOT_FINITE", "COV_SINGULAR", "FORECAST", "OK", "all_finite",
+           "analyse", "cause", "mean_spread"]
+
+# Status codes of the kernels: 0 or 1 + the index of the fault in filters.CAUSES (the order in
+# which the numpy step checks them, so the lowest code of a batch is the numpy path's error).
+OK, FORECAST, COV_NOT_FINITE, COV_SINGULAR, ANALYSED = 0, 1, 2, 3, 4
+assert filters.CAUSES[COV_SINGULAR - 1] == filters.COV_SINGULAR
+
+
+def cause(code: int) -> str:
+    """The FilterError cause of a non-zero status code."""
+    return filters.CAUSES[code - 1]
+
+
+@njit(cache=True, error_model="numpy")
+def fill(a, value):
+    for r in range(a.shape[0]):
+        for q in range(a.shape[1]):
+            a[r, q] = value
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def anomaly_row(x, i, xbar, H, ai, s):
+    """Member i's anomaly ai = x_i - mean (n,) and its projection s = H ai (m,), in place."""
+    for j in range(x.shape[1]):
+        ai[j] = x[i, j] - xbar[j]
+    for r in range(H.shape[0]):
+        acc = 0.0
+        for j in range(x.shape[1]):
+            acc += H[r, j] * ai[j]
+        s[r] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def gather(x, v, H, R, sr, exact, xbar, sta, sts, c):
+    """First pass over one ensemble x (N, n): the mean, S^T A (m, n), S^T S (m, m) and C.
+
+    S = A H^T with A the anomalies. enkf: C = S^T S / (N - 1) + R; enkf_sr: C = S^T S + E^T E
+    (E the perturbations v less their mean) or, with ``exact``, S^T S + (N - 1) R.
+    """
+    n_members, n = x.shape
+    m = H.shape[0]
+    for j in range(n):
+        xbar[j] = 0.0
+    for i in range(n_members):  # sequential sums, in numpy's order for the mean
+        for j in range(n):
+            xbar[j] += x[i, j]
+    for j in range(n):
+        xbar[j] /= n_members
+    fill(sta, 0.0)
+    fill(sts, 0.0)
+    s = np.empty(m)
+    ai = np.empty(n)
+    for i in range(n_members):
+        anomaly_row(x, i, xbar, H, ai, s)
+        for r in range(m):
+            s_r = s[r]
+            for q in range(m):
+                sts[r, q] += s_r * s[q]
+            for j in range(n):
+                sta[r, j] += s_r * ai[j]
+    if not sr:
+        for r in range(m):
+            for q in range(m):
+                c[r, q] = sts[r, q] / (n_members - 1) + R[r, q]
+    elif exact:
+        for r in range(m):
+            for q in range(m):
+                c[r, q] = sts[r, q] + (n_members - 1) * R[r, q]
+    else:
+        vbar = np.zeros(m)
+        for i in range(n_members):
+            for r in range(m):
+                vbar[r] += v[i, r]
+        for r in range(m):
+            vbar[r] /= n_members
+        fill(c, 0.0)
+        e = np.empty(m)
+        for i in range(n_members):
+            for r in range(m):
+                e[r] = v[i, r] - vbar[r]
+            for r in range(m):
+                for q in range(m):
+                    c[r, q] += e[r] * e[q]
+        for r in range(m):
+            for q in range(m):
+                c[r, q] += sts[r, q]
+
+
+@njit(cache=True, error_model="numpy")
+def enkf_members(x, v, z, H, gain):
+    """x_i <- x_i + K (z + v_i - H x_i) (eqs. 12, 14)."""
+    n_members, n = x.shape
+    m = H.shape[0]
+    d = np.empty(m)
+    for i in range(n_members):
+        for r in range(m):
+            hx = 0.0
+            for j in range(n):
+                hx += H[r, j] * x[i, j]
+            d[r] = z[r] + v[i, r] - hx
+        for j in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += gain[j, r] * d[r]
+            x[i, j] += acc
+
+
+@njit(cache=True, error_model="numpy")
+def sr_members(x, H, xbar, new_mean, tmat):
+    """A <- A - S (W S^T A); x <- mean + A (eqs. 33-34), member by member."""
+    n_members, n = x.shape
+    m = H.shape[0]
+    s = np.empty(m)
+    ai = np.empty(n)
+    for i in range(n_members):
+        anomaly_row(x, i, xbar, H, ai, s)
+        for j in range(n):
+            acc = 0.0
+            for r in range(m):
+                acc += s[r] * tmat[r, j]
+            x[i, j] = new_mean[j] + (ai[j] - acc)
+
+
+@njit(cache=True, error_model="numpy")
+def mean_spread(x, mean, spread):
+    """x.mean(axis=0), x.std(axis=0, ddof=1) as numpy computes them; False if x not finite."""
+    n_members, n = x.shape
+    finite = True
+    for j in range(n):
+        mean[j] = 0.0
+        spread[j] = 0.0
+    for i in range(n_members):
+        for j in range(n):
+            xv = x[i, j]
+            if not np.isfinite(xv):
+                finite = False
+            mean[j] += xv
+    for j in range(n):
+        mean[j] /= n_members
+    for i in range(n_members):
+        for j in range(n):
+            dv = x[i, j] - mean[j]
+            spread[j] += dv * dv
+    for j in range(n):
+        spread[j] = math.sqrt(spread[j] / (n_members - 1))
+    return finite
+
+
+@njit(cache=True, error_model="numpy")
+def all_finite(x):
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            if not np.isfinite(x[i, j]):
+                return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def cov_status(c, lam, z, scale):
+    """filters._check_innovation_cov for one C (m, m) with eigenvalues lam (ascending)."""
+    m = c.shape[0]
+    for r in range(m):
+        for q in range(m):
+            if not np.isfinite(c[r, q]):
+                return COV_NOT_FINITE
+    z_max = 0.0
+    for r in range(z.shape[0]):
+        z_max = max(z_max, abs(z[r]))
+    if filters.innovation_singular(lam[0], lam[m - 1], z_max, scale):
+        return COV_SINGULAR
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
+def analyse(x, v, z, H, R, sr, exact):
+    """One ensemble's analysis in place: x (N, n), v (N, m) perturbations, z (m,).
+
+    sr: the square-root analysis (eqs. 24-34; with ``exact`` C = S^T S + (N - 1) R), else the
+    stochastic EnKF (eqs. 11-14). Returns OK, COV_NOT_FINITE or COV_SINGULAR.
+    """
+    n_members, n = x.shape
+    m = H.shape[0]
+    arm_sized = n == 4 and m == 2
+    xbar, sta = np.empty(n), np.empty((m, n))
+    sts, c = np.empty((m, m)), np.empty((m, m))
+    if arm_sized:
+        unrolled.gather42(x, v, H, R, sr, exact, xbar, sta, sts, c)
+    else:
+        gather(x, v, H, R, sr, exact, xbar, sta, sts, c)
+    lam, u, cinv = np.empty(m), np.empty((m, m)), np.empty((m, m))
+    sym_eig(c, lam, u)                                                     # eq. 30
+    status = cov_status(c, lam, z, (n_members - 1.0) if sr else 1.0)
+    if status != OK:
+        return status
+    sym_inv(c, lam, u, cinv)
+    if sr:
+        new_mean = algebra.analysed_mean(xbar, cinv, algebra.innovation(z, H, xbar), sta)
+        ell, g = algebra.sr_whitened(lam, u, sts)                          # eqs. 31-32
+        sig2, u2 = np.empty(m), np.empty((m, m))
+        sym_eig(g, sig2, u2)
+        tmat = algebra.times_sta(algebra.sr_weights(ell, sig2, u2), sta)  # eq. 33
+        if arm_sized:
+            unrolled.sr_members42(x, H, xbar, new_mean, tmat)
+        else:
+            sr_members(x, H, xbar, new_mean, tmat)
+    else:
+        gain = algebra.enkf_gain(sta, cinv, n_members)                     # eq. 13
+        if arm_sized:
+            unrolled.enkf_members42(x, v, z, H, gain)
+        else:
+            enkf_members(x, v, z, H, gain)
+    return OK

@@ -1,0 +1,35 @@
+"""How the library's pure-arithmetic maths becomes callable from the kernels, and the kernels'
+one-signature compilation.
+
+``register_jitable`` applied to the very function objects of armlib.arm, armlib.algebra and
+armlib.filters (those modules do not import numba): inside a kernel, a call to e.g.
+``armlib.arm.arm_rk4`` compiles that function, inlined, for the kernel's scalar arguments.
+"""
+
+from __future__ import annotations
+
+from numba.extending import register_jitable
+
+from armlib import algebra, arm, filters
+from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator)
+
+__all__ = ["compiled"]
+
+for _fn in (arm.accelerations, arm.arm_derivative, arm.arm_rk4, filters.innovation_singular,
+            algebra.innovation, algebra.analysed_mean, algebra.enkf_gain, algebra.sr_whitened,
+            algebra.shrink_weight, algebra.sr_weights, algebra.times_sta):
+    register_jitable(inline="always", error_model="numpy")(_fn)
+
+_READY: set = set()
+
+
+def compiled(dispatcher, signature: str):
+    """The dispatcher compiled (or loaded from the cache) for its one signature, on first use.
+
+    Later calls with other types raise instead of compiling again.
+    """
+    if dispatcher not in _READY:
+        dispatcher.compile(signature)  # a no-op if compiled for it already (as a callee)
+        dispatcher.disable_compile()
+        _READY.add(dispatcher)
+    return dispatcher

@@ -1,0 +1,169 @@
+"""Small m x m symmetric linear algebra for the kernels, without LAPACK (fast to compile).
+
+``sym_eig``: eigenvalues ascending and eigenvectors, closed form for m = 1, 2 (LAPACK's dlaev2,
+stably), cyclic Jacobi rotations otherwise; ``sym_inv``: the inverse, closed form for m <= 2.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator)
+
+__all__ = ["sym_eig", "sym_inv"]
+
+
+@njit(cache=True, error_model="numpy")
+def _eig2(a, b, d):
+    """Eigen-decomposition of the symmetric [[a, b], [b, d]] (LAPACK's dlaev2, stably).
+
+    Returns (rt1, rt2, cs, sn): rt1 the eigenvalue of larger absolute value, (cs, sn) its unit
+    eigenvector; (-sn, cs) is rt2's.
+    """
+    sm = a + d
+    df = a - d
+    adf = abs(df)
+    tb = b + b
+    ab = abs(tb)
+    if abs(a) > abs(d):
+        acmx, acmn = a, d
+    else:
+        acmx, acmn = d, a
+    if adf > ab:
+        rt = adf * math.sqrt(1.0 + (ab / adf) ** 2)
+    elif adf < ab:
+        rt = ab * math.sqrt(1.0 + (adf / ab) ** 2)
+    else:
+        rt = ab * math.sqrt(2.0)
+    if sm < 0.0:
+        rt1 = 0.5 * (sm - rt)
+        sgn1 = -1
+        rt2 = (acmx / rt1) * acmn - (b / rt1) * b
+    elif sm > 0.0:
+        rt1 = 0.5 * (sm + rt)
+        sgn1 = 1
+        rt2 = (acmx / rt1) * acmn - (b / rt1) * b
+    else:
+        rt1 = 0.5 * rt
+        rt2 = -0.5 * rt
+        sgn1 = 1
+    if df >= 0.0:
+        cs = df + rt
+        sgn2 = 1
+    else:
+        cs = df - rt
+        sgn2 = -1
+    if abs(cs) > ab:
+        ct = -tb / cs
+        sn1 = 1.0 / math.sqrt(1.0 + ct * ct)
+        cs1 = ct * sn1
+    elif ab == 0.0:
+        cs1, sn1 = 1.0, 0.0
+    else:
+        tn = -cs / tb
+        cs1 = 1.0 / math.sqrt(1.0 + tn * tn)
+        sn1 = tn * cs1
+    if sgn1 == sgn2:
+        cs1, sn1 = -sn1, cs1
+    return rt1, rt2, cs1, sn1
+
+
+@njit(cache=True, error_model="numpy")
+def _jacobi_eig(c, lam, u):
+    """Cyclic Jacobi eigen-decomposition of a small symmetric c (m, m): lam (m,), u (m, m).
+
+    Unsorted. Converges quadratically; at most 50 sweeps (a NaN input ends there).
+    """
+    m = c.shape[0]
+    a = c.copy()
+    for p in range(m):
+        for q in range(m):
+            u[p, q] = 1.0 if p == q else 0.0
+    for _ in range(50):
+        off, diag = 0.0, 0.0
+        for p in range(m):
+            diag += a[p, p] * a[p, p]
+            for q in range(p + 1, m):
+                off += a[p, q] * a[p, q]
+        if off <= 1e-36 * diag or off == 0.0:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + math.sqrt(1.0 + theta * theta))
+                if theta < 0.0:
+                    t = -t
+                cs = 1.0 / math.sqrt(1.0 + t * t)
+                sn = t * cs
+                for r in range(m):  # a <- a J
+                    arp, arq = a[r, p], a[r, q]
+                    a[r, p] = cs * arp - sn * arq
+                    a[r, q] = sn * arp + cs * arq
+                for r in range(m):  # a <- J^T a
+                    apr, aqr = a[p, r], a[q, r]
+                    a[p, r] = cs * apr - sn * aqr
+                    a[q, r] = sn * apr + cs * aqr
+                a[p, q] = 0.0
+                a[q, p] = 0.0
+                for r in range(m):  # u <- u J
+                    urp, urq = u[r, p], u[r, q]
+                    u[r, p] = cs * urp - sn * urq
+                    u[r, q] = sn * urp + cs * urq
+    for p in range(m):
+        lam[p] = a[p, p]
+
+
+@njit(cache=True, error_model="numpy")
+def sym_eig(c, lam, u):
+    """Eigenvalues lam (m,) ascending and eigenvectors u (m, m) (columns) of a symmetric c.
+
+    Closed form for m = 1, 2; Jacobi rotations otherwise (no LAPACK: fast to compile).
+    """
+    m = c.shape[0]
+    if m == 1:
+        lam[0] = c[0, 0]
+        u[0, 0] = 1.0
+    elif m == 2:
+        rt1, rt2, cs, sn = _eig2(c[0, 0], 0.5 * (c[0, 1] + c[1, 0]), c[1, 1])
+        if rt1 >= rt2:  # columns: (-sn, cs) for rt2, (cs, sn) for rt1
+            lam[0], lam[1] = rt2, rt1
+            u[0, 0], u[1, 0], u[0, 1], u[1, 1] = -sn, cs, cs, sn
+        else:
+            lam[0], lam[1] = rt1, rt2
+            u[0, 0], u[1, 0], u[0, 1], u[1, 1] = cs, sn, -sn, cs
+    else:
+        _jacobi_eig(c, lam, u)
+        for p in range(1, m):  # insertion sort, ascending, with the columns
+            q = p
+            while q > 0 and lam[q - 1] > lam[q]:
+                lam[q - 1], lam[q] = lam[q], lam[q - 1]
+                for r in range(m):
+                    u[r, q - 1], u[r, q] = u[r, q], u[r, q - 1]
+                q -= 1
+
+
+@njit(cache=True, error_model="numpy")
+def sym_inv(c, lam, u, out):
+    """out = c^-1 for a symmetric c with eigen-decomposition (lam, u): closed form for m <= 2."""
+    m = c.shape[0]
+    if m == 1:
+        out[0, 0] = 1.0 / c[0, 0]
+    elif m == 2:
+        b = 0.5 * (c[0, 1] + c[1, 0])
+        inv_det = 1.0 / (c[0, 0] * c[1, 1] - b * b)
+        out[0, 0] = c[1, 1] * inv_det
+        out[1, 1] = c[0, 0] * inv_det
+        out[0, 1] = -b * inv_det
+        out[1, 0] = out[0, 1]
+    else:
+        for r in range(m):
+            for q in range(m):
+                acc = 0.0
+                for t in range(m):
+                    acc += u[r, t] * u[q, t] / lam[t]
+                out[r, q] = acc
