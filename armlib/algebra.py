@@ -18,16 +18,30 @@ singular values, so
     f(g) = (1 - sqrt(1 - g)) / g = 1 / (1 + sqrt(1 - g))   (g <= 1;  1 / g for g > 1),
 
 where U2, sigma^2 are the eigenpairs of X2 X2^T = Lambda^-1/2 U^T (S^T S) U Lambda^-1/2 (m x m).
-The update is A <- A - S (W S^T A): no SVD of an m x N matrix, no N x N matrix, no
-cancellation in f, and directions with sigma = 0 drop out as in the SVD form (X2^T u = 0).
+The update is A <- A - S T with T = W S^T A = matmul(W, S^T A): no SVD of an m x N matrix, no
+N x N matrix, no cancellation in f, and directions with sigma = 0 drop out as in the SVD form
+(X2^T u = 0).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["analysed_mean", "enkf_gain", "innovation", "shrink_weight", "sr_weights",
-           "sr_whitened", "times_sta"]
+__all__ = ["analysed_mean", "enkf_gain", "innovation", "matmul", "shrink_weight", "sr_weights",
+           "sr_whitened"]
+
+
+def matmul(a, b):
+    """a @ b (r, j, ...) for a (r, q, ...), b (q, j, ...), summed in order of q."""
+    rows, inner, cols = a.shape[0], b.shape[0], b.shape[1]
+    out = np.empty((rows, cols) + b.shape[2:])
+    for r in range(rows):
+        for j in range(cols):
+            acc = 0.0
+            for q in range(inner):
+                acc += a[r, q] * b[q, j]
+            out[r, j] = acc
+    return out
 
 
 def innovation(z, H, xbar):
@@ -61,15 +75,7 @@ def analysed_mean(xbar, cinv, d, sta):
 def enkf_gain(sta, cinv, n_members: int):
     """K = P H^T C^-1 (eq. 13) with P H^T = (S^T A)^T / (N - 1). sta (m, n, ...),
     cinv (m, m, ...). Returns K (n, m, ...)."""
-    m, n = sta.shape[0], sta.shape[1]
-    gain = np.empty((n, m) + sta.shape[2:])
-    for j in range(n):
-        for r in range(m):
-            acc = 0.0
-            for q in range(m):
-                acc += sta[q, j] * cinv[q, r]
-            gain[j, r] = acc / (n_members - 1)
-    return gain
+    return matmul(np.swapaxes(sta, 0, 1), cinv) / (n_members - 1)
 
 
 def sr_whitened(lam, u, sts):
@@ -106,13 +112,7 @@ def sr_weights(ell, sig2, u2):
     ell = L (m, m, ...); sig2 (m, ...), u2 (m, m, ...) the eigenpairs of G. Returns W (m, m, ...).
     """
     m = sig2.shape[0]
-    lu2 = np.empty_like(ell)
-    for r in range(m):
-        for q in range(m):
-            acc = 0.0
-            for p in range(m):
-                acc += ell[r, p] * u2[p, q]
-            lu2[r, q] = acc
+    lu2 = matmul(ell, u2)
     w = np.empty_like(ell)
     for r in range(m):
         for t in range(m):
@@ -121,16 +121,3 @@ def sr_weights(ell, sig2, u2):
                 acc += lu2[r, q] * shrink_weight(sig2[q]) * lu2[t, q]
             w[r, t] = acc
     return w
-
-
-def times_sta(w, sta):
-    """T = W S^T A (m, n, ...) for w (m, m, ...), sta (m, n, ...); then A <- A - S T (eq. 33)."""
-    m, n = sta.shape[0], sta.shape[1]
-    out = np.empty_like(sta)
-    for r in range(m):
-        for j in range(n):
-            acc = 0.0
-            for q in range(m):
-                acc += w[r, q] * sta[q, j]
-            out[r, j] = acc
-    return out

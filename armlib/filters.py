@@ -34,6 +34,7 @@ __all__ = [
     "FilterError",
     "Method",
     "NumpyStep",
+    "Registry",
     "analysis_enkf",
     "analysis_enkf_sr",
     "assimilate",
@@ -238,7 +239,7 @@ def analysis_enkf_sr(
     ell, g = algebra.sr_whitened(_last(lam, 1), _last(u, 2), _last(sts, 2))  # eqs. 31-32
     sig2, u2 = np.linalg.eigh(_first(g, 2))
     w = algebra.sr_weights(ell, _last(sig2, 1), _last(u2, 2))
-    tmat = _first(algebra.times_sta(w, sta_l), 2)                  # W S^T A   (..., m, n)
+    tmat = _first(algebra.matmul(w, sta_l), 2)                  # W S^T A   (..., m, n)
     return new_mean[..., None, :] + (a - s @ tmat)                 # eqs. 33-34
 
 

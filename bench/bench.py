@@ -1,14 +1,15 @@
-"""Benchmark of one assimilation step (issue 5): armlib's fast path against honest baselines.
+"""Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
     python bench/bench.py [--quick] [--section single|scaling|batch|pipeline ...] [--out PATH]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
 - single:  time per step (transition + analysis, what ``assimilate`` does per step) of enkf and
-           enkf_sr through armlib's fast path and its pure-numpy path, a plain vectorized numpy
-           EnKF / EnKF-SR written here (one numpy expression per equation of the paper, RK4 on
-           the (N, 4) ensemble), and filterpy's EnsembleKalmanFilter (a Python loop over
-           members: fewer steps, scaled per step); the ratios, measured in the same run.
+           enkf_sr through armlib's compiled path ("fast") and its pure-numpy path, a plain
+           vectorized numpy EnKF / EnKF-SR written here (one numpy expression per equation of
+           the paper; the arm's RK4 is armlib.arm's, numpy, on the (N, 4) ensemble), and
+           filterpy's EnsembleKalmanFilter (a Python loop over members: fewer steps, scaled
+           per step); the ratios, measured in the same run.
 - scaling: fast path time per step and peak traced memory at N = 100 .. 1e5, and the growth
            from N = 1e3 to 1e5.
 - batch:   B seeds at once, (B, N, 4): time per run-step.
@@ -17,7 +18,7 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            report rendering (from the executed notebooks' cell durations), then the same
            command again with nothing changed (--quick: tiny params, 1 s horizon).
 
-Prints a table and PASS/FAIL lines for the issue's targets, writes reports/bench.json
+Prints a table and PASS/FAIL lines for the targets, writes reports/bench.json
 (atomically). ``--quick`` runs a few steps of tiny ensembles once, for CI, in seconds.
 Times are medians over repeats of whole runs (time.perf_counter), divided by the steps.
 """
@@ -41,11 +42,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from armlib import fast, filters, params  # noqa: E402
+from armlib import compiled, filters, params  # noqa: E402
+from armlib.arm import rk4_arm  # noqa: E402
 from armlib.experiment import generators  # noqa: E402
 from armlib.scenario import first_guess, simulate  # noqa: E402
 
-METHODS = ("enkf", "enkf_sr")
+METHODS = tuple(filters.METHODS)
 TARGET_STEP_US = 100.0       # one step, N = 300, single run
 TARGET_SPEEDUP = 5.0         # against the plain vectorized numpy baseline
 TARGET_BATCH_US = 50.0       # per run-step, batched
@@ -67,38 +69,19 @@ def assimilate_numpy(method, transition, H, Q, R, ensemble, observations, rng, *
 # ------------------------------------------------------- the plain vectorized numpy baseline
 
 
-def plain_rk4(arm, x, dt):
-    """RK4 of the free arm (eq. 2, tau = 0) on the whole (N, 4) ensemble, plain numpy."""
-    alpha, beta, delta = arm.alpha, arm.beta, arm.delta
-    b = np.asarray(arm.B)
-
-    def f(x):
-        th2, w = x[:, 1], x[:, 2:]
-        m11 = alpha + 2 * beta * np.cos(th2)                        # M(theta), eq. 1
-        m12 = delta + beta * np.cos(th2)
-        m = np.stack([np.stack([m11, m12], -1), np.stack([m12, np.full_like(m11, delta)], -1)],
-                     -2)
-        bs = beta * np.sin(th2)                                     # C(theta, omega)
-        c = np.stack([np.stack([-bs * w[:, 1], -bs * (w[:, 0] + w[:, 1])], -1),
-                      np.stack([bs * w[:, 0], np.zeros_like(bs)], -1)], -2)
-        rhs = -(c @ w[:, :, None])[:, :, 0] - w @ b.T               # -(C + B) omega
-        return np.concatenate([w, np.linalg.solve(m, rhs[:, :, None])[:, :, 0]], -1)
-
-    k1 = f(x)
-    k2 = f(x + dt / 2 * k1)
-    k3 = f(x + dt / 2 * k2)
-    k4 = f(x + dt * k3)
-    return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
 def plain_filter(method, arm, dt, H, Q, R, ensemble, observations, rng, *, exact_obs_cov=False):
-    """The paper's filters, one numpy expression per equation, no tricks. Returns the means."""
+    """The paper's filters, one numpy expression per equation, no tricks. Returns the means.
+
+    Deliberately independent of armlib.filters and armlib.algebra (its own analyses, the
+    paper's SVD form): a baseline, and a second derivation. The transition is the model's own
+    (armlib.arm.rk4_arm, numpy on the whole (N, 4) ensemble, free arm).
+    """
     x = np.array(ensemble, dtype=float)
     n_members = x.shape[0]
     lq, lr = filters.noise_factor(Q), filters.noise_factor(R)
     means = np.empty((len(observations), x.shape[1]))
     for k, z in enumerate(observations):
-        x = plain_rk4(arm, x, dt) + rng.standard_normal((n_members, lq.shape[1])) @ lq.T  # 9
+        x = rk4_arm(x, arm, dt) + rng.standard_normal((n_members, lq.shape[1])) @ lq.T  # 9
         v = rng.standard_normal((n_members, lr.shape[1])) @ lr.T
         xm = x.mean(axis=0)                                                      # eq. 10
         a = x - xm
@@ -184,7 +167,7 @@ def warm_up(setup):
     p = Problem(setup, 8, [0], 3)
     for method in METHODS:
         assimilate_fast(method, *p.args(3))
-        fast.rk4_arm(np.zeros((2, 4)), setup.arm, 0.01)
+        compiled.rk4_arm(np.zeros((2, 4)), setup.arm, 0.01)
 
 
 def section_single(setup, cfg, out):
@@ -297,9 +280,9 @@ def section_batch(setup, cfg, out):
                 np_steps, max(1, repeats // 2), n_batch),
         }
     out["batch"] = {"B": n_batch, "N": n_members, "steps": steps, "numpy_steps": np_steps,
-                    "threads": fast.THREADS, "methods": rows}
+                    "threads": compiled.threads.THREADS, "methods": rows}
     print(f"\nbatched, B = {n_batch} seeds x N = {n_members}, {steps} steps "
-          f"(numpy {np_steps}), {fast.THREADS} threads: us per run-step, median (min)")
+          f"(numpy {np_steps}), {compiled.threads.THREADS} threads: us per run-step, median (min)")
     for method, r in rows.items():
         print(f"{method:9s} fast {r['fast']['median_us']:8.1f} ({r['fast']['min_us']:.1f})"
               f"   numpy {r['numpy']['median_us']:8.1f} ({r['numpy']['min_us']:.1f})")
@@ -446,11 +429,11 @@ def main(argv=None) -> int:
     out = {"quick": a.quick, "date": date, "config": dict(cfg),
            "machine": {"python": platform.python_version(), "numpy": np.__version__,
                        "numba": __import__("numba").__version__, "cpus": os.cpu_count(),
-                       "threads": fast.THREADS, "platform": platform.platform(),
+                       "threads": compiled.threads.THREADS, "platform": platform.platform(),
                        "load_avg": os.getloadavg()},
            "warm_up_seconds": time.perf_counter() - start}
     print(f"armlib bench: assimilate(backend='numba'), "
-          f"{fast.THREADS} threads, load average {os.getloadavg()[0]:.2f}"
+          f"{compiled.threads.THREADS} threads, load average {os.getloadavg()[0]:.2f}"
           f"{' (quick)' if a.quick else ''}")
     for name in sections:
         {"single": section_single, "scaling": section_scaling, "batch": section_batch,

@@ -1,11 +1,21 @@
 """The ensemble filters against the exact Kalman filter on linear-Gaussian models."""
 
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import stats
 
+from armlib import filters
 from armlib.filters import (
+    METHODS,
+    Assimilation,
     FilterError,
+    Method,
+    Registry,
     analysis_enkf,
     analysis_enkf_sr,
     assimilate,
@@ -189,3 +199,51 @@ def test_bad_arguments_are_clear_errors():
         assimilate("enkf", _linear, H, Q, R, ens[:1], z, np.random.default_rng(0))
     with pytest.raises(ValueError, match="shapes do not fit"):
         assimilate("enkf", _linear, np.eye(2, 3), Q, R, ens, z, np.random.default_rng(0))
+
+
+def test_method_registry_names_labels_and_order():
+    assert tuple(METHODS) == ("enkf", "enkf_sr")
+    assert "enkf_sr" in METHODS and METHODS.index("enkf_sr") == 1
+    assert [m.label for m in METHODS.values()] == ["EnKF", "EnKF-SR"]
+    assert METHODS["enkf"].analysis is analysis_enkf
+    assert METHODS["enkf_sr"].kernel == "square_root"
+
+
+def test_whole_run_method_is_dispatched(monkeypatch):
+    # A method that is not an ensemble analysis: assimilate hands it the whole run.
+    seen = {}
+
+    def run(transition, H, Q, R, ensemble, observations, rng, **options):
+        seen.update(options)
+        mean = np.cumsum(observations, axis=-2) @ H
+        return Assimilation("mean_of_z", mean, np.ones_like(mean))
+
+    registry = Registry(METHODS)
+    registry.register(Method("mean_of_z", "running sum", run=run))
+    monkeypatch.setattr(filters, "METHODS", registry)
+    obs = np.array([[1.0], [2.0], [4.0]])
+    out = assimilate("mean_of_z", None, np.array([[1.0, 0.0]]), np.eye(2), np.eye(1),
+                     np.zeros((5, 2)), obs, np.random.default_rng(0), exact_obs_cov=True)
+    np.testing.assert_array_equal(out.mean, [[1.0, 0.0], [3.0, 0.0], [7.0, 0.0]])
+    assert seen == {"keep_ensembles": False, "exact_obs_cov": True, "backend": "numpy"}
+    with pytest.raises(ValueError, match="either an analysis or a whole-run"):
+        registry.register(Method("neither", "x"))
+    with pytest.raises(ValueError, match="registered already"):
+        registry.register(Method("enkf", "EnKF", analysis_enkf))
+
+
+def test_library_layers_import_in_one_direction():
+    # filters and scenario never import the compiled backend, not even lazily.
+    root = Path(__file__).resolve().parents[1] / "armlib"
+    for name in ("arm.py", "algebra.py", "kinematics.py", "filters.py", "scenario.py"):
+        tree = ast.parse((root / name).read_text())
+        imported = [a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+                    for a in node.names]
+        imported += [f"{node.module}.{a.name}" for node in ast.walk(tree)
+                     if isinstance(node, ast.ImportFrom) for a in node.names]
+        assert not [m for m in imported if "compiled" in m or "numba" in m], name
+    code = ("import sys, armlib.filters, armlib.scenario; "
+            "print(sorted(m for m in sys.modules if m.startswith(('armlib.compiled', 'numba'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=root.parent).stdout
+    assert out.strip() == "[]"

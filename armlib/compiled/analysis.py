@@ -222,7 +222,7 @@ def analyse(x, v, z, H, R, sr, exact):
         ell, g = algebra.sr_whitened(lam, u, sts)                          # eqs. 31-32
         sig2, u2 = np.empty(m), np.empty((m, m))
         sym_eig(g, sig2, u2)
-        tmat = algebra.times_sta(algebra.sr_weights(ell, sig2, u2), sta)  # eq. 33
+        tmat = algebra.matmul(algebra.sr_weights(ell, sig2, u2), sta)  # eq. 33
         if arm_sized:
             unrolled.sr_members42(x, H, xbar, new_mean, tmat)
         else:

@@ -17,7 +17,7 @@ __all__ = ["compiled"]
 
 for _fn in (arm.accelerations, arm.arm_derivative, arm.arm_rk4, filters.innovation_singular,
             algebra.innovation, algebra.analysed_mean, algebra.enkf_gain, algebra.sr_whitened,
-            algebra.shrink_weight, algebra.sr_weights, algebra.times_sta):
+            algebra.shrink_weight, algebra.sr_weights, algebra.matmul):
     register_jitable(inline="always", error_model="numpy")(_fn)
 
 _READY: set = set()

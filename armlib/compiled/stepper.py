@@ -120,6 +120,7 @@ def _method(method: str | Method) -> Method:
 
 def _analysis(method, ensemble, H, R, z, perturbations, exact_obs_cov, step):
     sr = _KERNELS[_method(method).kernel]
+    exact_obs_cov = exact_obs_cov and sr
     ensemble = np.asarray(ensemble, dtype=float)
     H, R = _owned(H), _owned(R)
     *batch, n_members, n = ensemble.shape
@@ -145,40 +146,25 @@ def _analysis(method, ensemble, H, R, z, perturbations, exact_obs_cov, step):
     return x.reshape(ensemble.shape)
 
 
-def analysis_enkf(
-    ensemble: np.ndarray,
-    H: np.ndarray,
-    R: np.ndarray,
-    z: np.ndarray,
-    perturbations: np.ndarray,
-    *,
-    exact_obs_cov: bool = False,
-    step: int = 0,
-) -> np.ndarray:
-    """``filters.analysis_enkf`` (eqs. 11-14), compiled: same arguments, results, errors.
+def _drop_in(name: str) -> filters.Analysis:
+    """The compiled drop-in replacement of METHODS[name].analysis."""
+    reference = filters.METHODS[name].analysis
 
-    ensemble (..., N, n), H (m, n), R (m, m), z (..., m), perturbations (..., N, m).
-    Returns the analysed ensemble (..., N, n).
-    """
-    return _analysis("enkf", ensemble, H, R, z, perturbations, False, step)
+    def analysis(ensemble: np.ndarray, H: np.ndarray, R: np.ndarray, z: np.ndarray,
+                 perturbations: np.ndarray | None = None, *, exact_obs_cov: bool = False,
+                 step: int = 0) -> np.ndarray:
+        return _analysis(name, ensemble, H, R, z, perturbations, exact_obs_cov, step)
+
+    analysis.__name__ = analysis.__qualname__ = reference.__name__
+    analysis.__doc__ = (f"``filters.{reference.__name__}``, compiled: the same arguments "
+                        "(ensemble (..., N, n), H (m, n), R (m, m), z (..., m), perturbations "
+                        "(..., N, m)), results (the analysed (..., N, n)) and errors.")
+    return analysis
 
 
-def analysis_enkf_sr(
-    ensemble: np.ndarray,
-    H: np.ndarray,
-    R: np.ndarray,
-    z: np.ndarray,
-    perturbations: np.ndarray | None = None,
-    *,
-    exact_obs_cov: bool = False,
-    step: int = 0,
-) -> np.ndarray:
-    """``filters.analysis_enkf_sr`` (eqs. 24-34), compiled: same arguments, results, errors.
-
-    ensemble (..., N, n), H (m, n), R (m, m), z (..., m), perturbations (..., N, m) or None
-    with exact_obs_cov. Returns the analysed ensemble (..., N, n).
-    """
-    return _analysis("enkf_sr", ensemble, H, R, z, perturbations, exact_obs_cov, step)
+#: Compiled ``filters.analysis_enkf`` (eqs. 11-14) and ``filters.analysis_enkf_sr`` (24-34).
+analysis_enkf = _drop_in("enkf")
+analysis_enkf_sr = _drop_in("enkf_sr")
 
 
 class Stepper:

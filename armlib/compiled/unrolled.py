@@ -16,9 +16,9 @@ from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator
 __all__ = ["enkf_members42", "gather42", "mean_spread4", "sr_members42"]
 
 
-@njit(cache=True, error_model="numpy")
-def gather42(x, v, H, R, sr, exact, xbar, sta, sts, c):
-    """analysis.gather for n = 4, m = 2."""
+@njit(cache=True, inline="always", error_model="numpy")
+def _mean4(x):
+    """The mean of the 4 columns of x (N, 4), sequential sums as numpy's."""
     n_members = x.shape[0]
     m0 = m1 = m2 = m3 = 0.0
     for i in range(n_members):
@@ -26,10 +26,14 @@ def gather42(x, v, H, R, sr, exact, xbar, sta, sts, c):
         m1 += x[i, 1]
         m2 += x[i, 2]
         m3 += x[i, 3]
-    m0 /= n_members
-    m1 /= n_members
-    m2 /= n_members
-    m3 /= n_members
+    return m0 / n_members, m1 / n_members, m2 / n_members, m3 / n_members
+
+
+@njit(cache=True, error_model="numpy")
+def gather42(x, v, H, R, sr, exact, xbar, sta, sts, c):
+    """analysis.gather for n = 4, m = 2."""
+    n_members = x.shape[0]
+    m0, m1, m2, m3 = _mean4(x)
     h00, h01, h02, h03 = H[0, 0], H[0, 1], H[0, 2], H[0, 3]
     h10, h11, h12, h13 = H[1, 0], H[1, 1], H[1, 2], H[1, 3]
     p00 = p01 = p11 = 0.0
@@ -118,16 +122,7 @@ def sr_members42(x, H, xbar, new_mean, tmat):
 def mean_spread4(x, mean, spread):
     """analysis.mean_spread for n = 4 (without the finiteness check)."""
     n_members = x.shape[0]
-    m0 = m1 = m2 = m3 = 0.0
-    for i in range(n_members):
-        m0 += x[i, 0]
-        m1 += x[i, 1]
-        m2 += x[i, 2]
-        m3 += x[i, 3]
-    m0 /= n_members
-    m1 /= n_members
-    m2 /= n_members
-    m3 /= n_members
+    m0, m1, m2, m3 = _mean4(x)
     q0 = q1 = q2 = q3 = 0.0
     for i in range(n_members):
         d0, d1, d2, d3 = x[i, 0] - m0, x[i, 1] - m1, x[i, 2] - m2, x[i, 3] - m3
