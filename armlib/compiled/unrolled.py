@@ -2,7 +2,9 @@
 
 Every accumulator is a scalar (the generic loops over tiny runtime sizes keep reloading them
 from memory). Same sums in the same order as armlib.compiled.analysis's generic passes, so the
-same bits; ``bench`` measures what they save.
+same bits. They matter: with the generic passes instead, a step of the arm (N = 300) took
+~60 us instead of ~37 us single-run and ~50-57 us instead of ~33-35 us per run-step batched
+(the same results to the bit), so they stay.
 """
 
 from __future__ import annotations
