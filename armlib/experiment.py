@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from armlib import metrics
+from armlib import compiled, methods, metrics  # noqa: F401  (registers the "numba" backend and the reference methods)
 from armlib.filters import Assimilation, assimilate
 from armlib.scenario import Noise, Scenario, Truth, first_guess, simulate
 
@@ -35,7 +35,7 @@ class Setup(Protocol):
     def scenario(self, name: str, duration: float | None = None) -> Scenario: ...
 
 STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
-#: The experiments' backend: armlib.fast (issue 5). backend="numpy" runs the reference code.
+#: The experiments' backend: armlib.compiled. backend="numpy" runs the reference code.
 BACKEND = "numba"
 
 
@@ -83,7 +83,7 @@ def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int,
         backend: str = BACKEND) -> Outcome:
     """One run. duration overrides the horizon (s), e.g. for quick tests.
 
-    backend: "numba" (armlib.fast) or "numpy" (the reference code), for the truth's RK4 and
+    backend: "numba" (armlib.compiled) or "numpy" (the reference code), for the truth's RK4 and
     the filter; both give the same numbers (to ~1e-15).
     """
     sc = setup.scenario(scenario, duration)

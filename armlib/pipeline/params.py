@@ -20,8 +20,8 @@ import numpy as np
 import yaml
 
 from armlib.arm import Arm
-from armlib.filters import METHODS
 from armlib.kinematics import UnreachableError
+from armlib.methods import METHODS
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
 __all__ = ["DEFAULT_FOLDER", "SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup",

@@ -18,6 +18,7 @@ import numpy as np
 
 from armlib import kinematics
 from armlib.arm import Arm, kinetic_energy, omega_dot, omega_dot_as_printed, rk4_step
+from armlib.methods import METHODS
 from armlib.pipeline.params import Setup
 
 __all__ = [
@@ -40,7 +41,7 @@ __all__ = [
     "velocity_figures",
 ]
 
-METHOD_LABELS = {"enkf": "EnKF", "enkf_sr": "EnKF-SR"}
+METHOD_LABELS = {name: m.label for name, m in METHODS.items()}
 Runs = dict[str, tuple[dict[str, Any], dict[str, np.ndarray]]]
 
 
