@@ -10,7 +10,9 @@ table (every parameter, with "paper" or "assumed").
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,15 +22,20 @@ import numpy as np
 import yaml
 
 from armlib.arm import Arm
-from armlib.filters import METHODS
+from armlib.experiment import monte_carlo as _monte_carlo
+from armlib.filters import METHODS, NOISE_CHUNK
 from armlib.kinematics import UnreachableError
+from armlib.pipeline.yamlread import ReadError, read_yaml
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
-__all__ = ["DEFAULT_FOLDER", "SCENARIOS", "MonteCarlo", "ParamsError", "Run", "Setup",
-           "check_duration", "check_run", "load", "write_quick_copy"]
+__all__ = ["DEFAULT_FOLDER", "MAX_STEPS", "SCENARIOS", "MonteCarlo", "ParamsError", "Run",
+           "Setup", "available_memory", "check_duration", "check_run", "load", "memory_needed",
+           "write_quick_copy"]
 
 SCENARIOS = ("free", "reach")
 N_STATE = 4
+#: Longest horizon, in time steps of dt (the reach's inverse dynamics alone take ~1 kB a step).
+MAX_STEPS = 10**6
 
 
 class ParamsError(ValueError):
@@ -85,6 +92,8 @@ class Setup:
     paper: dict[str, Any]
     table: tuple[dict[str, str], ...] = field(default=())
     raw: dict[str, Any] = field(default_factory=dict)
+    #: file -> the validated values with their units, as hashed by ``inputs_hash``
+    values: dict[str, Any] = field(default_factory=dict, repr=False)
     _built: dict[tuple[str, float], Scenario] = field(default_factory=dict, repr=False)
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario:
@@ -107,14 +116,15 @@ class Setup:
         return self._built[key]
 
     def inputs_hash(self, *parts: str, extra: Any = None) -> str:
-        """SHA-256 (hex, 16 chars) of parts of the parsed files, and of ``extra``.
+        """SHA-256 (hex, 16 chars) of the validated values and units of parts of the files,
+        and of ``extra``. Source texts and comments are not hashed: editing them reruns nothing.
 
         A part is a file name ("arm.yaml") or a file's top-level key ("runs.yaml:filter").
         """
         chosen = {}
         for part in parts:
             name, _, key = part.partition(":")
-            chosen[part] = self.raw[name][key] if key else self.raw[name]
+            chosen[part] = self.values[name][key] if key else self.values[name]
         blob = json.dumps(chosen | {"extra": extra}, sort_keys=True, default=str)
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -155,15 +165,27 @@ def integer(low: int) -> Check:
     return check
 
 
-def vector(length: int | None, elem: Check = _number, what: str = "numbers") -> Check:
+def _repeated(x: list) -> list:
+    """The items (hashable) that appear again after their first place."""
+    seen: set = set()
+    return [e for e in x if e in seen or seen.add(e)]
+
+
+def vector(length: int | None, elem: Check = _number, what: str = "numbers",
+           unique: bool = False, most: int | None = None) -> Check:
     def check(x: Any) -> list:
         n = "" if length is None else f"{length} "
-        if not isinstance(x, list) or (length is not None and len(x) != length) or not x:
+        n = n if most is None else f"at most {most} "
+        if (not isinstance(x, list) or (length is not None and len(x) != length) or not x
+                or (most is not None and len(x) > most)):
             raise _Bad(f"a list of {n}{what}")
         try:
-            return [elem(e) for e in x]
+            out = [elem(e) for e in x]
         except _Bad as bad:
             raise _Bad(f"a list of {n}{what} ({bad})") from None
+        if unique and _repeated(out):
+            raise _Bad(f"a list of {n}{what}, each once (repeated: {_short(_repeated(out)[0])})")
+        return out
     return check
 
 
@@ -173,7 +195,9 @@ def choices(options: tuple[str, ...]) -> Check:
             raise _Bad(f"a non-empty list of names from {', '.join(options)}")
         bad = [e for e in x if e not in options]
         if bad:
-            raise _Bad(f"names from {', '.join(options)} (unknown: {', '.join(bad)})")
+            raise _Bad(f"names from {', '.join(options)} (unknown: {', '.join(map(_text, bad))})")
+        if _repeated(x):
+            raise _Bad(f"names from {', '.join(options)}, each once (repeated: {_repeated(x)[0]})")
         return x
     return check
 
@@ -197,11 +221,11 @@ def matrix(psd: bool = False, spd: bool = False, square: bool = True) -> Check:
             raise _Bad("a matrix of finite numbers") from None
         if square and a.shape[0] != a.shape[1]:
             raise _Bad(f"a square matrix (got {a.shape[0]}x{a.shape[1]})")
-        if psd or spd:
-            if not np.allclose(a, a.T, rtol=0, atol=1e-12 * max(1.0, np.abs(a).max())):
+        if psd or spd:  # tolerances relative to the matrix's scale: 1e-13 I is SPD
+            if not np.allclose(a, a.T, rtol=0, atol=1e-12 * np.abs(a).max()):
                 raise _Bad("a symmetric matrix")
             lam = np.linalg.eigvalsh(a)
-            tol = 1e-12 * max(1.0, np.abs(lam).max())
+            tol = 1e-12 * np.abs(lam).max()
             if spd and lam.min() <= tol:
                 raise _Bad("a symmetric positive definite matrix")
             if psd and lam.min() < -tol:
@@ -218,6 +242,10 @@ class Leaf:
     unit: str
 
 
+#: Most reach targets (each is a loop over the whole horizon when the reach is built).
+MAX_TARGETS = 1000
+TARGETS = vector(None, vector(2), "hand displacements [dx, dy]", most=MAX_TARGETS)
+SIZES = vector(None, integer(2), "integers >= 2", unique=True)
 SCHEMA: dict[str, dict[str, Any]] = {
     "arm.yaml": {
         "m1": Leaf(positive, "kg"), "m2": Leaf(positive, "kg"),
@@ -231,7 +259,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "free": {"theta0": Leaf(vector(2), "rad"), "omega0": Leaf(vector(2), "rad/s")},
         "reach": {
             "theta0": Leaf(vector(2), "rad"),
-            "targets": Leaf(vector(None, vector(2), "hand displacements [dx, dy]"), "m"),
+            "targets": Leaf(TARGETS, "m"),
             "move_time": Leaf(positive, "s"), "hold_time": Leaf(nonnegative, "s"),
         },
     },
@@ -246,11 +274,11 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "table1": {
             "scenarios": Leaf(choices(SCENARIOS), "1"),
             "methods": Leaf(choices(METHODS), "1"),
-            "ensemble_sizes": Leaf(vector(None, integer(2), "integers >= 2"), "members"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
             "seed": Leaf(integer(0), "1"),
         },
         "filter": {"sr_obs_cov": Leaf(one_of(("sampled", "exact")), "1")},
-        "recording": {"max_ensemble_points": Leaf(integer(0), "members")},
+        "recording": {"max_ensemble_points": Leaf(integer(1), "members")},
         "monte_carlo": {
             "seeds": Leaf(integer(2), "runs"),
             "first_seed": Leaf(integer(0), "1"),
@@ -260,7 +288,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "sweep": {
             "scenarios": Leaf(choices(SCENARIOS), "1"),
             "methods": Leaf(choices(METHODS), "1"),
-            "ensemble_sizes": Leaf(vector(None, integer(2), "integers >= 2"), "members"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
             "seeds": Leaf(integer(2), "runs"),
             "timing_repeats": Leaf(integer(2), "runs"),
         },
@@ -269,23 +297,20 @@ SCHEMA: dict[str, dict[str, Any]] = {
 
 
 def _read(folder: Path, name: str) -> Any:
-    path = folder / name
     try:
-        text = path.read_text()
-    except OSError as err:
-        raise ParamsError(f"{path}: cannot read: {err.strerror or err}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise ParamsError(f"{path}: not valid YAML{where}: {problem}") from None
+        return read_yaml(folder / name)
+    except ReadError as err:
+        raise ParamsError(str(err)) from None
 
 
 def _short(v: Any) -> str:
     s = repr(v)
     return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _text(v: Any) -> str:
+    """A name as written, or its repr if it is not a printable one-line text."""
+    return v if isinstance(v, str) and v.isprintable() else _short(v)
 
 
 def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: list) -> None:
@@ -294,8 +319,8 @@ def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: li
         raise ParamsError(f"{path}: {where}: got {_short(data)}; expected a mapping of keys")
     unknown = [k for k in data if k not in schema]
     if unknown:
-        raise ParamsError(f"{path}: key '{prefix}{unknown[0]}': unknown key; expected one of "
-                          f"{', '.join(prefix + k for k in schema)}")
+        raise ParamsError(f"{path}: key '{prefix}{_text(unknown[0])}': unknown key; expected "
+                          f"one of {', '.join(prefix + k for k in schema)}")
     for key, spec in schema.items():
         name = prefix + key
         if key not in data:
@@ -324,6 +349,124 @@ def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: li
         origin = "paper" if source.lower().startswith("paper") else "assumed"
         table.append({"file": path.name, "key": name, "value": _short(leaf["value"]),
                       "unit": spec.unit, "origin": origin, "source": source})
+
+
+def _hashable(schema: dict, values: dict) -> dict:
+    """The validated values of a file with their units, as plain JSON data."""
+    out = {}
+    for key, spec in schema.items():
+        if isinstance(spec, dict):
+            out[key] = _hashable(spec, values[key])
+        else:
+            v = values[key]
+            out[key] = {"value": v.tolist() if isinstance(v, np.ndarray) else v,
+                        "unit": spec.unit}
+    return out
+
+
+def _without_sources(data: Any) -> Any:
+    """``data`` without its ``source`` texts (at every level)."""
+    if isinstance(data, dict):
+        return {k: _without_sources(v) for k, v in data.items() if k != "source"}
+    if isinstance(data, list):
+        return [_without_sources(v) for v in data]
+    return data
+
+
+# ----------------------------------------------------------------------------- memory
+#: Members in all per Monte Carlo batch (armlib.experiment.monte_carlo's ``max_members``).
+MC_BATCH_MEMBERS: int = inspect.signature(_monte_carlo).parameters["max_members"].default
+_FLOAT = 8
+#: Peak floats per time step while the reach's inverse dynamics are built (measured: ~105).
+_REACH_FLOATS = 128
+#: Bytes per seed per scenario of a Monte Carlo plan: the seed itself, its places in the job
+#: parameters and their JSON text, its scores.
+_SEED_BYTES = 256
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available now: MemAvailable of /proc/meminfo, else os.sysconf's
+    available physical pages; None if the system tells neither."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def memory_needed(members: int, steps: int, *, seeds: int = 1, obs: int = 2,
+                  keep_ensembles: bool = False, state: int = N_STATE) -> dict[str, int]:
+    """Rough but conservative peak bytes of one execution, before anything is allocated.
+
+    A single run (seeds=1, keep_ensembles for the recording) or a Monte Carlo over ``seeds``
+    (run in batches of at most MC_BATCH_MEMBERS members). Returns the bytes that grow with the
+    members ("members": ensembles, noise chunks, kept ensembles) and with the time steps
+    ("steps": truth, measurements, means and spreads of the batch, and the reach's torques).
+    """
+    batch = min(seeds, max(1, MC_BATCH_MEMBERS // members))
+    ensemble = batch * members * state * 4  # the ensemble, its buffer, anomalies, the update
+    noise = batch * NOISE_CHUNK * members * (state + obs) * 2  # drawn and transformed chunks
+    kept = steps * members * state if keep_ensembles else 0
+    truth = batch * (steps + 1) * 8 * state  # truth, noise, measurements, mean, spread, scores
+    return {"members": (ensemble + noise + kept) * _FLOAT,
+            "steps": (truth + steps * _REACH_FLOATS) * _FLOAT}
+
+
+def _size(n: float) -> str:
+    power = min(4, max(0, int(np.log2(max(n, 1)) // 10)))
+    return f"{n / 1024**power:.1f} {('B', 'KiB', 'MiB', 'GiB', 'TiB')[power]}"
+
+
+def _too_big(need: int, free: int | None, what: str, where: str, value: Any) -> None:
+    if free is not None and need > free:
+        raise ParamsError(f"{where}: got {_short(value)}; expected runs that fit in memory "
+                          f"({what}: about {_size(need)}; {_size(free)} available)")
+
+
+def _check_memory(folder: Path, values: dict, cells: dict[tuple[str, int], dict[str, int]],
+                  duration: float | None, obs: int) -> None:
+    """Refuse a plan whose load, single runs or Monte Carlo cells would not fit in memory,
+    naming the key that makes it big: an ensemble size, a seed count or the duration."""
+    s, r = values["scenario.yaml"], values["runs.yaml"]
+    runs_file, scen_file = folder / "runs.yaml", folder / "scenario.yaml"
+    file_steps = round(s["duration"] / s["dt"])
+    steps = file_steps if duration is None else round(duration / s["dt"])
+    horizon = ((f"{scen_file}: key 'duration'", s["duration"]) if duration is None
+               else ("--duration", duration))
+    free = available_memory()
+    _too_big(file_steps * _REACH_FLOATS * _FLOAT, free,
+             f"building the reach scenario over {file_steps} steps",
+             f"{scen_file}: key 'duration'", s["duration"])
+    seeds = sum(sum(per.values()) for per in cells.values())
+    key = "monte_carlo" if r["monte_carlo"]["seeds"] >= r["sweep"]["seeds"] else "sweep"
+    _too_big(seeds * _SEED_BYTES, free, f"the seed lists of {len(cells)} Monte Carlo "
+             f"executions, {seeds} seeds in all", f"{runs_file}: key '{key}.seeds'",
+             r[key]["seeds"])
+    t1 = r["table1"]
+    for size in t1["ensemble_sizes"]:
+        need = memory_needed(size, steps, obs=obs, keep_ensembles=True)
+        what = f"a single run of {size} members over {steps} steps, keeping every ensemble"
+        where, value = (f"{runs_file}: key 'table1.ensemble_sizes'", size)
+        if need["steps"] > need["members"]:
+            where, value = horizon
+        _too_big(sum(need.values()), free, what, where, value)
+    for (method, size), per in sorted(cells.items()):
+        n_seeds = max(per.values())
+        need = memory_needed(size, steps, seeds=n_seeds, obs=obs)
+        table = method in t1["methods"] and size in t1["ensemble_sizes"]
+        where, value = (f"{runs_file}: key '{'table1' if table else 'sweep'}.ensemble_sizes'",
+                        size)
+        if need["steps"] > need["members"]:
+            where, value = horizon
+        batch = min(n_seeds, max(1, MC_BATCH_MEMBERS // size))
+        _too_big(sum(need.values()), free, f"the Monte Carlo {method}-{size}, in batches of "
+                 f"{batch} seed{'s' * (batch > 1)} over {steps} steps", where, value)
 
 
 #: The checkout's params folder: ``load()`` finds it from any working directory.
@@ -369,9 +512,9 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
     if s["dt"] > s["duration"]:
         raise ParamsError(f"{scen_file}: key 'dt': got {s['dt']}; expected at most the "
                           f"duration ({s['duration']} s)")
+    check_duration(s["duration"], s["dt"], f"{scen_file}: key 'duration'")
     if duration is not None:
         check_duration(duration, s["dt"], "--duration")
-    check_duration(s["duration"], s["dt"], f"{scen_file}: key 'duration'")
     r = values["runs.yaml"]["table1"]
     runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
                  for size in r["ensemble_sizes"])
@@ -390,9 +533,12 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
     for run in runs:  # Table 1 cells get the full Monte Carlo
         cells.setdefault((run.method, run.ensemble_size), {})[run.scenario] = mc["seeds"]
         timing[(run.method, run.ensemble_size)] = mc["timing_repeats"]
+    _check_memory(folder, values, cells, duration, n["H"].shape[0])
+    seed_lists: dict[int, tuple[int, ...]] = {}  # one tuple per length, shared by the cells
+    for n_seeds in {k for per in cells.values() for k in per.values()}:
+        seed_lists[n_seeds] = tuple(range(mc["first_seed"], mc["first_seed"] + n_seeds))
     monte_carlo = tuple(
-        MonteCarlo(m, size, tuple((sc, tuple(range(mc["first_seed"], mc["first_seed"] + n)))
-                                  for sc, n in sorted(per.items())),
+        MonteCarlo(m, size, tuple((sc, seed_lists[k]) for sc, k in sorted(per.items())),
                    min(timing[(m, size)], *per.values()), mc["timing_best_of"])
         for (m, size), per in sorted(cells.items(), key=lambda c: (METHODS.index(c[0][0]),
                                                                   c[0][1])))
@@ -400,7 +546,9 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
                   scenario_args={k: s[k] for k in SCENARIOS}, noise=noise, runs=runs,
                   monte_carlo=monte_carlo,
                   options={k: v for k, v in values["runs.yaml"].items() if k != "table1"},
-                  paper=paper, table=tuple(table), raw=raw)
+                  paper=paper, table=tuple(table), raw=raw,
+                  values={name: _hashable(SCHEMA[name], values[name]) for name in SCHEMA}
+                  | {"paper.yaml": _without_sources(paper)})
     try:  # the whole planned reach must stay inside the workspace
         setup.scenario("reach")
     except UnreachableError as err:
@@ -411,18 +559,20 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
 
 
 def check_duration(duration: Any, dt: float, where: str) -> float:
-    """``duration`` as a float if it is a finite positive whole number of steps of ``dt``;
-    else ParamsError naming ``where`` (a file and key, or a command-line option)."""
-    try:
-        value = float(duration)
-    except (TypeError, ValueError):
-        value = float("nan")
-    steps = value / dt
+    """``duration`` as a float if it is a finite positive whole number of steps of ``dt``, at
+    most MAX_STEPS of them; else ParamsError naming ``where`` (a file and key, or an option)."""
+    number = isinstance(duration, int | float | np.integer | np.floating)
+    value = float(duration) if number and not isinstance(duration, bool) else float("nan")
     if not (np.isfinite(value) and value > 0):
-        raise ParamsError(f"{where}: got {duration!r}; expected a positive finite number in s")
+        raise ParamsError(f"{where}: got {_short(duration)}; expected a positive finite number "
+                          "in s")
+    steps = value / dt
+    if not steps <= MAX_STEPS:
+        raise ParamsError(f"{where}: got {_short(duration)}; expected at most {MAX_STEPS} time "
+                          f"steps of dt = {dt} s ({MAX_STEPS * dt:g} s)")
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
-        raise ParamsError(f"{where}: got {duration!r}; expected a whole number of time steps "
-                          f"of dt = {dt} s")
+        raise ParamsError(f"{where}: got {_short(duration)}; expected a whole number of time "
+                          f"steps of dt = {dt} s")
     return value
 
 
@@ -444,6 +594,12 @@ def check_run(setup: Setup, *, scenario: str, method: str, ensemble_size: Any, s
         raise ParamsError(f"{where}: key 'seed': got {seed!r}; expected an integer >= 0")
     if duration is not None:
         check_duration(duration, setup.dt, f"{where}: key 'duration'")
+    steps = round((setup.duration if duration is None else duration) / setup.dt)
+    need = memory_needed(int(ensemble_size), steps, obs=setup.noise.H.shape[0],
+                         keep_ensembles=True)
+    _too_big(sum(need.values()), available_memory(), f"a single run of {ensemble_size} "
+             f"members over {steps} steps, keeping every ensemble", f"{where}: key "
+             "'ensemble_size'", ensemble_size)
 
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:
