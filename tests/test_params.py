@@ -1,7 +1,11 @@
 """Validation of params/: every bad input is one line naming file, key, value and expectation."""
 
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
+from unittest import mock
 
 import pytest
 import yaml
@@ -125,3 +129,189 @@ def test_random_malformed_files_give_only_our_error(tmp_path_factory, file, path
         params.load(folder)
     except params.ParamsError as err:
         assert "\n" not in str(err) and str(err).startswith(str(folder / file))
+
+
+# ----------------------------------------------------------------------------- hardening
+GIB = 2**30
+
+
+@pytest.fixture
+def memory(monkeypatch):
+    """A machine with 8 GiB available: the memory messages do not depend on this one."""
+    monkeypatch.setattr(params, "available_memory", lambda: 8 * GIB)
+
+
+def sizes(key, value):
+    return lambda d: d[key]["ensemble_sizes"].update(value=value)
+
+
+LIMIT_CASES = [
+    ("runs.yaml", sizes("table1", [20, 20]), "key 'table1.ensemble_sizes': got [20, 20]; expected a list of integers >= 2, each once (repeated: 20) in members"),
+    ("runs.yaml", sizes("sweep", [10, 20, 10]), "key 'sweep.ensemble_sizes': got [10, 20, 10]; expected a list of integers >= 2, each once (repeated: 10) in members"),
+    ("runs.yaml", lambda d: d["sweep"]["methods"].update(value=["enkf", "enkf_sr", "enkf"]), "key 'sweep.methods': got ['enkf', 'enkf_sr', 'enkf']; expected names from enkf, enkf_sr, each once (repeated: enkf)"),
+    ("runs.yaml", lambda d: d["table1"]["scenarios"].update(value=["free", "free"]), "key 'table1.scenarios': got ['free', 'free']; expected names from free, reach, each once (repeated: free)"),
+    ("runs.yaml", lambda d: d["recording"]["max_ensemble_points"].update(value=0), "key 'recording.max_ensemble_points': got 0; expected an integer >= 1 in members"),
+    ("noise.yaml", lambda d: d["R"].update(value=[[0, 0], [0, 0]]), "key 'R': got [[0, 0], [0, 0]]; expected a symmetric positive definite matrix in rad^2"),
+    ("noise.yaml", lambda d: d["R"].update(value=[[1e-13, 1e-14], [0, 1e-13]]), "key 'R': got [[1e-13, 1e-14], [0, 1e-13]]; expected a symmetric matrix in rad^2"),
+    ("scenario.yaml", lambda d: d["duration"].update(value=0.015), "key 'duration': got 0.015; expected a whole number of time steps of dt = 0.01 s"),
+    ("scenario.yaml", lambda d: d["duration"].update(value=1e7), "key 'duration': got 10000000.0; expected at most 1000000 time steps of dt = 0.01 s (10000 s)"),
+    ("scenario.yaml", lambda d: d["reach"]["targets"].update(value=[[0.1, 0] for _ in range(1001)]), "key 'reach.targets': got [[0.1, 0], [0.1, 0], [0.1, 0], [0.1, 0], [0.1, 0], [0.1, ...; expected a list of at most 1000 hand displacements [dx, dy] in m"),
+    ("runs.yaml", lambda d: d["monte_carlo"]["seeds"].update(value=10**9), "key 'monte_carlo.seeds': got 1000000000; expected runs that fit in memory (the seed lists of 18 Monte Carlo executions, 8000000560 seeds in all: about 1.9 TiB; 8.0 GiB available)"),
+    ("runs.yaml", sizes("table1", [200, 10**9]), "key 'table1.ensemble_sizes': got 1000000000; expected runs that fit in memory (a single run of 1000000000 members over 1000 steps, keeping every ensemble: about 34.8 TiB; 8.0 GiB available)"),
+    ("runs.yaml", sizes("sweep", [10, 10**8]), "key 'sweep.ensemble_sizes': got 100000000; expected runs that fit in memory (the Monte Carlo enkf-100000000, in batches of 1 seed over 1000 steps: about 584.1 GiB; 8.0 GiB available)"),
+    ("scenario.yaml", lambda d: d["duration"].update(value=5000.0), "key 'duration': got 5000.0; expected runs that fit in memory (the Monte Carlo enkf-200, in batches of 100 seeds over 500000 steps: about 12.5 GiB; 8.0 GiB available)"),
+]
+
+
+@pytest.mark.parametrize(("name", "change", "expected"), LIMIT_CASES,
+                         ids=[c[2][:50] for c in LIMIT_CASES])
+def test_limits_are_one_clear_line(folder, memory, name, change, expected):
+    edit(folder, name, change)
+    with pytest.raises(params.ParamsError) as err:
+        params.load(folder)
+    assert str(err.value) == f"{folder / name}: {expected}"
+
+
+BOMB = ("a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
+        "c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]\nd: [*c, *c, *c, *c, *c, *c, *c, *c, *c]\n")
+ARM = (ROOT / "params" / "arm.yaml").read_text()
+
+
+def text(content):
+    return lambda path: path.write_text(content)
+
+
+def symlink(target):
+    def make(path):
+        path.unlink()
+        path.symlink_to(target)
+    return make
+
+
+def fifo(path):
+    path.unlink()
+    os.mkfifo(path)
+
+
+def directory(path):
+    path.unlink()
+    path.mkdir()
+
+
+FILE_CASES = [
+    ("arm.yaml", text(BOMB), "line 1: got an anchor (&a); expected no anchors or aliases"),
+    ("paper.yaml", text((ROOT / "params" / "paper.yaml").read_text() + BOMB), "line 8: got an anchor (&a); expected no anchors or aliases"),
+    ("arm.yaml", text(ARM + "m3: *m1\n"), "line 17: got an alias (*m1); expected no anchors or aliases"),
+    ("arm.yaml", text("<<: {m1: 1}\n"), "line 1: got a merge key (<<); expected plain keys"),
+    ("arm.yaml", text(ARM + "m1:  {value: 2.0, unit: kg, source: again}\n"), "key 'm1': defined twice (lines 5 and 17)"),
+    ("runs.yaml", text("table1:\n  seed: {value: 1, unit: '1', source: x}\n  seed: {value: 2, unit: '1', source: x}\n"), "key 'table1.seed': defined twice (lines 2 and 3)"),
+    ("scenario.yaml", text("reach: {targets: {value: [], unit: m, source: x, unit: m}}\n"), "key 'reach.targets.unit': defined twice (on line 1)"),
+    ("arm.yaml", lambda p: p.write_bytes(ARM.encode().replace(b"Inertias", b"In\xe9rtias")), "not valid UTF-8 at byte 198 (line 3)"),
+    ("arm.yaml", text("m1: " + "[" * 10_000 + "\n"), "line 1: got lists or mappings nested more than 32 deep; expected at most 32 levels"),
+    ("arm.yaml", text("m1: 2001-02-30\n"), "not valid YAML at line 1: cannot convert the value: day is out of range for month"),
+    ("arm.yaml", text("m1: 1" + "0" * 5000 + "\n"), "not valid YAML at line 1: cannot convert the value: Exceeds the limit (4300 digits) for integer string conversion: value has 5001 digits"),
+    ("arm.yaml", text(ARM + "#" * (1 << 18)), f"got a file of {len(ARM) + (1 << 18)} bytes; expected at most 262144 bytes"),
+    ("arm.yaml", symlink("/dev/zero"), "got a character device (/dev/zero); expected a regular file"),
+    ("noise.yaml", fifo, "got a FIFO; expected a regular file"),
+    ("noise.yaml", directory, "got a directory; expected a regular file"),
+    ("noise.yaml", lambda p: p.unlink(), "cannot read: No such file or directory"),
+]
+
+
+@pytest.mark.parametrize(("name", "make", "expected"), FILE_CASES,
+                         ids=[c[2][:50] for c in FILE_CASES])
+def test_bad_file_is_one_clear_line(folder, name, make, expected):
+    make(folder / name)
+    with pytest.raises(params.ParamsError) as err:
+        params.load(folder)
+    assert str(err.value) == f"{folder / name}: {expected}"
+
+
+DURATIONS = [
+    (float("nan"), "got nan; expected a positive finite number in s"),
+    (-1.0, "got -1.0; expected a positive finite number in s"),
+    (0.0, "got 0.0; expected a positive finite number in s"),
+    (float("inf"), "got inf; expected a positive finite number in s"),
+    (True, "got True; expected a positive finite number in s"),
+    ("3", "got '3'; expected a positive finite number in s"),
+    (0.015, "got 0.015; expected a whole number of time steps of dt = 0.01 s"),
+    (1e5, "got 100000.0; expected at most 1000000 time steps of dt = 0.01 s (10000 s)"),
+    (9000.0, "got 9000.0; expected runs that fit in memory (a single run of 300 members over 900000 steps, keeping every ensemble: about 9.1 GiB; 8.0 GiB available)"),
+]
+
+
+@pytest.mark.parametrize(("duration", "expected"), DURATIONS, ids=[repr(d[0]) for d in DURATIONS])
+def test_duration_option_is_checked(memory, duration, expected):
+    with pytest.raises(params.ParamsError) as err:
+        params.load(ROOT / "params", duration=duration)
+    assert str(err.value) == f"--duration: {expected}"
+
+
+def test_notebook_run_is_checked_against_memory(setup, memory):
+    with pytest.raises(params.ParamsError) as err:
+        params.check_run(setup, scenario="free", method="enkf", ensemble_size=10**8, seed=1)
+    assert str(err.value) == ("notebook parameters: key 'ensemble_size': got 100000000; expected "
+                              "runs that fit in memory (a single run of 100000000 members over "
+                              "1000 steps, keeping every ensemble: about 3.5 TiB; 8.0 GiB "
+                              "available)")
+
+
+def test_tiny_but_valid_covariance_is_accepted(folder):
+    edit(folder, "noise.yaml", lambda d: d["R"].update(value=[[1e-13, 0], [0, 1e-13]]))
+    assert params.load(folder).noise.R[0, 0] == 1e-13
+
+
+def test_pipeline_check_prints_the_line_and_exits_2(folder):
+    (folder / "arm.yaml").write_text(BOMB)
+    proc = subprocess.run([sys.executable, "-m", "armlib.pipeline", "check", "--params",
+                           str(folder), "--duration", "0.015"], capture_output=True, text=True,
+                          timeout=120, env=os.environ | {"PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1] == (
+        f"error: {folder / 'arm.yaml'}: line 1: got an anchor (&a); expected no anchors or "
+        "aliases")
+
+
+def test_inputs_hash_follows_values_not_sources(folder):
+    parts = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter", "paper.yaml")
+    before = params.load(folder)
+    noise = (folder / "noise.yaml").read_text()
+    (folder / "noise.yaml").write_text("# a new comment\n" + noise.replace(
+        "encoder noise sigma = 0.005 rad", "encoder noise: sigma 0.005 rad (datasheet)"))
+    edit(folder, "paper.yaml", lambda d: d["table1"]["enkf-200"].update(source="paper, Tab. 1"))
+    edit(folder, "runs.yaml", lambda d: d["monte_carlo"]["seeds"].update(value=99))
+    edit(folder, "arm.yaml", lambda d: d["m2"].update(value=1))  # 1 and 1.0 mean the same
+    after = params.load(folder)
+    for part in parts:
+        assert after.inputs_hash(part, extra=[1]) == before.inputs_hash(part, extra=[1]), part
+    assert after.inputs_hash("runs.yaml") != before.inputs_hash("runs.yaml")
+    assert after.inputs_hash("arm.yaml", extra=[2]) != before.inputs_hash("arm.yaml", extra=[1])
+    edit(folder, "noise.yaml", lambda d: d["R"]["value"][0].__setitem__(0, 3e-5))
+    assert params.load(folder).inputs_hash("noise.yaml") != before.inputs_hash("noise.yaml")
+
+
+@settings(max_examples=150, deadline=None)
+@given(file=st.sampled_from(["arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml",
+                             "paper.yaml"]),
+       edits=st.lists(st.tuples(st.sampled_from(["replace", "insert", "delete"]),
+                                st.integers(0, 10**6), st.binary(min_size=1, max_size=4)),
+                      min_size=1, max_size=6),
+       whole=st.none() | st.binary(max_size=200))
+def test_random_bytes_give_only_our_error(tmp_path_factory, file, edits, whole):
+    folder = tmp_path_factory.mktemp("b") / "p"
+    shutil.copytree(ROOT / "params", folder)
+    data = bytearray((folder / file).read_bytes() if whole is None else whole)
+    for op, at, chunk in edits:
+        i = at % (len(data) + 1)
+        if op == "replace":
+            data[i:i + len(chunk)] = chunk
+        elif op == "insert":
+            data[i:i] = chunk
+        else:
+            del data[i:i + len(chunk)]
+    (folder / file).write_bytes(bytes(data))
+    with mock.patch.object(params, "MAX_STEPS", 10**4):  # a mutated duration stays quick
+        try:
+            params.load(folder)
+        except params.ParamsError as err:
+            assert "\n" not in str(err) and str(err).startswith(str(folder / file))
