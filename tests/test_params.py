@@ -206,6 +206,7 @@ FILE_CASES = [
     ("arm.yaml", text(ARM + "m1:  {value: 2.0, unit: kg, source: again}\n"), "key 'm1': defined twice (lines 5 and 17)"),
     ("runs.yaml", text("table1:\n  seed: {value: 1, unit: '1', source: x}\n  seed: {value: 2, unit: '1', source: x}\n"), "key 'table1.seed': defined twice (lines 2 and 3)"),
     ("scenario.yaml", text("reach: {targets: {value: [], unit: m, source: x, unit: m}}\n"), "key 'reach.targets.unit': defined twice (on line 1)"),
+    ("paper.yaml", text("table1:\n  - {a: 1}\n  - {a: 1, a: 2}\n"), "key 'table1[1].a': defined twice (on line 3)"),
     ("arm.yaml", lambda p: p.write_bytes(ARM.encode().replace(b"Inertias", b"In\xe9rtias")), "not valid UTF-8 at byte 198 (line 3)"),
     ("arm.yaml", text("m1: " + "[" * 10_000 + "\n"), "line 1: got lists or mappings nested more than 32 deep; expected at most 32 levels"),
     ("arm.yaml", text("m1: 2001-02-30\n"), "not valid YAML at line 1: cannot convert the value: day is out of range for month"),
@@ -261,15 +262,19 @@ def test_tiny_but_valid_covariance_is_accepted(folder):
     assert params.load(folder).noise.R[0, 0] == 1e-13
 
 
-def test_pipeline_check_prints_the_line_and_exits_2(folder):
-    (folder / "arm.yaml").write_text(BOMB)
+@pytest.mark.parametrize(("bomb", "duration", "expected"), [
+    (True, "1.0", "{folder}/arm.yaml: line 1: got an anchor (&a); expected no anchors or aliases"),
+    (False, "0.015", "--duration: got 0.015; expected a whole number of time steps of dt = 0.01 s"),
+    (False, "nan", "--duration: got nan; expected a positive finite number in s"),
+])
+def test_pipeline_check_prints_the_line_and_exits_2(folder, bomb, duration, expected):
+    if bomb:
+        (folder / "arm.yaml").write_text(BOMB)
     proc = subprocess.run([sys.executable, "-m", "armlib.pipeline", "check", "--params",
-                           str(folder), "--duration", "0.015"], capture_output=True, text=True,
+                           str(folder), "--duration", duration], capture_output=True, text=True,
                           timeout=120, env=os.environ | {"PYTHONPATH": str(ROOT)})
     assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines()[-1] == (
-        f"error: {folder / 'arm.yaml'}: line 1: got an anchor (&a); expected no anchors or "
-        "aliases")
+    assert proc.stderr.strip().splitlines() == ["error: " + expected.format(folder=folder)]
 
 
 def test_inputs_hash_follows_values_not_sources(folder):

@@ -126,7 +126,7 @@ class _StrictLoader(yaml.SafeLoader):
         """No merge keys, and no key twice in a mapping, at every level."""
         if isinstance(node, SequenceNode):
             for i, item in enumerate(node.value):
-                self._check_keys(item, f"{prefix}[{i}].")
+                self._check_keys(item, f"{prefix.rstrip('.')}[{i}].")
             return
         if not isinstance(node, MappingNode):
             return
@@ -153,8 +153,9 @@ def read_yaml(path: Path) -> Any:
     Raises ReadError with one line starting with ``path``.
     """
     text = _decode(path, _read_bytes(path))
-    loader = _StrictLoader(text)
+    loader = None
     try:
+        loader = _StrictLoader(text)  # checks the characters already
         return loader.get_single_data()
     except _Refused as err:
         raise ReadError(f"{path}: {err}") from None
@@ -165,4 +166,5 @@ def read_yaml(path: Path) -> Any:
         problem = " ".join(str(problem).split())
         raise ReadError(f"{path}: not valid YAML{where}: {problem}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
