@@ -406,16 +406,18 @@ def memory_needed(members: int, steps: int, *, seeds: int = 1, obs: int = 2,
 
     A single run (seeds=1, keep_ensembles for the recording) or a Monte Carlo over ``seeds``
     (run in batches of at most MC_BATCH_MEMBERS members). Returns the bytes that grow with the
-    members ("members": ensembles, noise chunks, kept ensembles) and with the time steps
-    ("steps": truth, measurements, means and spreads of the batch, and the reach's torques).
+    members ("members": ensembles, noise chunks) and with the time steps ("steps": truth,
+    measurements, means and spreads of the batch, the reach's torques); the kept ensembles
+    (steps x members) count with the larger of the two.
     """
     batch = min(seeds, max(1, MC_BATCH_MEMBERS // members))
     ensemble = batch * members * state * 4  # the ensemble, its buffer, anomalies, the update
     noise = batch * NOISE_CHUNK * members * (state + obs) * 2  # drawn and transformed chunks
     kept = steps * members * state if keep_ensembles else 0
     truth = batch * (steps + 1) * 8 * state  # truth, noise, measurements, mean, spread, scores
-    return {"members": (ensemble + noise + kept) * _FLOAT,
-            "steps": (truth + steps * _REACH_FLOATS) * _FLOAT}
+    by_members = ensemble + noise + (kept if members >= steps else 0)
+    by_steps = truth + steps * _REACH_FLOATS + (kept if members < steps else 0)
+    return {"members": by_members * _FLOAT, "steps": by_steps * _FLOAT}
 
 
 def _size(n: float) -> str:
