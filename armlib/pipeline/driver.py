@@ -167,6 +167,7 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
             _file_hash(ROOT / "environment.lock"),
             _file_hash(bench) if bench.is_file() else None,
             execution,
+            list(setup.table),  # the set-up table shows every source text
         ],
     )
     return Job("report", notebook, parameters, digest, "report")
