@@ -32,7 +32,7 @@ def _map() -> tuple[list[list[str]], dict[str, set[str]]]:
     return layers, allowed
 
 
-def _modules() -> dict[str, Path]:
+def _find_modules() -> dict[str, Path]:
     out = {}
     for path in PACKAGE.rglob("*.py"):
         parts = path.relative_to(ROOT).with_suffix("").parts
@@ -41,15 +41,40 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+MODULES: dict[str, Path] = {}
+
+
+def _type_checking_only(tree: ast.AST) -> set[int]:
+    """ids of the import nodes under ``if TYPE_CHECKING:`` (never executed)."""
+    skip = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and getattr(node.test, "id", None) == "TYPE_CHECKING":
+            skip |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    return skip
+
+
 def _imports(path: Path) -> set[str]:
+    """The modules ``path`` imports anywhere (inside functions too). ``from pkg import mod``
+    counts as an import of the submodule ``pkg.mod`` (and of ``pkg`` only for names that are
+    not submodules)."""
+    tree = ast.parse(path.read_text())
+    skip = _type_checking_only(tree)
     found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
         if isinstance(node, ast.Import):
             found |= {a.name for a in node.names}
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            found.add(node.module)
-            found |= {f"{node.module}.{a.name}" for a in node.names}
+            subs = {f"{node.module}.{a.name}" for a in node.names}
+            modules = {s for s in subs if s in MODULES}
+            found |= modules
+            if len(modules) < len(subs):
+                found.add(node.module)
     return found
+
+
+MODULES.update(_find_modules())
 
 
 def _layer_of(name: str, layers: list[list[str]]) -> int | None:
@@ -60,9 +85,6 @@ def _layer_of(name: str, layers: list[list[str]]) -> int | None:
                 if best is None or len(p) > best[1]:
                     best = (i, len(p))
     return None if best is None else best[0]
-
-
-MODULES = _modules()
 
 
 def _graph() -> dict[str, set[str]]:
