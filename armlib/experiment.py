@@ -91,6 +91,8 @@ def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int,
     truth = simulate(sc, setup.noise, truth_rng, backend=backend)
     ensemble = first_guess(truth.z[0], setup.noise, ensemble_size, filter_rng)
     noise = setup.noise
+    if backend == "numba":
+        compiled.prepare()  # compiled or loaded from the cache now: never inside the timing
     start, cpu = time.perf_counter(), time.process_time()
     result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble, truth.z[1:],
                         filter_rng, keep_ensembles=keep_ensembles, backend=backend,
@@ -112,6 +114,8 @@ def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
     ensemble = np.stack([first_guess(truth.z[i, 0], setup.noise, ensemble_size, p[1])
                          for i, p in enumerate(pairs)])
     noise = setup.noise
+    if backend == "numba":
+        compiled.prepare()  # compiled or loaded from the cache now: never inside the timing
     start, cpu = time.perf_counter(), time.process_time()
     result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
                         truth.z[:, 1:], [p[1] for p in pairs], backend=backend,

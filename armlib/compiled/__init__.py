@@ -15,13 +15,21 @@ in ``scenario.RK4_BACKENDS`` (the arm's ``rk4_arm``); armlib.experiment imports 
 
 from __future__ import annotations
 
+import warnings
+
+from numba.core.errors import NumbaIRAssumptionWarning
+
 from armlib import filters, scenario
 from armlib.compiled import threads
 from armlib.compiled.arm import arm_parameters, rk4_arm
-from armlib.compiled.stepper import Stepper, analysis_enkf, analysis_enkf_sr
+from armlib.compiled.stepper import Stepper, analysis_enkf, analysis_enkf_sr, prepare
 
-__all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters", "rk4_arm",
-           "threads"]
+__all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters", "prepare",
+           "rk4_arm", "threads"]
+
+# numba's internal "pedantic check" about the inlined maths' loop variables: harmless, and
+# it would bury the first run's output under a page of text.
+warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
 
 filters.BACKENDS["numba"] = Stepper
 scenario.RK4_BACKENDS["numba"] = rk4_arm

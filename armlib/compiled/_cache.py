@@ -17,8 +17,8 @@ _SOURCES = (_PACKAGE.parent / "arm.py", _PACKAGE.parent / "algebra.py",
             _PACKAGE.parent / "filters.py", *sorted(_PACKAGE.glob("*.py")))
 
 
-class MathsLocator(caching.InTreeCacheLocator):
-    """In-tree cache (``__pycache__``) stamped with all of the maths' source files."""
+class _Stamped:
+    """A locator for this package's kernels, stamped with all of the maths' source files."""
 
     def get_source_stamp(self) -> tuple:
         """(mtime, size) of every source the kernels compile."""
@@ -32,5 +32,14 @@ class MathsLocator(caching.InTreeCacheLocator):
         return super().from_function(py_func, py_file)
 
 
-if MathsLocator not in caching.CacheImpl._locator_classes:
-    caching.CacheImpl._locator_classes.insert(0, MathsLocator)
+class MathsLocator(_Stamped, caching.InTreeCacheLocator):
+    """The in-tree cache (``__pycache__``), the default."""
+
+
+class MathsUserLocator(_Stamped, caching.UserProvidedCacheLocator):
+    """The folder NUMBA_CACHE_DIR names, when it is set (numba's own rule)."""
+
+
+for _locator in (MathsLocator, MathsUserLocator):  # the user's folder first, as numba does
+    if _locator not in caching.CacheImpl._locator_classes:
+        caching.CacheImpl._locator_classes.insert(0, _locator)

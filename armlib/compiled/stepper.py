@@ -235,3 +235,10 @@ class Stepper:
             raise FilterError(self.method, k, analysis.cause(status))
         out = tuple(batch) + (n,)
         return self.view, mean.reshape(out), spread.reshape(out)
+
+
+def prepare() -> None:
+    """Compile (or load from the on-disk cache) every kernel now, so that no timed region
+    ever includes it: the fused step and the arm's RK4 over member rows."""
+    compiled(_step, _STEP_SIG)
+    compiled(rk4_rows, RK4_SIG)
