@@ -5,14 +5,22 @@ SHELL := bash
 .DEFAULT_GOAL := report
 .DELETE_ON_ERROR:
 
-# The interpreter the environment is built with: the first supported one found, or PYTHON=...
+# The interpreter the environment is built with: PYTHON=... if given; else the one of an
+# existing .venv; else the first supported one found on PATH.
 SUPPORTED := 3.11 3.12 3.13
-PYTHON ?= $(shell for p in $(foreach v,$(SUPPORTED),python$(v)) python3; do \
+VENV ?= .venv
+ifeq ($(origin PYTHON),command line)
+else ifeq ($(origin PYTHON),environment)
+else
+PYTHON := $(shell p=$$(readlink -f $(VENV)/bin/python 2>/dev/null); [ -x "$$p" ] && "$$p" -c '' 2>/dev/null && echo "$$p" || \
+	for p in $(foreach v,$(SUPPORTED),python$(v)) python3; do \
 	"$$p" -c 'import sys; sys.exit(sys.version_info[:2] not in [(3, 11), (3, 12), (3, 13)])' \
 	2>/dev/null && command -v "$$p" && break; done | head -1)
-VENV ?= .venv
+endif
+# The environment is built for one Python version: another PYTHON rebuilds it.
+PYVER := $(shell $(PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
 PY := $(VENV)/bin/python
-ENV_STAMP := $(VENV)/.installed
+ENV_STAMP := $(VENV)/.installed-$(PYVER)
 # pip prints a line for every find-links folder it skips on this machine; hide only those.
 QUIET := grep -v 'is ignored: it is neither a file nor a directory' || true
 # pip's "Collecting" lines, counted into one progress line every 20 packages.
@@ -63,6 +71,7 @@ lint: $(ENV_STAMP)
 
 bench: $(ENV_STAMP)
 	@$(PY) bench/bench.py
+	@$(PY) bench/cluster.py
 
 lab: $(ENV_STAMP)
 	@$(PY) tools/lab.py

@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RUNS = ROOT / "reports" / "runs"
+#: The reports folder (ARMLIB_REPORTS overrides it, as the pipeline's --out does).
+RUNS = Path(os.environ.get("ARMLIB_REPORTS") or ROOT / "reports") / "runs"
 RERUN = Path(sys.executable).parent / "rerun"
 WEB_PORT, DATA_PORT = 9090, 9876
 
@@ -29,7 +30,7 @@ def _usage(mode: str, run: str) -> int:
     runs = _runs()
     target = "view" if mode == "native" else "view-web"
     if not runs:
-        print(f"no recordings under {RUNS.relative_to(ROOT)}: run `make report` first")
+        print(f"no recordings under {RUNS}: run `make report` first")
     else:
         what = f"no recording for RUN={run}" if run else "which run?"
         print(f"{what}; usage: make {target} RUN=<run>, one of: {' '.join(runs)}")

@@ -433,7 +433,8 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
     if timings:  # where the time went: for the next build's estimates and bench/bench.py
         artifacts.write_json(out / "timings.json", {
             "executions": _previous_timings(out) | timings, "total_seconds": elapsed,
-            "jobs": n_jobs, "executed": sorted(timings)})
+            "jobs": n_jobs, "executed": sorted(timings), "where": executor.describe(),
+            "task_overhead_seconds": executor.overheads})
     _log(f"finished in {elapsed:.1f} s; the report: {out / 'report.html'}")
     return 0
 

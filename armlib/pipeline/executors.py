@@ -13,6 +13,7 @@ makes Dask run the task again elsewhere.
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ class LocalExecutor:
 
     def __init__(self, slots: int):
         self.slots = max(1, slots)
+        self.overheads: list[float] = []
 
     def describe(self) -> str:
         return f"{self.slots} side by side"
@@ -56,7 +58,8 @@ class LocalExecutor:
 def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[str, Any],
                      params_files: dict[str, bytes]) -> dict[str, Any]:
     """The Dask task: run a notebook in a temporary folder on the worker and return
-    ``{"error": None or papermill's message, "files": {relative path: bytes}}``."""
+    ``{"error": None or papermill's message, "files": {relative path: bytes}, "seconds": the
+    notebook's own time on the worker}``."""
     import nbformat
     import papermill
 
@@ -68,15 +71,16 @@ def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[st
         out = root / "out"
         out.mkdir()
         parameters = parameters | {"params_dir": str(root / "params"), "output_dir": str(out)}
-        error = None
+        error, start = None, time.perf_counter()
         try:
             _papermill(nbformat.reads(notebook_json, as_version=4), out / executed_name,
                        parameters, root)
         except papermill.PapermillExecutionError as err:
             error = str(err)
+        seconds = time.perf_counter() - start
         files = {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*"))
                  if p.is_file()}
-    return {"error": error, "files": files}
+    return {"error": error, "files": files, "seconds": seconds}
 
 
 class DaskExecutor:
@@ -91,6 +95,7 @@ class DaskExecutor:
         self.retries = retries
         self.futures: set = set()
         self.slots = max(1, sum(self.client.nthreads().values()))
+        self.overheads: list[float] = []  # per task: its wall time here minus the notebook's
 
     def describe(self) -> str:
         workers = len(self.client.nthreads())
@@ -107,10 +112,12 @@ class DaskExecutor:
                                     parameters, self.params_files, pure=False,
                                     retries=self.retries)
         self.futures.add(future)
+        start = time.perf_counter()
         try:
             result = future.result()
         finally:
             self.futures.discard(future)
+        self.overheads.append(time.perf_counter() - start - result["seconds"])
         for name, data in result["files"].items():
             path = output.parent / name
             path.parent.mkdir(parents=True, exist_ok=True)
