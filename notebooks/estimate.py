@@ -54,8 +54,8 @@ name = f"{scenario}-{method}-{ensemble_size}"
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"{name}-seed{seed}"
 run_spec = {"scenario": scenario, "method": method, "ensemble_size": ensemble_size,
             "seed": seed, "duration": duration}
-params_hash = setup.inputs_hash("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml",
-                                extra=run_spec)
+params_hash = setup.inputs_hash("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter",
+                                "runs.yaml:recording", extra=run_spec)  # what this run reads
 out = experiment.run(setup, scenario, method, ensemble_size, seed, duration=duration,
                      keep_ensembles=record)
 t, x, z = out.truth.t[1:], out.truth.x[1:], out.truth.z[1:]

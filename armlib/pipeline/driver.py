@@ -23,6 +23,7 @@ import argparse
 import functools
 import hashlib
 import json
+import logging
 import os
 import shutil
 import signal
@@ -168,6 +169,9 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
             _file_hash(bench) if bench.is_file() else None,
             execution,
             list(setup.table),  # the set-up table shows every source text
+            # the results it reads, as installed (a run executed again changes its manifest)
+            [_file_hash(out / j.folder / artifacts.MANIFEST)
+             for j in run_jobs if (out / j.folder / artifacts.MANIFEST).is_file()],
         ],
     )
     return Job("report", notebook, parameters, digest, "report")
@@ -331,6 +335,10 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float |
         return 2
     state = _State()
     handlers = {s: signal.signal(s, state.stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    # papermill and nbclient log a kernel's death as it happens; a failure is reported once,
+    # in one line, from its exception (and an interrupt, by the line that says so)
+    for name in ("papermill", "nbclient", "traitlets", "jupyter_client", "distributed"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
         if scheduler:
             try:
@@ -402,6 +410,7 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
         if job.timed:
             one(job)
     if state.signal is not None:
+        _kill_children()  # a kernel that was starting when the signal came
         finished = up_to_date + len(timings)
         _log(f"interrupted; {finished} of {len(run_jobs)} executions finished, the rest will "
              "run next time")

@@ -35,12 +35,14 @@ def _stale_singles(params_dir: Path) -> None:
     (params_dir / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
 
 
-def _kernels() -> set[int]:
+def _kernels(mark: str) -> set[int]:
+    """The kernels started by a pipeline whose environment carries ``mark``."""
     found = set()
-    for cmd in Path("/proc").glob("[0-9]*/cmdline"):
+    for proc in Path("/proc").glob("[0-9]*"):
         try:
-            if b"ipykernel_launcher" in cmd.read_bytes():
-                found.add(int(cmd.parent.name))
+            if b"ipykernel_launcher" in (proc / "cmdline").read_bytes() and \
+                    f"ARMLIB_TEST_MARK={mark}".encode() in (proc / "environ").read_bytes():
+                found.add(int(proc.name))
         except OSError:
             pass
     return found
@@ -68,34 +70,42 @@ def test_a_second_pipeline_stops_at_once_naming_the_holder(built, tmp_path):
     assert "up to date" in proc.stdout
 
 
-@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_interrupted_build_ends_in_one_line_and_resumes(built, tmp_path, signum, code):
-    params_dir, out = _copy(built, tmp_path)
-    _stale_singles(params_dir)
-    kernels_before = _kernels()
+def _interrupt(params_dir: Path, out: Path, signum: int) -> int:
+    """Start a build, send ``signum`` to its process group once an execution has finished
+    (as a terminal's Ctrl-C does), and check the one line it ends with. Returns how many
+    executions were finished."""
+    mark = f"{os.getpid()}-{signum}"
     proc = subprocess.Popen(
         [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
          "--out", str(out), "--duration", str(DURATION)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-        start_new_session=True)
+        start_new_session=True, env=os.environ | {"ARMLIB_TEST_MARK": mark})
     for line in proc.stdout:
         if re.search(r"\] \S+: done in ", line):
             break
     time.sleep(1.0)  # the next executions are running now
-    os.killpg(proc.pid, signum)  # as a terminal's Ctrl-C does: the whole foreground group
+    os.killpg(proc.pid, signum)
     rest, err = proc.communicate(timeout=60)
-    assert proc.returncode == code, (rest, err)
-    assert "Traceback" not in rest + err and err.strip() == ""
+    assert proc.returncode == 128 + signum, (rest, err)
+    assert "Traceback" not in rest + err and err.strip() == "", err
     last = rest.strip().splitlines()[-1]
     found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 13 executions finished, the rest "
                          r"will run next time", last)
     assert found, last
     assert not (out / ".tmp").exists()
     time.sleep(1.0)
-    assert _kernels() <= kernels_before  # the running kernels were stopped
+    assert _kernels(mark) == set()  # the running kernels were stopped
+    return int(found.group(1))
+
+
+def test_ctrl_c_and_sigterm_end_in_one_line_and_the_next_build_resumes(built, tmp_path):
+    params_dir, out = _copy(built, tmp_path)
+    _stale_singles(params_dir)
+    first = _interrupt(params_dir, out, signal.SIGINT)           # exit 130
+    second = _interrupt(params_dir, out, signal.SIGTERM)         # exit 143, resuming
+    assert second > first
     again = pipeline(params_dir, out)
-    done = int(found.group(1))
-    assert f"{13 - done} of 13 executions to run ({done} up to date)" in again.stdout
+    assert f"{13 - second} of 13 executions to run ({second} up to date)" in again.stdout
 
 
 def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):
@@ -108,22 +118,28 @@ def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):
     assert len(lines) == 1 and lines[0].startswith(f"error: {blocker / 'reports'}: cannot write")
 
 
-@pytest.mark.parametrize(("damage", "says"), [
-    (lambda p: p.unlink(), "is missing"),
-    (lambda p: p.write_bytes(p.read_bytes()[:-10]), "is truncated or grown"),
-    (lambda p: p.write_text(p.read_text().replace('"seed": 1', '"seed": 4')), "was changed"),
-])
-def test_a_damaged_run_is_executed_again_and_says_so(built, tmp_path, damage, says):
+DAMAGES = {  # run -> (file, what is done to it, what the pipeline says)
+    "free-enkf-20": ("trajectory.npz", lambda p: p.unlink(), "is missing"),
+    "free-enkf_sr-30": ("trajectory.npz", lambda p: p.write_bytes(p.read_bytes()[:-10]),
+                        "is truncated or grown"),
+    "reach-enkf-30": ("metrics.json",
+                      lambda p: p.write_text(p.read_text().replace('"seed": 1', '"seed": 4')),
+                      "was changed"),
+}
+
+
+def test_damaged_runs_are_executed_again_and_say_so(built, tmp_path):
     params_dir, out = _copy(built, tmp_path)
-    name = "free-enkf-20"
-    target = out / "runs" / name / ("metrics.json" if "changed" in says else "trajectory.npz")
-    damage(target)
+    for name, (file, damage, _) in DAMAGES.items():
+        damage(out / "runs" / name / file)
     proc = pipeline(params_dir, out)
-    assert f"[pipeline] {name}: {target} {says}; executing it again" in proc.stdout
+    for name, (file, _, says) in DAMAGES.items():
+        assert f"[pipeline] {name}: {out / 'runs' / name / file} {says}; executing it again" \
+            in proc.stdout
+        assert artifacts.check_manifest(out / "runs" / name) is None
+        assert '"seed": 1' in (out / "runs" / name / "metrics.json").read_text()
     executed = set(re.findall(r"\] (\S+): executing ", proc.stdout))
-    assert executed == {name, "report"}  # that run, and the report that reads it
-    assert artifacts.check_manifest(out / "runs" / name) is None
-    assert '"seed": 1' in (out / "runs" / name / "metrics.json").read_text()
+    assert executed == {*DAMAGES, "report"}  # those runs, and the report that reads them
 
 
 @settings(max_examples=60, deadline=None,

@@ -46,7 +46,7 @@ def test_estimate_runs_by_hand_with_its_defaults(tmp_path):
 @pytest.mark.parametrize(("parameters", "message"), [
     ({"ensemble_size": 1}, "notebook parameters: key 'ensemble_size': got 1; expected an "
                            "integer >= 2 in members"),
-    ({"method": "ukf"}, "notebook parameters: key 'method': got 'ukf'; expected one of"),
+    ({"method": "lstm"}, "notebook parameters: key 'method': got 'lstm'; expected one of"),
     ({"duration": 0.015}, "notebook parameters: key 'duration': got 0.015; expected a whole "
                           "number of time steps of dt = 0.01 s"),
 ])
