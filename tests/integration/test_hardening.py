@@ -179,3 +179,28 @@ def test_a_corrupt_manifest_means_executing_again(built, tmp_path):
     assert "mc-enkf-20: " in proc.stdout and "is unreadable; executing it again" in proc.stdout
     with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
         assert a["free/rmse"].shape == (5, 4)
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 1 MiB tmpfs (skipped where mounting is not permitted), unmounted afterwards."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)],
+                          capture_output=True)
+    if done.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", "-l", str(mount)], capture_output=True)
+
+
+def test_a_full_disk_fails_in_one_line_within_seconds(built, small_disk):
+    params_dir, _, _ = built
+    start = time.monotonic()
+    proc = pipeline(params_dir, small_disk / "reports", "--jobs", "1", check=False)
+    assert time.monotonic() - start < 240  # no hang: the first write that does not fit fails
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "No space left on device" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("error: run free-enkf-20 failed: ")
