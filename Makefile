@@ -54,7 +54,7 @@ $(ENV_STAMP): environment.lock pyproject.toml
 	@echo "[env] ready: $(VENV)"
 
 report: $(ENV_STAMP)
-	@$(PY) -m armlib.pipeline report
+	@$(PY) -m armlib.pipeline report $(if $(SCHEDULER),--scheduler $(SCHEDULER),)
 
 check: $(ENV_STAMP)
 	@$(PY) -m armlib.pipeline check
