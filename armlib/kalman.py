@@ -59,6 +59,7 @@ __all__ = [
     "merwe_weights",
     "prior_from_ensemble",
     "prior_from_guess",
+    "from_ensemble",
     "run_ekf",
     "run_ukf",
     "unscented_kalman_filter",
@@ -268,25 +269,22 @@ def prior_from_ensemble(ensemble: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, np.swapaxes(a, -1, -2) @ a / (ensemble.shape[-2] - 1)
 
 
-def run_ekf(transition: Transition, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
+def from_ensemble(estimator: Callable[..., KalmanResult]) -> Callable[..., KalmanResult]:
+    """A registry adapter for ``estimator`` (the EKF or the UKF): the whole-run signature
+    ``run(transition, H, Q, R, ensemble, observations, rng=None, **options)``, started from the
+    first-guess ensemble's mean and covariance. rng is not used (these filters draw nothing);
+    options go to ``estimator``."""
+
+    def run(transition: Transition, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
             ensemble: np.ndarray, observations: np.ndarray,
             rng: np.random.Generator | Sequence[np.random.Generator] | None = None,
             **options) -> KalmanResult:
-    """Registry adapter: the EKF from the first-guess ensemble's mean and covariance.
+        mean0, cov0 = prior_from_ensemble(ensemble)
+        return estimator(transition, H, Q, R, mean0, cov0, observations, **options)
 
-    rng is not used (the EKF draws nothing); options go to ``extended_kalman_filter``.
-    """
-    mean0, cov0 = prior_from_ensemble(ensemble)
-    return extended_kalman_filter(transition, H, Q, R, mean0, cov0, observations, **options)
+    return run
 
 
-def run_ukf(transition: Transition, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
-            ensemble: np.ndarray, observations: np.ndarray,
-            rng: np.random.Generator | Sequence[np.random.Generator] | None = None,
-            **options) -> KalmanResult:
-    """Registry adapter: the UKF from the first-guess ensemble's mean and covariance.
-
-    rng is not used (the UKF draws nothing); options go to ``unscented_kalman_filter``.
-    """
-    mean0, cov0 = prior_from_ensemble(ensemble)
-    return unscented_kalman_filter(transition, H, Q, R, mean0, cov0, observations, **options)
+#: The EKF and the UKF as whole runs from a first-guess ensemble (see ``from_ensemble``).
+run_ekf = from_ensemble(extended_kalman_filter)
+run_ukf = from_ensemble(unscented_kalman_filter)

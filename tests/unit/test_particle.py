@@ -2,30 +2,12 @@
 
 import numpy as np
 import pytest
+from oscillator import DT, M0, P0, F, H, Q, R  # noqa: E402, F401
+from oscillator import linear as _linear  # noqa: E402
+from oscillator import observations as _observations  # noqa: E402
 
 from armlib.filters import FilterError, kalman_filter, noise_factor
 from armlib.particle import particle_filter, run, systematic_resample
-
-# The damped oscillator of tests/test_filters.py: x = [position, velocity], position observed.
-DT = 0.1
-F = np.array([[1.0, DT], [-0.4 * DT, 1.0 - 0.1 * DT]])
-H = np.array([[1.0, 0.0]])
-Q = np.diag([0.0, 0.02**2])  # singular, like the arm's
-R = np.array([[0.1**2]])
-M0, P0 = np.array([1.0, 0.0]), np.diag([0.2**2, 0.5**2])
-
-
-def _linear(x, _k):
-    return x @ F.T
-
-
-def _observations(steps, seed):
-    rng = np.random.default_rng(seed)
-    x, zs = M0 + rng.standard_normal(2) @ noise_factor(P0).T, []
-    for _ in range(steps):
-        x = F @ x + noise_factor(Q) @ rng.standard_normal(1)
-        zs.append(H @ x + 0.1 * rng.standard_normal(1))
-    return np.array(zs)
 
 
 def _prior(count, rngs):
