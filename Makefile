@@ -12,7 +12,7 @@ VENV ?= .venv
 ifeq ($(origin PYTHON),command line)
 else ifeq ($(origin PYTHON),environment)
 else
-PYTHON := $(shell p=$$(readlink -f $(VENV)/bin/python 2>/dev/null); [ -x "$$p" ] && "$$p" -c '' 2>/dev/null && echo "$$p" || \
+PYTHON := $(shell p=$$(readlink -f $(VENV)/bin/python 2>/dev/null || true); [ -x "$$p" ] && "$$p" -c '' 2>/dev/null && echo "$$p" || \
 	for p in $(foreach v,$(SUPPORTED),python$(v)) python3; do \
 	"$$p" -c 'import sys; sys.exit(sys.version_info[:2] not in [(3, 11), (3, 12), (3, 13)])' \
 	2>/dev/null && command -v "$$p" && break; done | head -1)
