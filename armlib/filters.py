@@ -35,6 +35,7 @@ __all__ = [
     "Method",
     "NumpyStep",
     "Registry",
+    "WHOLE_RUNS",
     "analysis_enkf",
     "analysis_enkf_sr",
     "assimilate",
@@ -373,6 +374,14 @@ class NumpyStep:
 #: step, the same results to ~1e-15 and the same errors).
 BACKENDS: dict[str, Callable[..., Callable]] = {"numpy": NumpyStep}
 
+#: Backend name -> its whole-run function, for a backend that can run all T steps in one call:
+#: ``(method, transition, H, R, q_factor, r_factor, ensemble (..., N, n), observations
+#: (..., T, m), rngs, *, keep_ensembles, exact_obs_cov) -> (mean, spread, ensembles or None)``
+#: shaped as an Assimilation's, with this module's noise (``_NoiseStream``'s draws, in its
+#: order) and errors; or None where it does not apply, and the step loop runs. "numba" is
+#: added by ``import armlib.compiled`` (for the arm's transition).
+WHOLE_RUNS: dict[str, Callable[..., tuple | None]] = {}
+
 
 def assimilate(
     method: str,
@@ -397,9 +406,10 @@ def assimilate(
     each transition; rng: a numpy Generator, or one Generator per batch member for a batch.
     keep_ensembles: also return every analysed ensemble; exact_obs_cov: enkf_sr with
     C = S S^T + (N - 1) R instead of S S^T + E E^T. backend: a name in BACKENDS, "numpy" (this
-    module's analyses) or "numba" (armlib.compiled, once imported: transition, checks, analysis,
-    mean and spread in one compiled call per step when transition is a scenario.ArmTransition;
-    same noise, same results). A method with a whole-run function is handed everything.
+    module's analyses) or "numba" (armlib.compiled, once imported: for a scenario.ArmTransition
+    the whole run, noise included, in one compiled call per batch member (``WHOLE_RUNS``);
+    otherwise one compiled call per step; same noise, same results). A method with a whole-run
+    function is handed everything.
     Returns an Assimilation (mean and spread (..., T, n)). Raises FilterError on a NaN or
     infinite ensemble or a singular innovation covariance, naming the step.
     """
@@ -431,9 +441,15 @@ def assimilate(
             f"observations must be {batch + ('T', m)}, got {observations.shape}"
         )
     steps = observations.shape[-2]
-    noise = _NoiseStream(
-        _as_generators(rng, batch), batch, n_members, noise_factor(Q), noise_factor(R), steps
-    )
+    rngs, q_factor, r_factor = _as_generators(rng, batch), noise_factor(Q), noise_factor(R)
+    whole = WHOLE_RUNS.get(backend)
+    if whole is not None:
+        out = whole(spec, transition, H, R, q_factor, r_factor, ensemble, observations, rngs,
+                    keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov)
+        if out is not None:
+            mean, spread, kept = out
+            return Assimilation(method=method, mean=mean, spread=spread, ensembles=kept)
+    noise = _NoiseStream(rngs, batch, n_members, q_factor, r_factor, steps)
     mean = np.empty(batch + (steps, n))
     spread = np.empty(batch + (steps, n))
     kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None

@@ -4,6 +4,7 @@
 body of ``filters.NumpyStep`` compiled, the arm's RK4 inside it when the transition is a
 ``scenario.ArmTransition``. ``analysis_enkf`` / ``analysis_enkf_sr`` are drop-in compiled
 replacements of the filters' analyses. Same results (to ~1e-15) and the same FilterErrors.
+The step's body for one ensemble, ``one_ensemble``, is also each step of ``whole_run``'s.
 
 Kernels compile on first use for one signature each and are cached on disk (``cache=True``);
 a large batch of ensembles (or one large ensemble's RK4) runs in ``threads``. ``error_model=
@@ -23,23 +24,24 @@ from armlib.compiled.jit import compiled
 from armlib.filters import FilterError, Method
 from armlib.scenario import ArmTransition
 
-__all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr"]
+__all__ = ["KERNELS", "RK4_FORECAST", "Stepper", "analysis_enkf", "analysis_enkf_sr",
+           "compiled_method", "one_ensemble", "owned", "prepare"]
 
 # Forecast modes of the step kernel.
-_NO_FORECAST, _CHECK_FORECAST, _RK4_FORECAST = 0, 1, 2
+NO_FORECAST, CHECK_FORECAST, RK4_FORECAST = 0, 1, 2
 #: Method.kernel -> the step kernel's ``sr`` flag.
-_KERNELS = {"stochastic": False, "square_root": True}
+KERNELS = {"stochastic": False, "square_root": True}
 
 
 @njit(cache=True, error_model="numpy")
-def _one_ensemble(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spread, flags):
+def one_ensemble(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spread, flags):
     """Forecast (if asked) and analysis of one ensemble x (N, n) in place, its mean, spread.
 
     flags (3,) <- [forecast not finite, innovation covariance status, analysed not finite].
     """
-    if forecast == _RK4_FORECAST:
+    if forecast == RK4_FORECAST:
         rk4_rows(x, x, w, 0, x.shape[0], dt, tau, prm, True)
-    if forecast != _NO_FORECAST and not analysis.all_finite(x):
+    if forecast != NO_FORECAST and not analysis.all_finite(x):
         flags[0] = 1
         return
     flags[1] = analysis.analyse(x, v, z, H, R, sr, exact)
@@ -58,9 +60,9 @@ def _one_ensemble(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spr
 def _step(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spread):
     """One assimilation step for a batch of ensembles x (B, N, n), in place. Returns a status.
 
-    forecast: _RK4_FORECAST  x <- rk4(x) + w, then check finiteness;
-              _CHECK_FORECAST  x is already the forecast, check finiteness;
-              _NO_FORECAST  x is the forecast, no check (a bare analysis).
+    forecast: RK4_FORECAST  x <- rk4(x) + w, then check finiteness;
+              CHECK_FORECAST  x is already the forecast, check finiteness;
+              NO_FORECAST  x is the forecast, no check (a bare analysis).
     Then each ensemble's analysis (v (B, N, m), z (B, m)) and the analysed ensembles' mean and
     spread (B, n). The status is the first failing check in the numpy path's order: any
     forecast, then any innovation covariance, then any analysed ensemble (the lowest code).
@@ -68,7 +70,7 @@ def _step(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spread):
     n_batch = x.shape[0]
     flags = np.zeros((n_batch, 3), dtype=np.int64)
     for b in range(n_batch):
-        _one_ensemble(x[b], w[b], v[b], z[b], H, R, tau, prm, dt, forecast, sr, exact, mean[b],
+        one_ensemble(x[b], w[b], v[b], z[b], H, R, tau, prm, dt, forecast, sr, exact, mean[b],
                       spread[b], flags[b])
     for b in range(n_batch):
         if flags[b, 0] != 0:
@@ -96,7 +98,7 @@ def _first_failure(statuses) -> int:
     return min(failed) if failed else OK
 
 
-def _owned(a) -> np.ndarray:
+def owned(a) -> np.ndarray:
     """A writeable C-contiguous float copy."""
     return np.array(a, dtype=float, order="C", copy=True)
 
@@ -110,37 +112,37 @@ def _writeable(a) -> np.ndarray:
 _ZERO_TAU, _ZERO_PRM = np.zeros((3, 2)), np.zeros(7)
 
 
-def _method(method: str | Method) -> Method:
+def compiled_method(method: str | Method) -> Method:
     """The registry entry of a method (by name or itself); it must have a compiled kernel."""
     spec = filters.METHODS[method] if isinstance(method, str) else method
-    if spec.kernel not in _KERNELS:
+    if spec.kernel not in KERNELS:
         raise ValueError(f"method {spec.name!r} has no compiled kernel")
     return spec
 
 
 def _analysis(method, ensemble, H, R, z, perturbations, exact_obs_cov, step):
-    sr = _KERNELS[_method(method).kernel]
+    sr = KERNELS[compiled_method(method).kernel]
     exact_obs_cov = exact_obs_cov and sr
     ensemble = np.asarray(ensemble, dtype=float)
-    H, R = _owned(H), _owned(R)
+    H, R = owned(H), owned(R)
     *batch, n_members, n = ensemble.shape
     batch = tuple(batch)
     m = H.shape[0]
     if H.shape != (m, n) or R.shape != (m, m):
         raise ValueError(f"shapes do not fit: ensemble (..., N, {n}), H {H.shape}, R {R.shape}")
     n_batch = int(np.prod(batch)) if batch else 1
-    x = _owned(ensemble.reshape(n_batch, n_members, n))
-    z = _owned(np.broadcast_to(np.asarray(z, dtype=float), batch + (m,)).reshape(n_batch, m))
+    x = owned(ensemble.reshape(n_batch, n_members, n))
+    z = owned(np.broadcast_to(np.asarray(z, dtype=float), batch + (m,)).reshape(n_batch, m))
     if sr and exact_obs_cov:
         v = np.zeros((n_batch, 1, m))
     else:
         if perturbations is None:
             raise ValueError("enkf_sr with C = S S^T + E E^T needs the perturbations E")
         v = np.broadcast_to(np.asarray(perturbations, dtype=float), batch + (n_members, m))
-        v = _owned(v.reshape(n_batch, n_members, m))
+        v = owned(v.reshape(n_batch, n_members, m))
     stats = np.empty((n_batch, n))
     status = compiled(_step, _STEP_SIG)(x, x, v, z, H, R, _ZERO_TAU, _ZERO_PRM, 0.0,
-                                        _NO_FORECAST, sr, bool(exact_obs_cov), stats, stats)
+                                        NO_FORECAST, sr, bool(exact_obs_cov), stats, stats)
     if status in (COV_NOT_FINITE, COV_SINGULAR):  # numpy's analyses check nothing else
         raise FilterError(method, step, analysis.cause(status))
     return x.reshape(ensemble.shape)
@@ -180,16 +182,16 @@ class Stepper:
     """
 
     def __init__(self, method: str | Method, transition, H, R, *, exact_obs_cov: bool = False):
-        spec = _method(method)
+        spec = compiled_method(method)
         self.method, self.transition = spec.name, transition
-        self.H, self.R = _owned(H), _owned(R)
-        self.sr, self.exact = _KERNELS[spec.kernel], bool(exact_obs_cov)
+        self.H, self.R = owned(H), owned(R)
+        self.sr, self.exact = KERNELS[spec.kernel], bool(exact_obs_cov)
         self.fused = isinstance(transition, ArmTransition) and self.H.shape[1] == 4
         self.prm, self.dt, self.taus = _ZERO_PRM, 0.0, None
         if self.fused:
             self.prm, self.dt = arm_parameters(transition.arm), float(transition.dt)
             if transition.tau_stages is not None:
-                self.taus = _owned(transition.tau_stages)
+                self.taus = owned(transition.tau_stages)
         self.step = compiled(_step, _STEP_SIG)
         self.buf = None
 
@@ -207,19 +209,19 @@ class Stepper:
         w3 = _writeable(w).reshape(n_batch, n_members, n)
         v3 = _writeable(v).reshape(n_batch, n_members, m)
         z2 = _writeable(z).reshape(n_batch, m)
-        mode, tau = _CHECK_FORECAST, _ZERO_TAU
+        mode, tau = CHECK_FORECAST, _ZERO_TAU
         big = n_batch * n_members >= threads.PARALLEL_ROWS
         if self.fused:
             if ensemble is not self.view:
                 self.view[...] = ensemble
-            mode = _RK4_FORECAST
+            mode = RK4_FORECAST
             if self.taus is not None:
                 tau = self.taus[k]
             if n_batch == 1 and big:  # one large ensemble: the RK4 by rows in threads
                 rk4, rows, wr = compiled(rk4_rows, RK4_SIG), x[0], w3[0]
                 threads.in_threads(lambda lo, hi: rk4(rows, rows, wr, lo, hi, self.dt, tau,
                                                       self.prm, True), threads.split(n_members))
-                mode = _CHECK_FORECAST
+                mode = CHECK_FORECAST
         else:
             np.add(self.transition(ensemble, k), w, out=self.view)
         step, prm, dt, sr, exact, H, R = (self.step, self.prm, self.dt, self.sr, self.exact,

@@ -1,0 +1,194 @@
+"""The whole assimilation of the arm in one compiled call per batch member: all T steps.
+
+``assimilate_whole`` is the "numba" entry of ``filters.WHOLE_RUNS``: for a
+``scenario.ArmTransition`` it runs every step (process and observation noise, RK4 forecast,
+finiteness checks, analysis, mean and spread) inside ``run_member``, which draws the noise
+from the member's own ``numpy.random.Generator`` in compiled code. numba's normal draws are
+NumPy's, bit for bit, and they come in ``filters._NoiseStream``'s order: per member, per chunk
+of ``filters.NOISE_CHUNK`` steps, first the chunk's process-noise normals (k, N, q), then its
+observation normals (k, N, r). So the results (and the Generators' states after the run) are
+the per-step path's to the last bit.
+
+The step itself is ``stepper.one_ensemble``, the fused step's body, and the noise is
+``draws @ factor.T`` as numpy's ``matmul`` gives it. That product is exact, whatever the order
+of the sums, when every row of the factor has at most one non-zero (a diagonal Q or R:
+``filters.noise_factor`` of a diagonal matrix is such a factor); for any other factor, or
+Generators shared between members, ``assimilate_whole`` declines (returns None) and
+``assimilate`` runs its per-step loop.
+
+Threads: a batch of at least ``threads.PARALLEL_ROWS`` rows is split by whole members (each
+member's Generator is used by one thread only), so the results do not depend on the count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit, typeof, types
+
+from armlib import filters
+from armlib.compiled import analysis, threads
+from armlib.compiled.analysis import ANALYSED, FORECAST, OK
+from armlib.compiled.arm import cached_parameters
+from armlib.compiled.jit import compiled
+from armlib.compiled.stepper import KERNELS, RK4_FORECAST, compiled_method, one_ensemble, owned
+from armlib.compiled.stepper import prepare as prepare_stepper
+from armlib.filters import FilterError, Method
+from armlib.scenario import ArmTransition
+
+__all__ = ["RUN_SIG", "assimilate_whole", "exact_product", "prepare", "run_member"]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _draw(g, out, k):
+    """out[:k] (k, N, q) <- standard normals from g, in C order (``standard_normal(out=)``)."""
+    for i in range(k):
+        for j in range(out.shape[1]):
+            for q in range(out.shape[2]):
+                out[i, j, q] = g.standard_normal()
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _scaled(d, factor, out):
+    """out (N, n) <- d (N, q) @ factor.T, factor (n, q); sums from 0.0 in index order."""
+    for i in range(d.shape[0]):
+        for j in range(factor.shape[0]):
+            acc = 0.0
+            for q in range(factor.shape[1]):
+                acc += d[i, q] * factor[j, q]
+            out[i, j] = acc
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_member(g, x, z, q_factor, r_factor, H, R, taus, prm, dt, sr, exact, mean, spread,
+               kept, keep, draw_w, draw_v, w, v, fault):
+    """All T steps of one ensemble x (N, n), in place. Returns a status (OK or the fault's).
+
+    g: the member's Generator; z: (T, m) observations; q_factor: (n, q), r_factor: (m, r);
+    taus: (T, 3, 2) stage torques (or (1, 3, 2) zeros for the free arm: len(taus) != T);
+    prm: (7,) arm_parameters; mean, spread: (T, n) out; kept: (T, N, n) out if ``keep``.
+    Scratch: draw_w (chunk, N, q), draw_v (chunk, N, r), w (N, n), v (N, m). fault: (1,) <- the
+    step of a fault; the run stops there (the Generator has drawn that step's chunk).
+    """
+    steps, chunk = z.shape[0], draw_w.shape[0]
+    flags = np.zeros(3, dtype=np.int64)
+    for start in range(0, steps, chunk):
+        k = min(chunk, steps - start)
+        _draw(g, draw_w, k)  # filters._NoiseStream's order: the chunk's w, then its v
+        _draw(g, draw_v, k)
+        for i in range(k):
+            step = start + i
+            _scaled(draw_w[i], q_factor, w)
+            _scaled(draw_v[i], r_factor, v)
+            tau = taus[step] if taus.shape[0] == steps else taus[0]
+            one_ensemble(x, w, v, z[step], H, R, tau, prm, dt, RK4_FORECAST, sr, exact,
+                         mean[step], spread[step], flags)
+            status = FORECAST if flags[0] else flags[1] if flags[1] != OK else \
+                ANALYSED if flags[2] else OK
+            if status != OK:
+                fault[0] = step
+                return status
+            if keep:
+                kept[step] = x
+    return OK
+
+
+def _signature():
+    """run_member's one signature: the Generator type, then arrays of layout 'A'."""
+    a1, a2, a3 = (types.Array(types.float64, d, "A") for d in (1, 2, 3))
+    gen = typeof(np.random.default_rng(0))
+    return types.int64(gen, a2, a2, a2, a2, a2, a2, a3, a1, types.float64, types.boolean,
+                       types.boolean, a2, a2, a3, types.boolean, a3, a3, a2, a2,
+                       types.Array(types.int64, 1, "A"))
+
+
+RUN_SIG = _signature()
+
+
+def exact_product(factor: np.ndarray) -> bool:
+    """Whether draws @ factor.T is exact in any summation order: at most one non-zero a row."""
+    return bool(np.all(np.count_nonzero(factor, axis=1) <= 1))
+
+
+def _distinct(rngs: Sequence[np.random.Generator]) -> bool:
+    """Whether no two members share a Generator (or its bit generator)."""
+    return len({id(g.bit_generator) for g in rngs}) == len(rngs)
+
+
+def _redraw(rngs, states, fault_step: int, steps: int, shapes) -> None:
+    """The Generators as the per-step path leaves them after a fault at ``fault_step``: from
+    their ``states`` before the run, every chunk up to the fault's drawn again."""
+    for g, state in zip(rngs, states, strict=True):
+        g.bit_generator.state = state
+        for start in range(0, fault_step + 1, filters.NOISE_CHUNK):
+            k = min(filters.NOISE_CHUNK, steps - start)
+            for shape in shapes:
+                g.standard_normal((k, *shape))
+
+
+def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
+                     q_factor: np.ndarray, r_factor: np.ndarray, ensemble: np.ndarray,
+                     observations: np.ndarray, rngs: Sequence[np.random.Generator], *,
+                     keep_ensembles: bool = False, exact_obs_cov: bool = False):
+    """``filters.assimilate``'s run in one compiled call per member, or None if it does not apply.
+
+    method: a registry entry; transition: applies if a scenario.ArmTransition (n = 4);
+    H (m, n), R (m, m); q_factor (n, q), r_factor (m, r): filters.noise_factor of Q and R;
+    ensemble (..., N, n), observations (..., T, m); rngs: one Generator per batch member.
+    Returns (mean, spread, ensembles or None) shaped as ``filters.Assimilation``'s. Raises
+    FilterError at the first faulty step (the lowest cause code among the members there).
+    """
+    if (method.kernel not in KERNELS or not isinstance(transition, ArmTransition)
+            or H.shape[1] != 4 or not exact_product(q_factor) or not exact_product(r_factor)
+            or not _distinct(rngs)):
+        return None
+    spec = compiled_method(method)
+    *batch, n_members, n = ensemble.shape
+    batch, steps, m = tuple(batch), observations.shape[-2], H.shape[0]
+    n_batch = len(rngs)
+    x = owned(ensemble.reshape(n_batch, n_members, n))
+    z = owned(observations.reshape(n_batch, steps, m))
+    qf, rf, H, R = owned(q_factor), owned(r_factor), owned(H), owned(R)
+    taus = np.zeros((1, 3, 2)) if transition.tau_stages is None else owned(
+        transition.tau_stages)
+    prm, dt = cached_parameters(transition.arm), float(transition.dt)
+    sr, exact = KERNELS[spec.kernel], bool(exact_obs_cov)
+    mean, spread = np.empty((n_batch, steps, n)), np.empty((n_batch, steps, n))
+    kept = np.empty((n_batch, steps, n_members, n)) if keep_ensembles else None
+    no_kept = np.empty((1, 1, n))
+    states = [g.bit_generator.state for g in rngs]
+    kernel = compiled(run_member, RUN_SIG)
+    chunk = max(1, min(filters.NOISE_CHUNK, steps))
+
+    def part(lo: int, hi: int) -> list[tuple[int, int]]:
+        """Members lo..hi-1 in turn, with this thread's scratch: [(status, fault step)]."""
+        draw_w, draw_v = np.empty((chunk, n_members, qf.shape[1])), np.empty(
+            (chunk, n_members, rf.shape[1]))
+        w, v, fault = np.empty((n_members, n)), np.empty((n_members, m)), np.zeros(1, np.int64)
+        out = []
+        for b in range(lo, hi):
+            status = kernel(rngs[b], x[b], z[b], qf, rf, H, R, taus, prm, dt, sr, exact,
+                            mean[b], spread[b], no_kept if kept is None else kept[b],
+                            kept is not None, draw_w, draw_v, w, v, fault)
+            out.append((status, int(fault[0])))
+        return out
+
+    big = n_batch * n_members >= threads.PARALLEL_ROWS
+    parts = threads.split(n_batch) if big else [(0, n_batch)]
+    results = [r for rs in threads.in_threads(part, parts) for r in rs]
+    faults = [(step, status) for status, step in results if status != OK]
+    if faults:
+        step, status = min(faults)  # the earliest step, then the numpy path's precedence
+        _redraw(rngs, states, step, steps, ((n_members, qf.shape[1]), (n_members, rf.shape[1])))
+        raise FilterError(spec.name, step, analysis.cause(status))
+    out = batch + (steps, n)
+    return (mean.reshape(out), spread.reshape(out),
+            None if kept is None else kept.reshape(batch + (steps, n_members, n)))
+
+
+def prepare() -> None:
+    """Compile (or load from the on-disk cache) every kernel now, so that no timed region
+    ever includes it: the whole run's, the fused step's and the arm's RK4 over member rows."""
+    prepare_stepper()
+    compiled(run_member, RUN_SIG)

@@ -1,0 +1,139 @@
+"""The compiled whole run (armlib.compiled.whole_run) against the compiled per-step path.
+
+Both draw the same normals from the same Generators in the same order, so every number, and
+the Generators' states after the run, must be equal to the last bit.
+"""
+
+import numpy as np
+import pytest
+
+from armlib import compiled, filters
+from armlib.compiled import whole_run
+from armlib.experiment import generators
+from armlib.filters import FilterError
+from armlib.scenario import first_guess, simulate
+
+
+def _problem(setup, scenario, n_members, seeds, duration):
+    sc = setup.scenario(scenario, duration)
+    pairs = [generators(s) for s in seeds]
+    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
+    ens = np.stack([first_guess(truth.z[i, 0], setup.noise, n_members, p[1])
+                    for i, p in enumerate(pairs)])
+    return sc, truth.z[:, 1:], ens, lambda: [generators(s)[1] for s in seeds]
+
+
+def _both(monkeypatch, *args, rngs, **kwargs):
+    """(whole run, per-step run) of filters.assimilate(backend="numba"), and their Generators."""
+    calls = []
+    real = filters.WHOLE_RUNS["numba"]
+
+    def spy(*a, **k):
+        out = real(*a, **k)
+        calls.append(out is not None)
+        return out
+
+    monkeypatch.setitem(filters.WHOLE_RUNS, "numba", spy)
+    g_whole = rngs()
+    whole = filters.assimilate(*args, g_whole if len(g_whole) > 1 else g_whole[0],
+                               backend="numba", **kwargs)
+    assert calls == [True]  # the whole run did run
+    monkeypatch.delitem(filters.WHOLE_RUNS, "numba")
+    g_step = rngs()
+    step = filters.assimilate(*args, g_step if len(g_step) > 1 else g_step[0], backend="numba",
+                              **kwargs)
+    return whole, step, g_whole, g_step
+
+
+def _same_states(a, b):
+    assert [g.bit_generator.state for g in a] == [g.bit_generator.state for g in b]
+
+
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+@pytest.mark.parametrize("exact", [False, True])
+def test_whole_run_is_the_step_path_to_the_bit(setup, monkeypatch, method, exact):
+    # 150 steps: two full noise chunks and a partial one; the free arm and the reach (torque).
+    for scenario, seeds, n_members in (("free", [1], 300), ("reach", [3, 4, 5], 40)):
+        sc, obs, ens, rngs = _problem(setup, scenario, n_members, seeds, 1.5)
+        n_ = setup.noise
+        single = len(seeds) == 1
+        args = (method, sc.transition, n_.H, n_.Q, n_.R, ens[0] if single else ens,
+                obs[0] if single else obs)
+        whole, step, g_whole, g_step = _both(monkeypatch, *args, rngs=rngs,
+                                             keep_ensembles=True, exact_obs_cov=exact)
+        np.testing.assert_array_equal(whole.mean, step.mean)
+        np.testing.assert_array_equal(whole.spread, step.spread)
+        np.testing.assert_array_equal(whole.ensembles, step.ensembles)
+        _same_states(g_whole, g_step)
+        monkeypatch.undo()
+
+
+def test_whole_run_batch_is_threads_independent(setup, monkeypatch):
+    # A batch big enough to be split over the threads, member by member.
+    sc, obs, ens, rngs = _problem(setup, "free", 1100, [1, 2, 3, 4], 0.7)
+    n_ = setup.noise
+    outs = []
+    for n_threads in (1, 2, 3):
+        monkeypatch.setattr(compiled.threads, "THREADS", n_threads)
+        g = rngs()
+        outs.append((filters.assimilate("enkf", sc.transition, n_.H, n_.Q, n_.R, ens, obs, g,
+                                        backend="numba").mean, g))
+    for mean, g in outs[1:]:
+        np.testing.assert_array_equal(mean, outs[0][0])
+        _same_states(g, outs[0][1])
+
+
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+def test_whole_run_faults_are_the_step_path_s(setup, monkeypatch, method):
+    # A fault at a step of the second noise chunk: the same message (method, step, cause) and
+    # the Generators left as the per-step path leaves them.
+    sc, obs, ens, rngs = _problem(setup, "free", 30, [1, 2, 3], 1.0)
+    n_ = setup.noise
+    bad_obs = obs.copy()
+    bad_obs[2, 70] = np.inf                  # member 2: C fine, analysed ensemble not finite
+    bad_obs[1, 90] = np.nan                  # a later fault of member 1 must not win
+    singular = ens.copy()
+    singular[0] = singular[0, :1]            # member 0 collapsed, no noise: C singular at 0
+    cases = ((ens, bad_obs, n_.Q, n_.R, "step 70"), (singular, obs, 0.0 * n_.Q, 0.0 * n_.R,
+                                                     "step 0"))
+    for e, o, Q, R, where in cases:
+        messages, states = [], []
+        for whole in (True, False):
+            if not whole:
+                monkeypatch.delitem(filters.WHOLE_RUNS, "numba")
+            g = rngs()
+            with pytest.raises(FilterError) as info:
+                filters.assimilate(method, sc.transition, n_.H, Q, R, e, o, g, backend="numba")
+            messages.append(str(info.value))
+            states.append([x.bit_generator.state for x in g])
+        monkeypatch.undo()
+        assert messages[0] == messages[1]
+        assert f"{method}: {where}:" in messages[0]
+        assert states[0] == states[1]
+
+
+def test_whole_run_declines_what_it_cannot_do_exactly(setup):
+    n_ = setup.noise
+    assert whole_run.exact_product(filters.noise_factor(n_.Q))
+    assert whole_run.exact_product(filters.noise_factor(n_.R))
+    full = np.array([[2.0, 0.5], [0.5, 1.0]])
+    assert not whole_run.exact_product(filters.noise_factor(full))
+    sc, obs, ens, _ = _problem(setup, "free", 20, [1, 2], 0.1)
+    method = filters.METHODS["enkf"]
+    qf, rf = filters.noise_factor(n_.Q), filters.noise_factor(n_.R)
+    g = np.random.default_rng(0)
+    shared = [g, np.random.Generator(g.bit_generator)]
+    assert whole_run.assimilate_whole(method, sc.transition, n_.H, n_.R, qf, rf, ens, obs,
+                                      shared) is None
+    assert whole_run.assimilate_whole(method, sc.transition, n_.H, n_.R, qf,
+                                      filters.noise_factor(full), ens, obs,
+                                      [np.random.default_rng(i) for i in range(2)]) is None
+    assert whole_run.assimilate_whole(method, lambda x, k: x, n_.H, n_.R, qf, rf, ens, obs,
+                                      [np.random.default_rng(i) for i in range(2)]) is None
+    # ... and the per-step path then runs, with the numpy path's numbers
+    args = ("enkf", sc.transition, n_.H, n_.Q, full, ens, obs)
+    got = filters.assimilate(*args, [np.random.default_rng(i) for i in range(2)],
+                             backend="numba")
+    ref = filters.assimilate(*args, [np.random.default_rng(i) for i in range(2)])
+    np.testing.assert_allclose(got.mean, ref.mean, rtol=1e-10, atol=1e-12)
