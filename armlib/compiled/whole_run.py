@@ -37,7 +37,8 @@ from armlib.compiled.stepper import prepare as prepare_stepper
 from armlib.filters import FilterError, Method
 from armlib.scenario import ArmTransition
 
-__all__ = ["RUN_SIG", "assimilate_whole", "exact_product", "prepare", "run_member"]
+__all__ = ["RUN_SIG", "assimilate_whole", "exact_product", "prepare", "run_member",
+           "sparse_rows"]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -50,22 +51,23 @@ def _draw(g, out, k):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _scaled(d, factor, out):
-    """out (N, n) <- d (N, q) @ factor.T, factor (n, q); sums from 0.0 in index order."""
+def _scaled(d, column, scale, out):
+    """out (N, n) <- d (N, q) @ factor.T for an exact-product factor (n, q), given as the
+    column of each row's one non-zero (-1: none) and its value: ``0.0 + d * value``, the
+    bits of the full sum from 0.0 (the other terms are zeros)."""
     for i in range(d.shape[0]):
-        for j in range(factor.shape[0]):
-            acc = 0.0
-            for q in range(factor.shape[1]):
-                acc += d[i, q] * factor[j, q]
-            out[i, j] = acc
+        for j in range(out.shape[1]):
+            c = column[j]
+            out[i, j] = 0.0 + d[i, c] * scale[j] if c >= 0 else 0.0
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_member(g, x, z, q_factor, r_factor, H, R, taus, prm, dt, sr, exact, mean, spread,
-               kept, keep, draw_w, draw_v, w, v, fault):
+def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, dt, sr, exact,
+               mean, spread, kept, keep, draw_w, draw_v, w, v, fault):
     """All T steps of one ensemble x (N, n), in place. Returns a status (OK or the fault's).
 
-    g: the member's Generator; z: (T, m) observations; q_factor: (n, q), r_factor: (m, r);
+    g: the member's Generator; z: (T, m) observations; q_column, q_scale (n,) and r_column,
+    r_scale (m,): the noise factors Q = L L^T (n, q) and R's (m, r) as ``sparse_rows`` gives them;
     taus: (T, 3, 2) stage torques (or (1, 3, 2) zeros for the free arm: len(taus) != T);
     prm: (7,) arm_parameters; mean, spread: (T, n) out; kept: (T, N, n) out if ``keep``.
     Scratch: draw_w (chunk, N, q), draw_v (chunk, N, r), w (N, n), v (N, m). fault: (1,) <- the
@@ -79,8 +81,8 @@ def run_member(g, x, z, q_factor, r_factor, H, R, taus, prm, dt, sr, exact, mean
         _draw(g, draw_v, k)
         for i in range(k):
             step = start + i
-            _scaled(draw_w[i], q_factor, w)
-            _scaled(draw_v[i], r_factor, v)
+            _scaled(draw_w[i], q_column, q_scale, w)
+            _scaled(draw_v[i], r_column, r_scale, v)
             tau = taus[step] if taus.shape[0] == steps else taus[0]
             one_ensemble(x, w, v, z[step], H, R, tau, prm, dt, RK4_FORECAST, sr, exact,
                          mean[step], spread[step], flags)
@@ -97,10 +99,11 @@ def run_member(g, x, z, q_factor, r_factor, H, R, taus, prm, dt, sr, exact, mean
 def _signature():
     """run_member's one signature: the Generator type, then arrays of layout 'A'."""
     a1, a2, a3 = (types.Array(types.float64, d, "A") for d in (1, 2, 3))
+    i1 = types.Array(types.int64, 1, "A")
     gen = typeof(np.random.default_rng(0))
-    return types.int64(gen, a2, a2, a2, a2, a2, a2, a3, a1, types.float64, types.boolean,
-                       types.boolean, a2, a2, a3, types.boolean, a3, a3, a2, a2,
-                       types.Array(types.int64, 1, "A"))
+    return types.int64(gen, a2, a2, i1, a1, i1, a1, a2, a2, a3, a1, types.float64,
+                       types.boolean, types.boolean, a2, a2, a3, types.boolean, a3, a3, a2, a2,
+                       i1)
 
 
 RUN_SIG = _signature()
@@ -109,6 +112,14 @@ RUN_SIG = _signature()
 def exact_product(factor: np.ndarray) -> bool:
     """Whether draws @ factor.T is exact in any summation order: at most one non-zero a row."""
     return bool(np.all(np.count_nonzero(factor, axis=1) <= 1))
+
+
+def sparse_rows(factor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """An exact-product factor (n, q) as (column of each row's non-zero or -1 (n,), value (n,))."""
+    if factor.shape[1] == 0:  # a zero covariance: no draws, zero noise
+        return np.full(len(factor), -1, dtype=np.int64), np.zeros(len(factor))
+    column = np.where(factor.any(axis=1), np.argmax(factor != 0, axis=1), -1).astype(np.int64)
+    return column, np.where(column >= 0, factor[np.arange(len(factor)), column], 0.0)
 
 
 def _distinct(rngs: Sequence[np.random.Generator]) -> bool:
@@ -149,7 +160,9 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
     n_batch = len(rngs)
     x = owned(ensemble.reshape(n_batch, n_members, n))
     z = owned(observations.reshape(n_batch, steps, m))
-    qf, rf, H, R = owned(q_factor), owned(r_factor), owned(H), owned(R)
+    (q_column, q_scale), (r_column, r_scale) = sparse_rows(q_factor), sparse_rows(r_factor)
+    q, r = q_factor.shape[1], r_factor.shape[1]
+    H, R = owned(H), owned(R)
     taus = np.zeros((1, 3, 2)) if transition.tau_stages is None else owned(
         transition.tau_stages)
     prm, dt = cached_parameters(transition.arm), float(transition.dt)
@@ -163,13 +176,13 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
 
     def part(lo: int, hi: int) -> list[tuple[int, int]]:
         """Members lo..hi-1 in turn, with this thread's scratch: [(status, fault step)]."""
-        draw_w, draw_v = np.empty((chunk, n_members, qf.shape[1])), np.empty(
-            (chunk, n_members, rf.shape[1]))
+        draw_w, draw_v = np.empty((chunk, n_members, q)), np.empty((chunk, n_members, r))
         w, v, fault = np.empty((n_members, n)), np.empty((n_members, m)), np.zeros(1, np.int64)
         out = []
         for b in range(lo, hi):
-            status = kernel(rngs[b], x[b], z[b], qf, rf, H, R, taus, prm, dt, sr, exact,
-                            mean[b], spread[b], no_kept if kept is None else kept[b],
+            status = kernel(rngs[b], x[b], z[b], q_column, q_scale, r_column, r_scale, H, R,
+                            taus, prm, dt, sr, exact, mean[b], spread[b],
+                            no_kept if kept is None else kept[b],
                             kept is not None, draw_w, draw_v, w, v, fault)
             out.append((status, int(fault[0])))
         return out
@@ -180,7 +193,7 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
     faults = [(step, status) for status, step in results if status != OK]
     if faults:
         step, status = min(faults)  # the earliest step, then the numpy path's precedence
-        _redraw(rngs, states, step, steps, ((n_members, qf.shape[1]), (n_members, rf.shape[1])))
+        _redraw(rngs, states, step, steps, ((n_members, q), (n_members, r)))
         raise FilterError(spec.name, step, analysis.cause(status))
     out = batch + (steps, n)
     return (mean.reshape(out), spread.reshape(out),
