@@ -1,18 +1,37 @@
 """Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
-    python bench/bench.py [--quick] [--section single|scaling|batch|pipeline ...] [--out PATH]
+    python bench/bench.py [--quick] [--section single|scaling|batch|dapper|pipeline ...]
+                          [--out PATH]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
 - single:  time per step (transition + analysis, what ``assimilate`` does per step) of enkf and
-           enkf_sr through armlib's compiled path ("fast") and its pure-numpy path, a plain
+           enkf_sr through armlib's compiled path ("fast": the whole run in one compiled call),
+           its compiled per-step path ("per_step": one compiled call per step, numpy's noise
+           draws; the fast path before the whole run) and its pure-numpy path, a plain
            vectorized numpy EnKF / EnKF-SR written here (one numpy expression per equation of
            the paper; the arm's RK4 is armlib.arm's, numpy, on the (N, 4) ensemble), and
            filterpy's EnsembleKalmanFilter (a Python loop over members: fewer steps, scaled
-           per step); the ratios, measured in the same run.
+           per step); the ratios, measured in the same run. And the floor: the arm's RK4 of
+           the N members alone, the step's normal draws alone (compiled), the analysis (with
+           mean and spread) alone, per step, next to the total.
 - scaling: fast path time per step and peak traced memory at N = 100 .. 1e5, and the growth
            from N = 1e3 to 1e5.
 - batch:   B seeds at once, (B, N, 4): time per run-step.
+- dapper:  DAPPER's EnKF ('PertObs', and 'Sqrt' at the smaller N) on the same arm, truth and
+           noise, against the fast path at N = 300 and 3000, in alternating rounds (best of
+           each). Its statistics are switched off (``Stats.assess`` a no-op): its filter alone.
+           Optional: skipped, with a line saying so, if DAPPER is not importable. It is not in
+           environment.lock; DAPPER >= 1.8 needs Python 3.12, so on 3.11 install 1.7.1 aside::
+
+               pip download dapper==1.7.1 --no-deps -d /tmp/dapper-dl
+               pip install --target /tmp/dapper-site --no-deps /tmp/dapper-dl/dapper-1.7.1-*.whl \
+                   "colorama~=0.4.1" "tabulate~=0.8.3" "pathos~=0.3" "dill==0.3.8" \
+                   "patlib==0.3.7" "struct-tools==0.2.5" "mpl-tools==0.4.1" \
+                   "threadpoolctl>=3,<4" ipdb ppft pox multiprocess
+               PYTHONPATH=/tmp/dapper-site python bench/bench.py --section dapper
+
+           (--no-deps: numpy, scipy and matplotlib stay the environment's.)
 - pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
            work split into kernel start-up, simulation and filtering, recording, figures and
            report rendering (from the executed notebooks' cell durations), then the same
@@ -48,17 +67,32 @@ from armlib.experiment import generators  # noqa: E402
 from armlib.pipeline import params  # noqa: E402
 from armlib.scenario import first_guess, simulate  # noqa: E402
 
-METHODS = tuple(filters.METHODS)
-TARGET_STEP_US = 100.0       # one step, N = 300, single run
+# The ensemble filters (those with a compiled kernel); the reference estimators (pf, ekf, ...)
+# have their own whole-run functions and no fast path to measure.
+METHODS = tuple(name for name, spec in filters.METHODS.items() if spec.kernel)
+TARGET_STEP_US = 30.0        # one step, N = 300, single run
 TARGET_SPEEDUP = 5.0         # against the plain vectorized numpy baseline
-TARGET_BATCH_US = 50.0       # per run-step, batched
+TARGET_BATCH_US = 20.0       # per run-step, batched
 TARGET_GROWTH = 1.3          # t(1e5) / t(1e3) at most 1.3 x (1e5 / 1e3)
+#: N -> the least speed-up over DAPPER's EnKF 'PertObs' (its filter alone).
+TARGET_DAPPER = {300: 10.0, 3000: 5.0}
 
 # ----------------------------------------------------------------- the two armlib paths
 def assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng, *,
                     exact_obs_cov=False):
     return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
                               exact_obs_cov=exact_obs_cov, backend="numba")
+
+
+def assimilate_per_step(method, transition, H, Q, R, ensemble, observations, rng, *,
+                        exact_obs_cov=False):
+    """The compiled per-step path: the fast path without its whole-run function."""
+    whole = filters.WHOLE_RUNS.pop("numba")
+    try:
+        return assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng,
+                               exact_obs_cov=exact_obs_cov)
+    finally:
+        filters.WHOLE_RUNS["numba"] = whole
 
 
 def assimilate_numpy(method, transition, H, Q, R, ensemble, observations, rng, *,
@@ -164,6 +198,85 @@ def per_step_us(fn, steps, repeats, runs=1):
             "steps": steps, "repeats": repeats}
 
 
+def alternating_us(fns, steps, repeats, runs=1):
+    """{name: per_step_us-like figures} of fns (name -> (callable, steps)), measured in
+    alternating rounds (each round runs every fn once), so that a busy spell of the machine
+    falls on all of them alike; ``min_us``, the best round, is the least disturbed figure."""
+    times = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, (fn, _steps) in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: {"median_us": 1e6 * statistics.median(t) / fns[name][1] / runs,
+                   "min_us": 1e6 * min(t) / fns[name][1] / runs, "steps": fns[name][1],
+                   "repeats": repeats} for name, t in times.items()}
+
+
+def floor_us(setup, n_members, repeats, exact):
+    """The floor of one step at N members, per step (us, best of ``repeats``): the arm's RK4
+    of the members alone (the compiled rows kernel), the step's normal draws alone (the whole
+    run's compiled draws, a chunk at a time) and each method's analysis (with the mean, spread
+    and finiteness checks) alone."""
+    from armlib.compiled import stepper, whole_run
+    from armlib.compiled.arm import RK4_SIG, cached_parameters, rk4_rows
+    from armlib.compiled.jit import compiled as compile_once
+
+    sc, noise = setup.scenario("free"), setup.noise
+    rng = np.random.default_rng(0)
+    x0 = sc.x0 + rng.standard_normal((n_members, 4)) * [0.05, 0.05, 1.0, 1.0]
+    prm, tau, w = cached_parameters(sc.arm), np.zeros((3, 2)), np.zeros((n_members, 4))
+    q = filters.noise_factor(noise.Q).shape[1]
+    r = filters.noise_factor(noise.R).shape[1]
+    v = rng.standard_normal((n_members, r)) @ filters.noise_factor(noise.R).T
+    z, H, R = x0[0, :2] + 0.01, np.array(noise.H, float), np.array(noise.R, float)
+    rk4 = compile_once(rk4_rows, RK4_SIG)
+    x, mean, spread, flags = x0.copy(), np.empty(4), np.empty(4), np.zeros(3, np.int64)
+    draw_w, draw_v = np.empty((filters.NOISE_CHUNK, n_members, q)), np.empty(
+        (filters.NOISE_CHUNK, n_members, r))
+    g = np.random.default_rng(1)
+    reps = max(1, 20_000 // n_members)
+
+    def best(fn, per_call_steps):
+        fn()  # compiles the draws (a Generator argument) on first use
+        out = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - start)
+        return 1e6 * min(out) / per_call_steps
+
+    def rk4_only():
+        for _ in range(reps):
+            rk4(x, x, w, 0, n_members, sc.dt, tau, prm, True)
+
+    def draws_only():
+        for _ in range(max(1, reps // filters.NOISE_CHUNK)):
+            whole_run._draw(g, draw_w, filters.NOISE_CHUNK)
+            whole_run._draw(g, draw_v, filters.NOISE_CHUNK)
+
+    def analysis_only(sr):
+        for _ in range(reps):
+            np.copyto(x, x0)
+            stepper.one_ensemble(x, w, v, z, H, R, tau, prm, sc.dt, stepper.NO_FORECAST, sr,
+                                 exact, mean, spread, flags)
+
+    def copy_only():
+        for _ in range(reps):
+            np.copyto(x, x0)
+
+    out = {"N": n_members, "rk4_us": best(rk4_only, reps),
+           "draws_us": best(draws_only, max(1, reps // filters.NOISE_CHUNK) *
+                            filters.NOISE_CHUNK),
+           "draws_per_step": n_members * (q + r)}
+    copy = best(copy_only, reps)
+    out["analysis_us"] = {m: max(0.0, best(lambda sr=sr: analysis_only(sr), reps) - copy)
+                          for m, sr in (("enkf", False), ("enkf_sr", True))}
+    out["total_us"] = {m: out["rk4_us"] + out["draws_us"] + a
+                       for m, a in out["analysis_us"].items()}
+    return out
+
+
 def warm_up(setup):
     p = Problem(setup, 8, [0], 3)
     for method in METHODS:
@@ -179,43 +292,52 @@ def section_single(setup, cfg, out):
     rows = {}
     for method in METHODS:
         ex = {"exact_obs_cov": p.exact}
-        r = {
-            "fast": per_step_us(lambda m=method, ex=ex: assimilate_fast(m, *p.args(steps), **ex),
-                                steps, repeats),
-            "numpy": per_step_us(lambda m=method, ex=ex: assimilate_numpy(m, *p.args(steps), **ex),
-                                 steps, repeats),
-            "plain_numpy": per_step_us(
+        fns = {
+            "fast": (lambda m=method, ex=ex: assimilate_fast(m, *p.args(steps), **ex), steps),
+            "per_step": (lambda m=method, ex=ex: assimilate_per_step(m, *p.args(steps), **ex),
+                         steps),
+            "numpy": (lambda m=method, ex=ex: assimilate_numpy(m, *p.args(steps), **ex), steps),
+            "plain_numpy": (
                 lambda m=method, ex=ex: plain_filter(m, sc.arm, sc.dt, n.H, n.Q, n.R, p.ens[0],
                                                      p.obs[0, :steps], np.random.default_rng(0),
-                                                     **ex),
-                steps, repeats),
+                                                     **ex), steps),
         }
         if method == "enkf":  # filterpy has the stochastic EnKF only
-            r["filterpy"] = per_step_us(
-                lambda: filterpy_filter(sc.arm, sc.transition, n.H, n.Q, n.R, p.ens[0],
-                                        p.obs[0, :fp_steps]), fp_steps, max(1, repeats // 2))
-        base = r["fast"]["median_us"]
-        r["ratios"] = {f"{k}_over_fast": v["median_us"] / base for k, v in r.items()
+            fns["filterpy"] = (lambda: filterpy_filter(sc.arm, sc.transition, n.H, n.Q, n.R,
+                                                       p.ens[0], p.obs[0, :fp_steps]), fp_steps)
+        r = alternating_us(fns, steps, repeats)
+        base = r["fast"]["min_us"]
+        r["ratios"] = {f"{k}_over_fast": v["min_us"] / base for k, v in r.items()
                        if k != "fast"}
         rows[method] = r
         # a sanity check that the fast path is the numpy path, on this very problem
         a = assimilate_fast(method, *p.args(min(steps, 50)), **ex).mean
         b = assimilate_numpy(method, *p.args(min(steps, 50)), **ex).mean
         r["max_rel_diff_vs_numpy"] = float(np.abs(a - b).max() / np.abs(b).max())
+        c = assimilate_per_step(method, *p.args(min(steps, 50)), **ex).mean
+        r["equal_to_per_step"] = bool(np.array_equal(a, c))
+    floor = floor_us(setup, n_members, max(3, repeats), p.exact)
     out["single"] = {"N": n_members, "steps": steps, "filterpy_steps": fp_steps,
-                     "methods": rows}
+                     "methods": rows, "floor": floor}
     print(f"\nsingle run, free arm, N = {n_members}, {steps} steps "
-          f"(filterpy {fp_steps}); us per step, median (min)")
-    names = ["fast", "numpy", "plain_numpy", "filterpy"]
+          f"(filterpy {fp_steps}), alternating rounds; us per step, best (median)")
+    names = ["fast", "per_step", "numpy", "plain_numpy", "filterpy"]
     print(f"{'method':9s}" + "".join(f"{k:>20s}" for k in names))
     for method, r in rows.items():
-        cells = [f"{r[k]['median_us']:10.1f} ({r[k]['min_us']:6.1f})" if k in r else
+        cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:6.1f})" if k in r else
                  f"{'-':>19s}" for k in names]
         print(f"{method:9s}" + "".join(f"{c:>20s}" for c in cells))
     for method, r in rows.items():
         print(f"{method:9s} ratios: " + ", ".join(f"{k} {v:.1f}x" for k, v in
                                                    r["ratios"].items())
-              + f"; fast vs numpy max rel diff {r['max_rel_diff_vs_numpy']:.1e}")
+              + f"; fast vs numpy max rel diff {r['max_rel_diff_vs_numpy']:.1e}, "
+              f"fast {'==' if r['equal_to_per_step'] else '!='} per_step (bits)")
+    for method in floor["total_us"]:
+        r = rows[method]
+        print(f"{method:9s} floor per step: RK4 {floor['rk4_us']:.1f} + draws "
+              f"{floor['draws_us']:.1f} ({floor['draws_per_step']} normals) + analysis "
+              f"{floor['analysis_us'][method]:.1f} = {floor['total_us'][method]:.1f} us; "
+              f"the whole run {r['fast']['min_us']:.1f} us")
 
 
 def _scaling_point(method, n_members, steps, repeats, trace):
@@ -273,20 +395,103 @@ def section_batch(setup, cfg, out):
     rows = {}
     for method in METHODS:
         ex = {"exact_obs_cov": p.exact}
-        rows[method] = {
-            "fast": per_step_us(lambda m=method, ex=ex: assimilate_fast(m, *p.args(steps), **ex),
-                                steps, repeats, n_batch),
-            "numpy": per_step_us(
-                lambda m=method, ex=ex: assimilate_numpy(m, *p.args(np_steps), **ex),
-                np_steps, max(1, repeats // 2), n_batch),
-        }
+        rows[method] = alternating_us({
+            "fast": (lambda m=method, ex=ex: assimilate_fast(m, *p.args(steps), **ex), steps),
+            "per_step": (lambda m=method, ex=ex: assimilate_per_step(m, *p.args(steps), **ex),
+                         steps),
+            "numpy": (lambda m=method, ex=ex: assimilate_numpy(m, *p.args(np_steps), **ex),
+                      np_steps),
+        }, steps, repeats, n_batch)
     out["batch"] = {"B": n_batch, "N": n_members, "steps": steps, "numpy_steps": np_steps,
                     "threads": compiled.threads.THREADS, "methods": rows}
     print(f"\nbatched, B = {n_batch} seeds x N = {n_members}, {steps} steps "
-          f"(numpy {np_steps}), {compiled.threads.THREADS} threads: us per run-step, median (min)")
+          f"(numpy {np_steps}), {compiled.threads.THREADS} threads, alternating rounds: us per "
+          "run-step, best (median)")
     for method, r in rows.items():
-        print(f"{method:9s} fast {r['fast']['median_us']:8.1f} ({r['fast']['min_us']:.1f})"
-              f"   numpy {r['numpy']['median_us']:8.1f} ({r['numpy']['min_us']:.1f})")
+        print(f"{method:9s} " + "   ".join(f"{k} {v['min_us']:8.1f} ({v['median_us']:.1f})"
+                                          for k, v in r.items()))
+
+
+# ------------------------------------------------------------------------ against DAPPER
+
+
+def _dapper():
+    """DAPPER's modules (mods, da_methods, stats, version), or the reason it is not there."""
+    import contextlib
+    import io
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):  # its notice about live plotting
+            import dapper
+            import dapper.da_methods as da
+            import dapper.mods as modelling
+            import dapper.stats
+            from dapper.dpr_config import rc
+            from dapper.tools import progressbar
+    except Exception as exc:  # noqa: BLE001 (any failure to import means: not available)
+        return f"{type(exc).__name__}: {exc}"
+    rc.liveplotting = False
+    progressbar.disable_progbar = True
+    return modelling, da, dapper.stats, dapper.__version__
+
+
+def dapper_hmm(modelling, sc, noise, truth, steps):
+    """The arm as a DAPPER HiddenMarkovModel, with armlib's truth and observations (xx, yy).
+
+    DAPPER adds sqrt(dt) * N(0, C) per step: C = Q / dt gives the same per-step noise Q. Its
+    first guess is drawn from the same distribution as armlib's (first_guess)."""
+    center = np.linalg.pinv(noise.H) @ truth.z[0]
+    H = np.array(noise.H, dtype=float)
+    dyn = {"M": 4, "model": lambda E, t, dt: rk4_arm(E, sc.arm, dt),
+           "noise": modelling.GaussRV(C=np.diag(noise.Q) / sc.dt, M=4)}
+    obs = {"M": H.shape[0], "model": lambda E: E @ H.T, "noise": modelling.GaussRV(C=noise.R)}
+    hmm = modelling.HiddenMarkovModel(dyn, obs, modelling.Chronology(dt=sc.dt, dko=1, K=steps),
+                                      modelling.GaussRV(mu=center, C=noise.guess_sigma ** 2))
+    return hmm, truth.x[:steps + 1], truth.z[1:steps + 1]
+
+
+def _dapper_point(setup, cfg, modelling, da, n_members, steps, sqrt):
+    """armlib's fast path and DAPPER's EnKF ('Sqrt' too if ``sqrt``) at N members."""
+    p = Problem(setup, n_members, [cfg["seed"]], steps)
+    truth = simulate(p.sc, setup.noise, generators(cfg["seed"])[0])
+    hmm, xx, yy = dapper_hmm(modelling, p.sc, setup.noise, truth, steps)
+    ex = {"exact_obs_cov": p.exact}
+    fns = {"armlib_enkf": (lambda: assimilate_fast("enkf", *p.args(steps), **ex), steps),
+           "armlib_enkf_sr": (lambda: assimilate_fast("enkf_sr", *p.args(steps), **ex), steps),
+           "dapper_pertobs": (lambda: da.EnKF("PertObs", N=n_members).assimilate(hmm, xx, yy),
+                              steps)}
+    if sqrt:
+        fns["dapper_sqrt"] = (lambda: da.EnKF("Sqrt", N=n_members).assimilate(hmm, xx, yy),
+                              steps)
+    r = alternating_us(fns, steps, cfg["repeats"])
+    r["pertobs_over_enkf"] = r["dapper_pertobs"]["min_us"] / r["armlib_enkf"]["min_us"]
+    if sqrt:
+        r["sqrt_over_enkf_sr"] = r["dapper_sqrt"]["min_us"] / r["armlib_enkf_sr"]["min_us"]
+    return r
+
+
+def section_dapper(setup, cfg, out):
+    found = _dapper()
+    if isinstance(found, str):
+        out["dapper"] = {"skipped": found}
+        print(f"\nDAPPER: skipped, not importable ({found}); see this file's docstring to "
+              "install it aside")
+        return
+    modelling, da, dstats, version = found
+    dstats.Stats.assess = lambda self, *a, **k: None  # its statistics off: the filter alone
+    rows = {str(n_members): _dapper_point(setup, cfg, modelling, da, n_members, steps, sqrt)
+            for n_members, steps, sqrt in cfg["dapper"]}
+    out["dapper"] = {"version": version, "statistics": "off (Stats.assess a no-op)",
+                     "points": rows}
+    print(f"\nDAPPER {version} EnKF (its statistics off) on the same arm, truth and noise, "
+          "alternating rounds: us per step, best (median)")
+    for n_members, r in rows.items():
+        cells = "   ".join(f"{k} {v['min_us']:9.1f} ({v['median_us']:.1f})" for k, v in r.items()
+                           if isinstance(v, dict))
+        ratios = f"PertObs / enkf {r['pertobs_over_enkf']:.1f}x" + (
+            f", Sqrt / enkf_sr {r['sqrt_over_enkf_sr']:.1f}x" if "sqrt_over_enkf_sr" in r else "")
+        print(f"N = {n_members:>5s}: {cells}\n          {ratios}")
 
 
 # ----------------------------------------------------------------- the whole pipeline
@@ -356,17 +561,28 @@ def verdicts(out):
 
     if "single" in out:
         for m, r in out["single"]["methods"].items():
-            t = r["fast"]["median_us"]
-            check(f"{m} step <= {TARGET_STEP_US:g} us (N = {out['single']['N']})",
-                  t <= TARGET_STEP_US, f"{t:.1f} us")
+            t = r["fast"]["min_us"]
+            floor = out["single"]["floor"]["total_us"].get(m)
+            check(f"{m} step <= {TARGET_STEP_US:g} us (N = {out['single']['N']}, best round)",
+                  t <= TARGET_STEP_US, f"{t:.1f} us" + (f" (floor {floor:.1f} us)"
+                                                        if floor is not None else ""))
             sp = r["ratios"]["plain_numpy_over_fast"]
             check(f"{m} >= {TARGET_SPEEDUP:g}x the plain numpy baseline", sp >= TARGET_SPEEDUP,
-                  f"{sp:.1f}x ({r['plain_numpy']['median_us']:.1f} us vs {t:.1f} us)")
+                  f"{sp:.1f}x ({r['plain_numpy']['min_us']:.1f} us vs {t:.1f} us)")
     if "batch" in out:
         for m, r in out["batch"]["methods"].items():
-            t = r["fast"]["median_us"]
+            t = r["fast"]["min_us"]
             check(f"{m} batched <= {TARGET_BATCH_US:g} us per run-step (B = "
-                  f"{out['batch']['B']})", t <= TARGET_BATCH_US, f"{t:.1f} us")
+                  f"{out['batch']['B']}, best round)", t <= TARGET_BATCH_US, f"{t:.1f} us")
+    if "dapper" in out and "points" in out["dapper"]:
+        for n_members, r in out["dapper"]["points"].items():
+            want = TARGET_DAPPER.get(int(n_members))
+            if want is not None:
+                got = r["pertobs_over_enkf"]
+                check(f"enkf >= {want:g}x DAPPER {out['dapper']['version']} EnKF PertObs "
+                      f"(N = {n_members})", got >= want,
+                      f"{got:.1f}x ({r['dapper_pertobs']['min_us']:.1f} us vs "
+                      f"{r['armlib_enkf']['min_us']:.1f} us)")
     if "scaling" in out:
         for m, g in out["scaling"]["growth"].items():
             limit = TARGET_GROWTH * g["n_ratio"]
@@ -402,11 +618,13 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "scaling": [(100, 1000), (1000, 1000), (10_000, 640), (100_000, 320)],
         "growth_from": 1000, "growth_to": 100_000,
         "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50,
+        "dapper": [(300, 200, True), (3000, 100, False)],
         "pipeline_quick": False}
 QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "scaling": [(100, 10), (1000, 10), (10_000, 5)],
          "growth_from": 1000, "growth_to": 10_000,
          "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5,
+         "dapper": [(30, 10, True)],
          "pipeline_quick": True}
 
 
@@ -414,7 +632,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
     ap.add_argument("--section", action="append",
-                    choices=["single", "scaling", "batch", "pipeline"],
+                    choices=["single", "scaling", "batch", "dapper", "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
@@ -422,7 +640,7 @@ def main(argv=None) -> int:
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
-    sections = a.section or ["single", "scaling", "batch", "pipeline"]
+    sections = a.section or ["single", "scaling", "batch", "dapper", "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
     warm_up(setup)
@@ -438,7 +656,7 @@ def main(argv=None) -> int:
           f"{' (quick)' if a.quick else ''}")
     for name in sections:
         {"single": section_single, "scaling": section_scaling, "batch": section_batch,
-         "pipeline": section_pipeline}[name](setup, cfg, out)
+         "dapper": section_dapper, "pipeline": section_pipeline}[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start
     print()

@@ -509,25 +509,48 @@ def consistency_figure(mc: MC, scenario: str) -> plt.Figure:
 
 
 def bench_table(bench: dict[str, Any]) -> str:
-    """The benchmark's figures (reports/bench.json, written by `make bench`) as a table."""
+    """The benchmark's figures (reports/bench.json, written by `make bench`) as a table: the
+    per-step times, the floor of a step (when measured) and DAPPER's (when it was there)."""
     rows = []
+
+    def us(r: dict[str, Any], k: str) -> str:
+        return f"{r[k].get('min_us', r[k]['median_us']):.1f}" if k in r else "—"
+
     single = bench.get("single")
     if single:
         for m, r in single["methods"].items():
-            cells = [f"{r[k]['median_us']:.1f}" if k in r else "—"
-                     for k in ("fast", "numpy", "plain_numpy", "filterpy")]
+            cells = [us(r, k) for k in ("fast", "numpy", "plain_numpy", "filterpy")]
             rows.append([f"{METHOD_LABELS.get(m, m)}, one run, N = {single['N']}", *cells])
+        floor = single.get("floor")
+        if floor:
+            for m, total in floor["total_us"].items():
+                rows.append([f"{METHOD_LABELS.get(m, m)}, its floor: RK4 {floor['rk4_us']:.1f} "
+                             f"+ draws {floor['draws_us']:.1f} + analysis "
+                             f"{floor['analysis_us'][m]:.1f}", f"{total:.1f}", "—", "—", "—"])
     batch = bench.get("batch")
     if batch:
         for m, r in batch["methods"].items():
             rows.append([f"{METHOD_LABELS.get(m, m)}, {batch['B']} seeds batched, per run-step",
-                         f"{r['fast']['median_us']:.1f}", f"{r['numpy']['median_us']:.1f}",
-                         "—", "—"])
-    table = html_table(["µs per assimilation step (median)", "armlib (numba)", "armlib (numpy)",
-                        "plain numpy EnKF", "filterpy"], rows,
-                       caption="make bench on " + bench.get("date", "this machine"))
+                         us(r, "fast"), us(r, "numpy"), "—", "—"])
+    dapper = bench.get("dapper") or {}
+    for n, r in dapper.get("points", {}).items():
+        for ours, theirs, label in (("armlib_enkf", "dapper_pertobs", "EnKF 'PertObs'"),
+                                    ("armlib_enkf_sr", "dapper_sqrt", "EnKF 'Sqrt'")):
+            if theirs in r:
+                ratio = r[theirs]["min_us"] / r[ours]["min_us"]
+                rows.append([f"against DAPPER {dapper['version']} {label}, one run, N = {n} "
+                             f"(DAPPER / armlib {ratio:.1f}x)", us(r, ours), "—", "—", "—",
+                             us(r, theirs)])
+    headers = ["µs per assimilation step (best round)", "armlib (numba)", "armlib (numpy)",
+               "plain numpy EnKF", "filterpy"]
+    if dapper.get("points"):
+        headers.append("DAPPER")
+        rows = [row + ["—"] * (len(headers) - len(row)) for row in rows]
+    table = html_table(headers, rows, caption="make bench on " + bench.get("date", "this machine"))
     targets = [[t["target"], t["detail"], "pass" if t["pass"] else "FAIL"]
                for t in bench.get("targets", [])]
+    if dapper.get("skipped"):
+        targets.append(["DAPPER comparison", f"skipped: {dapper['skipped']}", ""])
     pipe = bench.get("pipeline")
     if pipe:
         targets += [[f"{k} (full warm rebuild)", f"{v:.1f} s of work", ""]
