@@ -365,21 +365,22 @@ def section_scaling(setup, cfg, out):
     growth = {}
     lo, hi = cfg["growth_from"], cfg["growth_to"]
     for method in METHODS:
-        t_lo, t_hi = res[method][lo]["median_us"], res[method][hi]["median_us"]
+        t_lo, t_hi = res[method][lo]["min_us"], res[method][hi]["min_us"]
         m_lo, m_hi = res[method][lo]["peak_traced_bytes"], res[method][hi]["peak_traced_bytes"]
         growth[method] = {"time_ratio": t_hi / t_lo, "n_ratio": hi / lo,
                           "exponent": float(np.log(t_hi / t_lo) / np.log(hi / lo)),
                           "memory_ratio": m_hi / m_lo}
     out["scaling"] = {"points": {m: {str(k): v for k, v in r.items()} for m, r in res.items()},
                       "growth": growth, "from": lo, "to": hi}
-    print("\nscaling, fast path: us per step, median; peak traced memory (tracemalloc)")
+    print("\nscaling, fast path: us per step, best of the repeats; peak traced memory "
+          "(tracemalloc)")
     print(f"{'N':>8s}" + "".join(f"{m + ' us':>14s}{m + ' MB':>12s}{'B/member':>10s}"
                                    for m in METHODS))
     for n_members, _ in cfg["scaling"]:
         cells = ""
         for m in METHODS:
             r = res[m][n_members]
-            cells += (f"{r['median_us']:14.1f}{r['peak_traced_bytes'] / 1e6:12.2f}"
+            cells += (f"{r['min_us']:14.1f}{r['peak_traced_bytes'] / 1e6:12.2f}"
                       f"{r['peak_traced_bytes'] / n_members:10.0f}")
         print(f"{n_members:8d}" + cells)
     for m, g in growth.items():
