@@ -14,7 +14,9 @@ with ``w_i ~ N(0, Q)``, then the measurement update with ``observations[..., k, 
 
 The step is a backend's (``BACKENDS``): "numpy", this module's ``NumpyStep``, always there;
 "numba", armlib.compiled's fused step, registered when ``armlib.compiled`` is imported (this
-module never imports it). The m x m algebra of both is ``armlib.algebra``'s.
+module never imports it). A backend may also run all the steps in one call (``WHOLE_RUNS``:
+armlib.compiled does for the arm), with this module's noise in its order. The m x m algebra
+of both is ``armlib.algebra``'s.
 """
 
 from __future__ import annotations

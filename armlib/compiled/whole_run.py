@@ -68,7 +68,7 @@ def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, d
 
     g: the member's Generator; z: (T, m) observations; q_column, q_scale (n,) and r_column,
     r_scale (m,): the noise factors Q = L L^T (n, q) and R's (m, r) as ``sparse_rows`` gives them;
-    taus: (T, 3, 2) stage torques (or (1, 3, 2) zeros for the free arm: len(taus) != T);
+    taus: (T, 3, 2) stage torques, or (1, 3, 2) zeros for the free arm (tau_stages None);
     prm: (7,) arm_parameters; mean, spread: (T, n) out; kept: (T, N, n) out if ``keep``.
     Scratch: draw_w (chunk, N, q), draw_v (chunk, N, r), w (N, n), v (N, m). fault: (1,) <- the
     step of a fault; the run stops there (the Generator has drawn that step's chunk).
