@@ -49,7 +49,10 @@ def one_ensemble(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spre
         return
     if x.shape[1] == 4:
         unrolled.mean_spread4(x, mean, spread)
-        finite = analysis.all_finite(x)
+        # A non-finite member makes its column's mean non-finite: finite means spare the pass
+        # over x (only finite members whose sum overflows need it).
+        finite = (np.isfinite(mean[0]) and np.isfinite(mean[1]) and np.isfinite(mean[2])
+                  and np.isfinite(mean[3])) or analysis.all_finite(x)
     else:
         finite = analysis.mean_spread(x, mean, spread)
     if not finite:
