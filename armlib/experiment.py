@@ -19,7 +19,7 @@ from armlib import compiled, methods, metrics  # noqa: F401  (registers the "num
 from armlib.filters import Assimilation, assimilate
 from armlib.scenario import Noise, Scenario, Truth, first_guess, simulate
 
-__all__ = ["Outcome", "Setup", "generators", "run", "run_batch", "score"]
+__all__ = ["Outcome", "Setup", "generators", "monte_carlo", "run", "run_batch", "score"]
 
 
 class Setup(Protocol):
@@ -62,16 +62,35 @@ class Outcome:
     filter_cpu_seconds: float = float("nan")
 
 
-def score(truth: Truth, result: Assimilation) -> dict[str, np.ndarray]:
-    """RMSE, accuracy, spread and consistency ratio per state, over the analysis steps 1..T."""
-    x = truth.x[..., 1:, :]
+def score(truth: Truth, result: Assimilation, burn_in_steps: int = 0) -> dict[str, np.ndarray]:
+    """RMSE, accuracy, spread and consistency ratio per state, (..., 4) each, over the analysis
+    steps burn_in_steps + 1 .. T (default: every analysis step 1..T).
+
+    truth.x: (..., T + 1, 4); result.mean, result.spread: (..., T, 4).
+    """
+    steps = result.mean.shape[-2]
+    if not 0 <= burn_in_steps < steps:
+        raise ValueError(f"burn_in_steps must be in [0, {steps}) for {steps} analysis steps, "
+                         f"got {burn_in_steps}")
+    x = truth.x[..., 1 + burn_in_steps:, :]
+    mean = result.mean[..., burn_in_steps:, :]
+    spread = result.spread[..., burn_in_steps:, :]
     return {
-        "rmse": metrics.rmse(result.mean, x),
+        "rmse": metrics.rmse(mean, x),
         "rms_truth": metrics.rms(x),
-        "accuracy": metrics.accuracy(result.mean, x),
-        "spread": metrics.mean_spread(result.spread),
-        "consistency": metrics.consistency_ratio(result.mean, x, result.spread),
+        "accuracy": metrics.accuracy(mean, x),
+        "spread": metrics.mean_spread(spread),
+        "consistency": metrics.consistency_ratio(mean, x, spread),
     }
+
+
+def _scores(truth: Truth, result: Assimilation, burn_in_steps: int) -> dict[str, np.ndarray]:
+    """Scores over every step; with burn_in_steps > 0 also over the steps after the burn-in,
+    as NAME_burn_in."""
+    out = score(truth, result)
+    if burn_in_steps:
+        out |= {f"{k}_burn_in": v for k, v in score(truth, result, burn_in_steps).items()}
+    return out
 
 
 def _filter_options(setup: Setup) -> dict:
@@ -103,10 +122,11 @@ def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int,
 
 def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
               seeds: Sequence[int], *, duration: float | None = None,
-              backend: str = BACKEND) -> Outcome:
+              backend: str = BACKEND, burn_in_steps: int = 0) -> Outcome:
     """Many seeds at once, as one leading array axis (S,) through the filter.
 
-    Seed by seed, the numbers equal those of ``run`` with that seed.
+    Seed by seed, the numbers equal those of ``run`` with that seed. burn_in_steps > 0 adds
+    the scores after that many analysis steps as NAME_burn_in (see ``score``).
     """
     sc = setup.scenario(scenario, duration)
     pairs = [generators(s) for s in seeds]
@@ -121,22 +141,23 @@ def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
                         truth.z[:, 1:], [p[1] for p in pairs], backend=backend,
                         **_filter_options(setup))
     seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
-    return Outcome(sc, truth, result, score(truth, result), seconds, cpu)
+    return Outcome(sc, truth, result, _scores(truth, result, burn_in_steps), seconds, cpu)
 
 
 def monte_carlo(setup: Setup, scenario: str, method: str, ensemble_size: int,
                 seeds: Sequence[int], *, duration: float | None = None,
-                max_members: int = 60_000,
-                backend: str = BACKEND) -> tuple[dict[str, np.ndarray], float]:
+                max_members: int = 60_000, backend: str = BACKEND,
+                burn_in_steps: int = 0) -> tuple[dict[str, np.ndarray], float]:
     """Scores of many seeds, run in batches of at most ``max_members`` members in all.
 
-    Returns (scores: name -> (S, 4) per seed, filter seconds of all batches together).
+    Returns (scores: name -> (S, 4) per seed, filter seconds of all batches together);
+    burn_in_steps > 0 adds the scores after the burn-in as NAME_burn_in (see ``score``).
     """
     per_batch = max(1, max_members // ensemble_size)
     parts, seconds = [], 0.0
     for i in range(0, len(seeds), per_batch):
         out = run_batch(setup, scenario, method, ensemble_size, seeds[i:i + per_batch],
-                        duration=duration, backend=backend)
+                        duration=duration, backend=backend, burn_in_steps=burn_in_steps)
         parts.append(out.scores)
         seconds += out.filter_seconds
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, seconds

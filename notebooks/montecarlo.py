@@ -27,6 +27,7 @@ seeds = {"free": [1000, 1001, 1002, 1003], "reach": [1000, 1001, 1002, 1003]}
 params_dir = None          # None: the checkout's params/
 output_dir = None          # None: reports/explore/mc-METHOD-N
 duration = None            # s; None: params/scenario.yaml
+burn_in = None             # s; also score after this burn-in (mc.npz's SCENARIO/KEY_burn_in)
 inputs_hash = ""
 
 # %%
@@ -48,8 +49,10 @@ for scenario, seed_list in seeds.items():
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"mc-{name}"
 arrays, steps = {}, {}
 for scenario, seed_list in seeds.items():
+    burn = 0 if burn_in is None else int(round(burn_in / setup.dt))
     scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,
-                                                   seed_list, duration=duration)
+                                                   seed_list, duration=duration,
+                                                   burn_in_steps=burn)
     for k, v in scores.items():
         arrays[f"{scenario}/{k}"] = v
     arrays[f"{scenario}/seeds"] = np.array(seed_list)

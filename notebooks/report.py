@@ -32,6 +32,9 @@ runs = []                 # run names; [] means every folder in runs_dir
 mc_dir = None             # None: REPORTS/mc
 mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
 timing_dir = None         # None: REPORTS/timing
+study_dir = None          # None: REPORTS/study
+study = []                # study execution folders; [] means every folder in study_dir
+calibration_dir = None    # None: REPORTS/calibration
 output_dir = None         # None: REPORTS/explore/report (a hand-run report never touches make's)
 execution = {}            # how the pipeline ran the executions (set by the pipeline)
 inputs_hash = ""
@@ -45,6 +48,7 @@ import matplotlib.pyplot as plt
 from IPython.display import HTML, display
 
 from armlib.pipeline import artifacts, params, report
+from armlib.pipeline import study as studyreport
 
 setup = params.load(params_dir)
 root = Path(project_dir).resolve() if project_dir else artifacts.PROJECT
@@ -61,8 +65,32 @@ sizes = sorted({m["ensemble_size"] for m, _ in data.values()})
 mcs = report.load_mc(mc_dir, mc, timing_dir)
 table_sizes = sorted(set(setup.raw["runs.yaml"]["table1"]["ensemble_sizes"]["value"]))
 table_methods = setup.raw["runs.yaml"]["table1"]["methods"]["value"]
+study_dir = Path(study_dir) if study_dir else reports_dir / "study"
+calibration_dir = Path(calibration_dir) if calibration_dir else reports_dir / "calibration"
+results = studyreport.load_study(study_dir, study)
+has_calibration = (calibration_dir / artifacts.MANIFEST).exists()
+cal_meta, cal_mcs = (studyreport.load_calibration(calibration_dir) if has_calibration
+                     else ({}, {}))
+refs = setup.study["references"]
+pf_count = max(refs["pf_particles"])
+ref_names = [f"{m}-{refs['ensemble_size']}" for m in refs["methods"]] + [f"pf-{pf_count}"]
+d = params.default_point(setup)
+lines = studyreport.summary({"default": mcs} | ({"calibrated": cal_mcs} if has_calibration
+                                               else {}),
+                            setup.paper, results, cal_meta.get("fit"), pf_count)
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte Carlo "
-             f"executions: {', '.join(mcs)}</p>"))
+             f"executions: {', '.join(mcs)}; {len(results)} study grid points</p>"))
+
+# %% [markdown]
+# ## Summary: what was reproduced, and what was not
+#
+# Computed from the results below (`armlib.pipeline.study.summary`): the *default* set-up is
+# `params/`'s, the *calibrated* one has the noise levels fitted so that our EnKF at 200 members
+# matches the paper's RMSE; the scanned set-up is the study's grid. A verdict is *supported*
+# when the whole 95 % interval of the paired mean difference lies on the paper's side of zero.
+
+# %%
+display(HTML(studyreport.summary_html(lines)))
 
 # %% [markdown]
 # ## Table 1 reproduced: the `free` scenario (the paper's eq. 2, $\tau = 0$)
@@ -76,8 +104,15 @@ display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte 
 # $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$.
 
 # %%
-display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes)))
+display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes,
+                              references=ref_names, pf=f"pf-{pf_count}")))
 display(HTML(report.execution_text(execution, setup)))
+display(HTML(f"<p>The reference estimators run on the same machinery and the same seeds (their "
+             f"first {refs['seeds']}; the particle filter's first {refs['pf_seeds']}). Ensemble "
+             f"size means nothing to EKF, UKF and the no-filter baseline: their first guess is "
+             f"drawn from {refs['ensemble_size']} members. The particle filter uses "
+             f"{pf_count} particles, the largest count of its convergence study below. The "
+             f"burn-in window starts after {setup.study['study']['burn_in']:g} s.</p>"))
 
 # %% [markdown]
 # ### The paper's claims, tested on paired differences
@@ -96,13 +131,80 @@ display(HTML(report.execution_text(execution, setup)))
 # %%
 table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
 display(HTML(table))
+table, burn_verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper,
+                                     score="rmse_burn_in", window=" after the burn-in")
+display(HTML(table))
 
 # %% [markdown]
 # ### Where more members stop helping: the ensemble-size sweep
 
 # %%
-report.sweep_figure(mcs, "free", setup.paper)
+report.sweep_figure(mcs, "free", setup.paper, references=ref_names)
 plt.show()
+
+# %% [markdown]
+# ### The particle filter's convergence
+#
+# The particle filter approximates the exact Bayesian filter as its particles grow; its RMSE is
+# the reference the ensemble filters are compared with. Below, its mean RMSE against its
+# particle count, over every step and after the burn-in.
+
+# %%
+pf_fig, pf_table, _ = studyreport.pf_convergence(mcs)
+display(HTML(pf_table))
+if pf_fig is not None:
+    plt.show()
+
+# %% [markdown]
+# ## The calibrated set-up
+#
+# The paper states no noise level. `armlib.calibration.fit` fits the two noise levels of
+# `params/study.yaml`'s `calibration` section (by default the angles' measurement noise sd and
+# the velocities' process noise sd: the two unstated levels of eqs. 4-5, two parameters for
+# the two targets; the first-guess spread and the RMSE window are mapped by the study below)
+# so that the Monte Carlo mean RMSE of our EnKF at 200 members over every analysis step equals
+# the paper's Table 1 (least squares on the logarithms, fixed seeds). Then Table 1, every
+# claim and the references again under that set-up, on the same seeds.
+
+# %%
+if has_calibration:
+    display(HTML(studyreport.fit_table(cal_meta)))
+    display(HTML(report.mc_table1(cal_mcs, setup.paper, "free", table_methods, table_sizes,
+                                  references=ref_names, pf=f"pf-{pf_count}",
+                                  title="Table 1 under the calibrated set-up")))
+    cal_table, cal_verdicts = report.claims(cal_mcs, "free", tuple(table_sizes[:2]),
+                                            setup.paper)
+    display(HTML(cal_table))
+    display(HTML(report.claims(cal_mcs, "free", tuple(table_sizes[:2]), setup.paper,
+                               score="rmse_burn_in", window=" after the burn-in")[0]))
+else:
+    cal_verdicts = []
+    display(HTML("<p>No calibration yet.</p>"))
+
+# %% [markdown]
+# ## Where do the paper's claims hold? The parameter study
+#
+# At every grid point of `params/study.yaml` (the noise levels, the first-guess spread, the
+# time step: what the paper leaves unstated), a Monte Carlo of EnKF and EnKF-SR at each
+# ensemble size on common random numbers, scored over every analysis step and after the
+# burn-in. First the mean RMSE at 200 members, then each claim's paired mean difference with
+# its verdict; the paper's own difference is the black contour (where our mean equals it) and
+# a + in the cells whose 95 % interval contains it.
+
+# %%
+study_maps = [("r_sd", "q_sd", {"guess_omega_sd": d.guess_omega_sd, "dt": d.dt}),
+              ("r_sd", "guess_omega_sd", {"q_sd": d.q_sd, "dt": d.dt})]
+for x, y, fixed in study_maps:
+    for window in studyreport.WINDOWS:
+        fig = studyreport.rmse_maps(results, x, y, fixed, window, paper=setup.paper)
+        if fig is not None:
+            plt.show()
+        fig = studyreport.claim_maps(results, x, y, fixed, window, setup.paper)
+        if fig is not None:
+            plt.show()
+display(HTML(studyreport.dt_table(results, {"r_sd": d.r_sd, "q_sd": d.q_sd,
+                                            "guess_omega_sd": d.guess_omega_sd},
+                                  setup.paper)))
 
 # %% [markdown]
 # ### Does the ensemble know how wrong it is? Spread against error
@@ -223,4 +325,5 @@ date = artifacts.utc_now()
 display(HTML(report.provenance_table(root, data, artifacts.package_versions(), date)))
 artifacts.write_json(Path(output_dir) / "report.json", {
     "inputs_hash": inputs_hash, "date": date, "runs": names, "mc": list(mcs),
-    "verdicts": {"free": verdicts, **({"reach": reach_verdicts} if "reach" in scenarios else {})}})
+    "verdicts": {"free": verdicts, **({"reach": reach_verdicts} if "reach" in scenarios else {})},
+    "burn_in_verdicts": burn_verdicts, "calibrated_verdicts": cal_verdicts, "summary": lines, "study_points": len(results)})

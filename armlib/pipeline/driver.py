@@ -100,7 +100,9 @@ class Job:
 
 def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     """Every execution of ``setup``: the single runs (Table 1 cells on each scenario, with
-    figures and recordings), the Monte Carlo executions (one per method and N), the timing."""
+    figures and recordings), the Monte Carlo executions (one per method and N, the reference
+    estimators' too), the parameter study (one per row of grid points), the calibration, the
+    timing."""
     model = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
     base = {"params_dir": str(setup.folder.resolve()), "duration": duration}
     out = []
@@ -116,8 +118,9 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             {"scenario": run.scenario, "method": run.method,
              "ensemble_size": run.ensemble_size, "seed": run.seed},
             f"runs/{run.name}", parts=(*model, "runs.yaml:recording"))
+    burn_in = setup.study["study"]["burn_in"]
     block = setup.options["monte_carlo"]["block_seeds"]
-    for mc in setup.monte_carlo:
+    for mc in (*setup.monte_carlo, *reference_cells(setup)):
         n_blocks = max(-(-len(seeds) // block) for _, seeds in mc.seeds)
         parts = []
         for b in range(n_blocks):
@@ -126,13 +129,23 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             add(f"mc-{mc.name}" if one else f"mc-{mc.name}-part{b + 1}of{n_blocks}",
                 NOTEBOOKS / "montecarlo.py",
                 {"method": mc.method, "ensemble_size": mc.ensemble_size,
-                 "seeds": {sc: v for sc, v in seeds.items() if v}},
+                 "seeds": {sc: v for sc, v in seeds.items() if v}, "burn_in": burn_in},
                 f"mc/{mc.name}" if one else f"mc-blocks/{mc.name}/{b + 1}")
             parts.append(out[-1])
         if n_blocks > 1:
             digest = hashlib.sha256(" ".join(j.inputs_hash for j in parts).encode())
             out.append(Job(f"mc-{mc.name}", None, {}, digest.hexdigest()[:16], f"mc/{mc.name}",
                            blocks=tuple(j.folder for j in parts)))
+    st = setup.study["study"]
+    first = setup.options["monte_carlo"]["first_seed"]
+    for group, points in study_groups(setup).items():
+        add(f"study-{group}", NOTEBOOKS / "study.py",
+            {"points": [p.as_dict() for p in points], "methods": st["methods"],
+             "ensemble_sizes": st["ensemble_sizes"],
+             "seeds": list(range(first, first + st["seeds"])), "burn_in": burn_in},
+            f"study/{group}")
+    add("calibration", NOTEBOOKS / "calibration.py", calibration_parameters(setup),
+        "calibration")
     cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
               "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
              for mc in setup.monte_carlo]
@@ -140,6 +153,48 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     add("timing", NOTEBOOKS / "timing.py", {"cells": cells, "best_of": best_of},
         "timing", timed=True)
     return out
+
+
+def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:
+    """The reference estimators' Monte Carlo cells on the free scenario (study.yaml's
+    references): ekf, ukf, baseline at one N over the Table 1 seeds, and the particle filter
+    at each count of its convergence over its first seeds. Not timed."""
+    ref = setup.study["references"]
+    first = setup.options["monte_carlo"]["first_seed"]
+    taken = {mc.name for mc in setup.monte_carlo}
+    cells = [(m, ref["ensemble_size"], ref["seeds"]) for m in ref["methods"]]
+    cells += [("pf", n, ref["pf_seeds"]) for n in ref["pf_particles"]]
+    return [params.MonteCarlo(m, n, (("free", tuple(range(first, first + k))),), 2)
+            for m, n, k in cells if f"{m}-{n}" not in taken]
+
+
+def study_groups(setup: params.Setup) -> dict[str, list[params.Point]]:
+    """The study's grid points by execution: one per (dt, R sd) row, named 'dtDT-rR'.
+    Changing a point re-executes its row only; adding an R sd or a dt adds executions."""
+    groups: dict[str, list[params.Point]] = {}
+    for p in params.study_points(setup):
+        groups.setdefault(f"dt{p.dt:g}-r{p.r_sd:g}", []).append(p)
+    return groups
+
+
+def calibration_parameters(setup: params.Setup) -> dict[str, Any]:
+    """The calibration execution's parameters: the fit (study.yaml's calibration, its seeds
+    the first of the Table 1 seeds), its targets (the paper's Table 1 cell), and the cells
+    run under the calibrated set-up (Table 1's methods and sizes, the references)."""
+    cal = dict(setup.study["calibration"])
+    first = setup.options["monte_carlo"]["first_seed"]
+    cell = setup.paper["table1"][cal.pop("targets")]
+    cal["seeds"] = list(range(first, first + cal["seeds"]))
+    t1, ref = setup.raw["runs.yaml"]["table1"], setup.study["references"]
+    n_seeds = setup.options["monte_carlo"]["seeds"]
+    refs = [[m, ref["ensemble_size"], list(range(first, first + ref["seeds"]))]
+            for m in ref["methods"]]
+    refs.append(["pf", max(ref["pf_particles"]), list(range(first, first + ref["pf_seeds"]))])
+    return {"calibration": cal, "targets": [cell["rmse_omega1"], cell["rmse_omega2"]],
+            "cells": [[m, n] for n in t1["ensemble_sizes"]["value"]
+                      for m in t1["methods"]["value"]],
+            "seeds": list(range(first, first + n_seeds)), "references": refs,
+            "burn_in": setup.study["study"]["burn_in"]}
 
 
 def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
@@ -156,11 +211,15 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
         "reports_dir": str(out),
         "runs": [j.name for j in run_jobs if j.folder.startswith("runs/")],
         "mc": [j.folder.split("/", 1)[1] for j in run_jobs if j.folder.startswith("mc/")],
+        "study_dir": str(out / "study"),
+        "study": [j.folder.split("/", 1)[1] for j in run_jobs
+                  if j.folder.startswith("study/")],
+        "calibration_dir": str(out / "calibration"),
         "execution": execution or {},
     }
     bench = out / "bench.json"
     digest = setup.inputs_hash(
-        "paper.yaml", "runs.yaml", "arm.yaml", "scenario.yaml", "noise.yaml",
+        "paper.yaml", "runs.yaml", "arm.yaml", "scenario.yaml", "noise.yaml", "study.yaml",
         extra=[
             [j.inputs_hash for j in run_jobs],
             notebook_hash(notebook, ("armlib.pipeline.htmlexport",), (TEMPLATES,)),

@@ -1,6 +1,7 @@
 """Load and validate ``params/``: every number of every run, with its unit and its source.
 
-Each leaf of ``arm.yaml``, ``scenario.yaml``, ``noise.yaml`` and ``runs.yaml`` is a mapping
+Each leaf of ``arm.yaml``, ``scenario.yaml``, ``noise.yaml``, ``runs.yaml`` and ``study.yaml``
+(the parameter study, the calibration, the reference estimators) is a mapping
 ``{value: ..., unit: ..., source: ...}``. ``load(folder)`` checks every file before anything runs
 and raises ``ParamsError`` with one line naming the file, the key, the value and what was
 expected. It returns a ``Setup``: the arm, the scenarios, the noise, the runs, and the set-up
@@ -9,6 +10,7 @@ table (every parameter, with "paper" or "assumed").
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import inspect
 import json
@@ -22,16 +24,17 @@ import numpy as np
 import yaml
 
 from armlib.arm import Arm
+from armlib.calibration import PARAMETERS, noise_variant
 from armlib.experiment import monte_carlo as _monte_carlo
 from armlib.filters import NOISE_CHUNK
 from armlib.kinematics import UnreachableError
-from armlib.methods import METHODS
+from armlib.methods import ENSEMBLE_METHODS, METHODS
 from armlib.pipeline.yamlread import ReadError, read_yaml
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
-__all__ = ["DEFAULT_FOLDER", "MAX_STEPS", "SCENARIOS", "MonteCarlo", "ParamsError", "Run",
-           "Setup", "available_memory", "check_duration", "check_run", "load", "memory_needed",
-           "write_quick_copy"]
+__all__ = ["DEFAULT_FOLDER", "MAX_STEPS", "SCENARIOS", "MonteCarlo", "ParamsError", "Point",
+           "Run", "Setup", "available_memory", "check_duration", "check_run", "default_point",
+           "load", "memory_needed", "study_points", "variant", "write_quick_copy"]
 
 SCENARIOS = ("free", "reach")
 N_STATE = 4
@@ -95,6 +98,8 @@ class Setup:
     raw: dict[str, Any] = field(default_factory=dict)
     #: file -> the validated values with their units, as hashed by ``inputs_hash``
     values: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: study.yaml's validated values: sections study, calibration, references
+    study: dict[str, Any] = field(default_factory=dict)
     _built: dict[tuple[str, float], Scenario] = field(default_factory=dict, repr=False)
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario:
@@ -247,6 +252,9 @@ class Leaf:
 MAX_TARGETS = 1000
 TARGETS = vector(None, vector(2), "hand displacements [dx, dy]", most=MAX_TARGETS)
 SIZES = vector(None, integer(2), "integers >= 2", unique=True)
+LEVELS = vector(None, positive, "positive numbers", unique=True)
+BOUNDS = vector(None, positive, "positive numbers", most=len(PARAMETERS))
+FIT_UNIT = "rad, rad/s per step, rad/s"
 SCHEMA: dict[str, dict[str, Any]] = {
     "arm.yaml": {
         "m1": Leaf(positive, "kg"), "m2": Leaf(positive, "kg"),
@@ -293,6 +301,37 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "ensemble_sizes": Leaf(SIZES, "members"),
             "seeds": Leaf(integer(2), "runs"),
             "timing_repeats": Leaf(integer(2), "runs"),
+        },
+    },
+    "study.yaml": {
+        "study": {
+            "grid": Leaf(one_of(("maps", "full")), "1"),
+            "methods": Leaf(choices(ENSEMBLE_METHODS), "1"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "burn_in": Leaf(positive, "s"),
+            "r_sd": Leaf(LEVELS, "rad"),
+            "q_sd": Leaf(LEVELS, "rad/s per step"),
+            "guess_omega_sd": Leaf(LEVELS, "rad/s"),
+            "dt": Leaf(LEVELS, "s"),
+        },
+        "calibration": {
+            "parameters": Leaf(choices(PARAMETERS), "1"),
+            "start": Leaf(BOUNDS, FIT_UNIT),
+            "lower": Leaf(BOUNDS, FIT_UNIT),
+            "upper": Leaf(BOUNDS, FIT_UNIT),
+            "targets": Leaf(one_of(("enkf-200", "enkf_sr-200", "enkf-300", "enkf_sr-300")), "1"),
+            "method": Leaf(one_of(ENSEMBLE_METHODS), "1"),
+            "ensemble_size": Leaf(integer(2), "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "max_evaluations": Leaf(integer(3), "runs"),
+        },
+        "references": {
+            "methods": Leaf(choices(("ekf", "ukf", "baseline")), "1"),
+            "ensemble_size": Leaf(integer(2), "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "pf_particles": Leaf(SIZES, "particles"),
+            "pf_seeds": Leaf(integer(2), "runs"),
         },
     },
 }
@@ -519,6 +558,7 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
     check_duration(s["duration"], s["dt"], f"{scen_file}: key 'duration'")
     if duration is not None:
         check_duration(duration, s["dt"], "--duration")
+    _check_study(folder / "study.yaml", values["study.yaml"], s["duration"], duration)
     r = values["runs.yaml"]["table1"]
     runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
                  for size in r["ensemble_sizes"])
@@ -552,7 +592,8 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
                   options={k: v for k, v in values["runs.yaml"].items() if k != "table1"},
                   paper=paper, table=tuple(table), raw=raw,
                   values={name: _hashable(SCHEMA[name], values[name]) for name in SCHEMA}
-                  | {"paper.yaml": _without_sources(paper)})
+                  | {"paper.yaml": _without_sources(paper)},
+                  study=values["study.yaml"])
     try:  # the whole planned reach must stay inside the workspace
         setup.scenario("reach")
     except UnreachableError as err:
@@ -560,6 +601,94 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
                           f"{_short(s['reach']['targets'])}; expected hand targets the arm can "
                           f"reach ({err})") from None
     return setup
+
+
+def _check_study(path: Path, v: dict[str, Any], file_duration: float,
+                 duration: float | None) -> None:
+    """study.yaml's cross-checks: every dt a whole number of steps of the horizon, the burn-in
+    shorter than it, the calibration's lists as long as its parameters and start in bounds."""
+    horizon = file_duration if duration is None else duration
+    st, cal = v["study"], v["calibration"]
+    for dt in st["dt"]:
+        steps = horizon / dt
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) > MAX_STEPS:
+            raise ParamsError(f"{path}: key 'study.dt': got {_short(st['dt'])}; expected time "
+                              f"steps that divide the horizon ({horizon} s) into at most "
+                              f"{MAX_STEPS} whole steps (not {dt})")
+        if st["burn_in"] + dt > horizon + 1e-12:
+            raise ParamsError(f"{path}: key 'study.burn_in': got {st['burn_in']}; expected less "
+                              f"than the horizon ({horizon} s) by at least one step of dt = {dt}")
+    k = len(cal["parameters"])
+    for key in ("start", "lower", "upper"):
+        if len(cal[key]) != k:
+            raise ParamsError(f"{path}: key 'calibration.{key}': got {_short(cal[key])}; "
+                              f"expected {k} numbers, one per parameter "
+                              f"({', '.join(cal['parameters'])})")
+    for name, lo, x0, hi in zip(cal["parameters"], cal["lower"], cal["start"], cal["upper"],
+                                strict=True):
+        if not lo < x0 < hi:
+            raise ParamsError(f"{path}: key 'calibration.start': got {_short(cal['start'])}; "
+                              f"expected each start strictly between its bounds ({name}: "
+                              f"{lo} < {x0} < {hi})")
+
+
+@dataclass(frozen=True)
+class Point:
+    """One grid point of the study: the four unstated parameters of a set-up."""
+
+    r_sd: float
+    q_sd: float
+    guess_omega_sd: float
+    dt: float
+
+    @property
+    def name(self) -> str:
+        """A short stable name, e.g. 'r0.005-q0.001-g1-dt0.01'."""
+        return (f"r{self.r_sd:g}-q{self.q_sd:g}-g{self.guess_omega_sd:g}-dt{self.dt:g}")
+
+    def as_dict(self) -> dict[str, float]:
+        return {"r_sd": self.r_sd, "q_sd": self.q_sd, "guess_omega_sd": self.guess_omega_sd,
+                "dt": self.dt}
+
+
+def default_point(setup: Setup) -> Point:
+    """The point of noise.yaml and scenario.yaml (R, Q's velocity block, the velocities' guess
+    spread as their root-mean-square diagonal values)."""
+    n = setup.noise
+    return Point(float(np.sqrt(np.mean(np.diag(n.R)))),
+                 float(np.sqrt(np.mean(np.diag(n.Q)[2:]))),
+                 float(np.sqrt(np.mean(n.guess_sigma[2:] ** 2))), float(setup.dt))
+
+
+def study_points(setup: Setup) -> list[Point]:
+    """The study's grid points in a stable order, each once.
+
+    'maps': R sd x Q sd and R sd x guess spread at the default of the rest, and the dt scan at
+    the default point; 'full': every combination of the four lists.
+    """
+    st = setup.study["study"]
+    d = default_point(setup)
+    if st["grid"] == "full":
+        pts = [Point(r, q, g, dt) for dt in st["dt"] for r in st["r_sd"] for q in st["q_sd"]
+               for g in st["guess_omega_sd"]]
+    else:
+        pts = ([Point(r, q, d.guess_omega_sd, d.dt) for r in st["r_sd"] for q in st["q_sd"]]
+               + [Point(r, d.q_sd, g, d.dt) for r in st["r_sd"] for g in st["guess_omega_sd"]]
+               + [Point(d.r_sd, d.q_sd, d.guess_omega_sd, dt) for dt in st["dt"]])
+    return list(dict.fromkeys(pts))
+
+
+def variant(setup: Setup, *, r_sd: float | None = None, q_sd: float | None = None,
+            guess_omega_sd: float | None = None, dt: float | None = None) -> Setup:
+    """``setup`` with other noise levels (``calibration.noise_variant``) and time step.
+
+    A new dt rebuilds every scenario on it (same horizon); None keeps a parameter.
+    """
+    noise = noise_variant(setup.noise, r_sd=r_sd, q_sd=q_sd, guess_omega_sd=guess_omega_sd)
+    new_dt = setup.dt if dt is None else float(dt)
+    if dt is not None:
+        check_duration(setup.duration, new_dt, "variant: dt")
+    return dataclasses.replace(setup, noise=noise, dt=new_dt, _built={})
 
 
 def check_duration(duration: Any, dt: float, where: str) -> float:
@@ -608,7 +737,8 @@ def check_run(setup: Setup, *, scenario: str, method: str, ensemble_size: Any, s
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:
     """Copy the params folder ``source`` to ``folder`` with a few dozen members (20 and 30)
-    and a handful of seeds: the whole pipeline in seconds, for the tests and `bench --quick`.
+    and a handful of seeds, a 2 x 2 study and a short calibration: the whole pipeline in
+    seconds, for the tests and `bench --quick`.
     Returns ``folder``."""
     import shutil
 
@@ -624,4 +754,21 @@ def write_quick_copy(source: str | Path, folder: str | Path) -> Path:
                                 ("sweep", "timing_repeats", 2)):
         runs[section][key]["value"] = value
     (folder / "runs.yaml").write_text(yaml.safe_dump(runs, sort_keys=False))
+    study = yaml.safe_load((folder / "study.yaml").read_text())
+    for section, key, value in (("study", "ensemble_sizes", [20, 30]),
+                                ("study", "seeds", 5),
+                                ("study", "burn_in", 0.2),
+                                ("study", "r_sd", [0.002, 0.01]),
+                                ("study", "q_sd", [0.0003, 0.003]),
+                                ("study", "guess_omega_sd", [1.0]),
+                                ("study", "dt", [0.01]),
+                                ("calibration", "ensemble_size", 20),
+                                ("calibration", "seeds", 5),
+                                ("calibration", "max_evaluations", 6),
+                                ("references", "ensemble_size", 20),
+                                ("references", "seeds", 5),
+                                ("references", "pf_particles", [30, 100]),
+                                ("references", "pf_seeds", 3)):
+        study[section][key]["value"] = value
+    (folder / "study.yaml").write_text(yaml.safe_dump(study, sort_keys=False))
     return folder

@@ -18,7 +18,7 @@ import numpy as np
 
 from armlib import kinematics
 from armlib.arm import Arm, kinetic_energy, omega_dot, omega_dot_as_printed, rk4_step
-from armlib.methods import METHODS
+from armlib.methods import ENSEMBLE_METHODS, METHODS
 from armlib.pipeline.params import Setup
 
 __all__ = [
@@ -302,17 +302,37 @@ def _fmt_interval(samples: np.ndarray, digits: int = 4) -> str:
 
 
 def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
-              sizes: list[int]) -> str:
-    """Table 1 over seeds: mean RMSE with its 95 % interval, median filter time, the paper's."""
+              sizes: list[int], references: list[str] = (), pf: str | None = None,
+              title: str = "Table 1") -> str:
+    """Table 1 over seeds: mean RMSE with its 95 % interval (every analysis step, and after the
+    burn-in when the cells have it), median filter time, the paper's.
+
+    references: further cells 'METHOD-N' (the reference estimators) as columns; pf: the
+    particle filter's cell, whose RMSE each column is divided by in a last row.
+    """
     cells = [(n, m) for n in sizes for m in methods if _mc_cell(mc, scenario, m, n) is not None]
+    cells += [(int(r.rsplit("-", 1)[1]), r.rsplit("-", 1)[0]) for r in references
+              if _mc_cell(mc, scenario, r.rsplit("-", 1)[0], int(r.rsplit("-", 1)[1]))
+              is not None]
     if not cells:
         return "<p>no Monte Carlo results</p>"
-    header = ["", *[f"{METHOD_LABELS.get(m, m)}, N = {n}" for n, m in cells]]
+    ref_methods = {r.rsplit("-", 1)[0] for r in references}
+    header = ["", *[f"{METHOD_LABELS.get(m, m)}" + (f", N = {n}" if m not in ref_methods
+                                                     or m == "pf" else "")
+                    + (" particles" if m == "pf" else "") for n, m in cells]]
+    burn = all("rmse_burn_in" in _mc_cell(mc, scenario, m, n) for n, m in cells)
+    keys = [(2, "rmse", "RMSE ω1 shoulder (rad/s)"), (3, "rmse", "RMSE ω2 elbow (rad/s)")]
+    if burn:
+        keys += [(2, "rmse_burn_in", "RMSE ω1 after the burn-in (rad/s)"),
+                 (3, "rmse_burn_in", "RMSE ω2 after the burn-in (rad/s)")]
+    keys += [("time", "", "median filter time (CPU s)"),
+             ("acc", "", "accuracy ω1, ω2 (%; the paper: > 96)" if scenario == "free"
+              else "accuracy ω1, ω2 (%)")]
+    pcell_ok = pf is not None and _mc_cell(mc, scenario, *_split_name(pf)) is not None
+    if pcell_ok:
+        keys.append(("ratio", "", "RMSE ω1, ω2 / the PF's (all steps; after the burn-in)"))
     rows = []
-    for key, label in ((2, "RMSE ω1 shoulder (rad/s)"), (3, "RMSE ω2 elbow (rad/s)"),
-                       ("time", "median filter time (CPU s)"),
-                       ("acc", "accuracy ω1, ω2 (%; the paper: > 96)" if scenario == "free"
-                        else "accuracy ω1, ω2 (%)")):
+    for key, score, label in keys:
         row = [label]
         for n, m in cells:
             a = _mc_cell(mc, scenario, m, n)
@@ -321,36 +341,62 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
                 acc = a["accuracy"].mean(0)
                 row.append(f"{acc[2]:.1f}, {acc[3]:.1f}")
                 continue
+            if key == "ratio":
+                p = _mc_cell(mc, scenario, *_split_name(pf))
+                text = ", ".join(f"{a['rmse'][:, k].mean() / p['rmse'][:, k].mean():.2f}"
+                                 for k in (2, 3))
+                if burn:
+                    text += "; " + ", ".join(
+                        f"{a['rmse_burn_in'][:, k].mean() / p['rmse_burn_in'][:, k].mean():.2f}"
+                        for k in (2, 3))
+                row.append(text)
+                continue
             if key == "time":
+                if "seconds" not in a:
+                    row.append("—")
+                    continue
                 text = f"{np.median(a['seconds']):.3f}"
                 theirs = pcell["time"] if pcell else None
             else:
-                text = _fmt_interval(a["rmse"][:, key])
-                theirs = pcell[f"rmse_omega{key - 1}"] if pcell else None
+                text = _fmt_interval(a[score][:, key])
+                theirs = pcell[f"rmse_omega{key - 1}"] if pcell and score == "rmse" else None
             row.append(Raw(html.escape(text) + (f"<br><i>paper {theirs:g}</i>"
                                                 if theirs is not None else "")))
         rows.append(row)
-    seeds = {len(_mc_cell(mc, scenario, m, n)["seeds"]) for n, m in cells}
-    reps = {len(_mc_cell(mc, scenario, m, n)["seconds"]) for n, m in cells}
-    caption = (f"Table 1, {scenario} scenario, Monte Carlo over {'/'.join(map(str, seeds))} "
-               "seeds: mean RMSE [95 % confidence interval]; median CPU time of the filter "
-               f"over {'/'.join(map(str, reps))} single runs (best of repeats each)")
+    seeds = sorted({len(_mc_cell(mc, scenario, m, n)["seeds"]) for n, m in cells})
+    reps = sorted({len(_mc_cell(mc, scenario, m, n)["seconds"]) for n, m in cells
+                   if "seconds" in _mc_cell(mc, scenario, m, n)})
+    caption = (f"{title}, {scenario} scenario, Monte Carlo over {'/'.join(map(str, seeds))} "
+               "seeds: mean RMSE [95 % confidence interval]")
+    if reps:
+        caption += (f"; median CPU time of the filter over {'/'.join(map(str, reps))} single "
+                    "runs (best of repeats each)")
     if scenario == "free":
         caption += ("; the paper's single-run value below (its time: the whole simulation on "
                     "its machine)")
+    if references:
+        caption += ("; the references over the first seeds of the same list (EKF, UKF and no "
+                    "filter start from a first-guess ensemble of the N shown in their cell name)")
     return html_table(header, rows, caption=caption)
 
 
-def _paired(mc: MC, scenario: str, a: tuple[str, int], b: tuple[str, int], key) -> np.ndarray:
-    """Per-seed difference (a minus b) of RMSE column ``key`` or of filter time ('time')."""
+def _split_name(name: str) -> tuple[str, int]:
+    method, size = name.rsplit("-", 1)
+    return method, int(size)
+
+
+def _paired(mc: MC, scenario: str, a: tuple[str, int], b: tuple[str, int], key,
+            score: str = "rmse") -> np.ndarray:
+    """Per-seed difference (a minus b) of RMSE column ``key`` (of score ``score``, e.g.
+    'rmse_burn_in') or of filter time ('time')."""
     ca, cb = _mc_cell(mc, scenario, *a), _mc_cell(mc, scenario, *b)
-    field = "seconds" if key == "time" else "rmse"
+    field = "seconds" if key == "time" else score
     n = min(len(ca[field]), len(cb[field]))
     if not np.array_equal(ca["seeds"][:n], cb["seeds"][:n]):
         raise ValueError(f"{scenario}: {a} and {b} were not run on the same seeds")
     if key == "time":
         return ca["seconds"][:n] - cb["seconds"][:n]
-    return ca["rmse"][:n, key] - cb["rmse"][:n, key]
+    return ca[field][:n, key] - cb[field][:n, key]
 
 
 def _paper_difference(paper: dict[str, Any] | None, a: tuple[str, int], b: tuple[str, int],
@@ -365,11 +411,14 @@ def _paper_difference(paper: dict[str, Any] | None, a: tuple[str, int], b: tuple
 
 
 def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
-           paper: dict[str, Any] | None = None) -> tuple[str, list]:
+           paper: dict[str, Any] | None = None, score: str = "rmse",
+           window: str = "") -> tuple[str, list]:
     """The paper's claims as paired differences with 95 % intervals and a verdict each.
 
     With ``paper``, each RMSE row also shows the paper's own difference (from its Table 1) and
-    whether our interval excludes it. Returns (HTML table, rows as dicts).
+    whether our interval excludes it. score: the RMSE's window ('rmse': every step,
+    'rmse_burn_in': after the burn-in; ``window`` names it in the caption). Time rows need the
+    cells' filter times and are left out without them. Returns (HTML table, rows as dicts).
     """
     from armlib.metrics import mean_interval, verdict
 
@@ -392,9 +441,13 @@ def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
                       (m, large), (m, small), "time", "positive", "s"))
     rows, out = [], []
     for text, a, b, key, sign, unit in specs:
-        if _mc_cell(mc, scenario, *a) is None or _mc_cell(mc, scenario, *b) is None:
+        ca, cb = _mc_cell(mc, scenario, *a), _mc_cell(mc, scenario, *b)
+        if ca is None or cb is None or (key == "time" and not ("seconds" in ca
+                                                               and "seconds" in cb)):
             continue
-        d = _paired(mc, scenario, a, b, key)
+        if key != "time" and not (score in ca and score in cb):
+            continue
+        d = _paired(mc, scenario, a, b, key, score)
         mean, low, high = mean_interval(d)
         v = verdict(low, high, sign)
         digits = 5 if unit == "rad/s" else 4
@@ -421,19 +474,36 @@ def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
     else:
         header = ["the paper's claim", "paired difference", "mean", "95 % interval", "seeds",
                   "verdict", "the paper's own difference"]
-    table = html_table(header, rows, caption=f"Paired comparisons, {scenario} scenario, on "
+    table = html_table(header, rows, caption=f"Paired comparisons{window}, {scenario} scenario, on "
                        "common random numbers (same truth, measurements and first guess per "
                        "seed)" + ("" if paper is not None else "; the paper makes no claim "
                                   "about this scenario"))
     return table, out
 
 
-def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> plt.Figure:
-    """RMSE of omega1 and omega2 (mean and 95 % interval) and filter time against N."""
+def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None,
+                 references: list[str] = ()) -> plt.Figure:
+    """RMSE of omega1 and omega2 (mean and 95 % interval) and filter time against N, for the
+    ensemble filters; the reference cells ('METHOD-N', e.g. 'pf-3000', 'ekf-300') as
+    horizontal lines at their mean RMSE."""
     from armlib.metrics import mean_interval
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), constrained_layout=True)
+    common = 0
+    styles = (":", "-.", "--", (0, (1, 3)))
+    for j, name in enumerate(references):
+        cell = _mc_cell(mc, scenario, *_split_name(name))
+        if cell is None:
+            continue
+        method = _split_name(name)[0]
+        label = METHOD_LABELS[method] + (f" ({_split_name(name)[1]} particles)"
+                                         if method == "pf" else "")
+        for ax, key in zip(axes[:2], (2, 3), strict=True):
+            ax.axhline(cell["rmse"][:, key].mean(), color="grey", ls=styles[j % len(styles)],
+                       lw=1.2, label=f"{label}, {len(cell['seeds'])} seeds")
     for k, method in enumerate(METHOD_LABELS):
+        if method not in ENSEMBLE_METHODS:
+            continue
         sizes = sorted(int(n.split("-")[-1]) for n in mc if n.rsplit("-", 1)[0] == method
                        and _mc_cell(mc, scenario, method, int(n.split("-")[-1])) is not None)
         if not sizes:
@@ -470,7 +540,8 @@ def sweep_figure(mc: MC, scenario: str, paper: dict[str, Any] | None = None) -> 
     axes[2].legend(fontsize=7)
     fig.suptitle(f"Ensemble-size sweep, {scenario} scenario, {common} seeds per point "
                  "(the same at every N)" + (" — the paper's Table 1: stars"
-                                            if scenario == "free" else ""))
+                                            if scenario == "free" else "")
+                 + (" — grey lines: reference estimators" if references else ""))
     return fig
 
 
@@ -480,6 +551,8 @@ def consistency_figure(mc: MC, scenario: str) -> plt.Figure:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), constrained_layout=True)
     top = 0.0
     for k, method in enumerate(METHOD_LABELS):
+        if method not in ENSEMBLE_METHODS:
+            continue
         sizes = sorted(int(n.split("-")[-1]) for n in mc if n.rsplit("-", 1)[0] == method
                        and _mc_cell(mc, scenario, method, int(n.split("-")[-1])) is not None)
         for ax, key in zip(axes, (2, 3), strict=True):

@@ -1,0 +1,89 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#   kernelspec:
+#     display_name: Python (armlib)
+#     language: python
+#     name: armlib
+# ---
+
+# %% [markdown]
+# # Calibration: the unstated noise levels fitted to the paper's EnKF RMSE
+#
+# `armlib.calibration.fit`: least squares on the logarithms of the parameters of
+# `params/study.yaml`'s `calibration` section, so that the Monte Carlo mean RMSE of omega1 and
+# omega2 of the EnKF at the paper's ensemble size (over every analysis step, like the paper's
+# single number) equals the paper's Table 1, on fixed seeds (a deterministic objective). Then
+# Table 1's cells and the reference estimators are run again under the calibrated set-up, on
+# the Table 1 seeds. Writes `calibration.json` (the fit) and `calibration.npz`
+# (`METHOD-N/free/KEY`, per-seed scores like `mc.npz`).
+
+# %% tags=["parameters"]
+calibration = {"parameters": ["r_sd", "q_sd"], "start": [0.005, 0.001],
+               "lower": [0.0002, 0.00001], "upper": [0.25, 0.05], "method": "enkf",
+               "ensemble_size": 200, "seeds": [1000, 1001, 1002], "max_evaluations": 10}
+targets = [0.02351, 0.0352]  # the paper's RMSE omega1, omega2 of that cell
+cells = [["enkf", 200], ["enkf_sr", 200]]  # (method, N) run under the calibrated set-up
+seeds = [1000, 1001, 1002]                 # their seeds
+references = [["ekf", 300, [1000, 1001]]]  # (method, N, seeds) under the calibrated set-up
+burn_in = 1.0              # s
+params_dir = None          # None: the checkout's params/
+output_dir = None          # None: reports/explore/calibration
+duration = None            # s; None: params/scenario.yaml
+inputs_hash = ""
+
+# %%
+import time
+from pathlib import Path
+
+import numpy as np
+
+from armlib import calibration as cal
+from armlib import experiment
+from armlib.pipeline import artifacts, params
+
+setup = params.load(params_dir)
+out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "calibration"
+names = calibration["parameters"]
+
+
+def evaluate(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    point = params.variant(setup, **dict(zip(names, map(float, values), strict=True)))
+    return cal.monte_carlo_means(point, method=calibration["method"],
+                                 ensemble_size=calibration["ensemble_size"],
+                                 seeds=calibration["seeds"], duration=duration)
+
+
+start = time.perf_counter()
+fit = cal.fit(evaluate, targets, calibration["start"], names, lower=calibration["lower"],
+              upper=calibration["upper"], max_evaluations=calibration["max_evaluations"])
+fit_seconds = time.perf_counter() - start
+for name, v, sd, bound in zip(fit.names, fit.values, fit.sd, fit.at_bound, strict=True):
+    print(f"{name} = {v:.4g} ± {sd:.2g}{' (at its bound)' if bound else ''}")
+print(f"model {fit.model} vs targets {fit.targets}: residual {fit.residual} "
+      f"({fit.evaluations} evaluations, {fit_seconds:.0f} s; {fit.message})")
+
+# %%
+calibrated = params.variant(setup, **dict(zip(names, map(float, fit.values), strict=True)))
+burn = int(round(burn_in / calibrated.dt))
+arrays = {}
+for m, n, cell_seeds in [(m, n, seeds) for m, n in cells] + [tuple(r) for r in references]:
+    scores, _ = experiment.monte_carlo(calibrated, "free", m, n, list(cell_seeds),
+                                       duration=duration, burn_in_steps=burn)
+    for k, v in scores.items():
+        arrays[f"{m}-{n}/free/{k}"] = v
+    arrays[f"{m}-{n}/free/seeds"] = np.array(cell_seeds)
+    print(f"calibrated {m}-{n}: RMSE omega = {scores['rmse'][:, 2:].mean(0)}, after the "
+          f"burn-in {scores['rmse_burn_in'][:, 2:].mean(0)}")
+
+# %%
+artifacts.save_npz(out_dir / "calibration.npz", **arrays)
+artifacts.write_json(out_dir / "calibration.json", {
+    "fit": fit.as_dict(), "calibration": calibration, "fit_seconds": fit_seconds,
+    "setup": params.default_point(calibrated).as_dict(), "inputs_hash": inputs_hash,
+    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+print(f"wrote {out_dir}")
