@@ -337,9 +337,12 @@ def section_pipeline(setup, cfg, out):
         noop = time.perf_counter() - start
         timings = json.loads((tmp / "reports" / "timings.json").read_text())
         split = _split(tmp / "reports", timings)
+    study = [v for k, v in timings["executions"].items() if k.startswith("study/")]
     out["pipeline"] = {"full_seconds": full, "noop_seconds": noop, "quick": bool(extra),
                        "executions": len(timings["executions"]), "jobs": timings["jobs"],
-                       "work_seconds": split}
+                       "work_seconds": split,
+                       "study": {"executions": len(study), "seconds": sum(study),
+                                 "per_minute": 60 * len(study) / max(sum(study), 1e-9)}}
     print(f"\nmake report, warm environment: full rebuild {full:.1f} s wall "
           f"({len(timings['executions'])} executions, {timings['jobs']} at a time), "
           f"nothing changed {noop:.2f} s")

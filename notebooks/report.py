@@ -77,7 +77,9 @@ ref_names = [f"{m}-{refs['ensemble_size']}" for m in refs["methods"]] + [f"pf-{p
 d = params.default_point(setup)
 lines = studyreport.summary({"default": mcs} | ({"calibrated": cal_mcs} if has_calibration
                                                else {}),
-                            setup.paper, results, cal_meta.get("fit"), pf_count)
+                            setup.paper, results, cal_meta.get("fit"), pf_count,
+                            sizes=tuple(table_sizes[:2]),
+                            study_sizes=tuple(setup.study["study"]["ensemble_sizes"][-2:]))
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte Carlo "
              f"executions: {', '.join(mcs)}; {len(results)} study grid points</p>"))
 
@@ -192,19 +194,21 @@ else:
 # a + in the cells whose 95 % interval contains it.
 
 # %%
+study_sizes = tuple(setup.study["study"]["ensemble_sizes"][-2:])
 study_maps = [("r_sd", "q_sd", {"guess_omega_sd": d.guess_omega_sd, "dt": d.dt}),
               ("r_sd", "guess_omega_sd", {"q_sd": d.q_sd, "dt": d.dt})]
 for x, y, fixed in study_maps:
     for window in studyreport.WINDOWS:
-        fig = studyreport.rmse_maps(results, x, y, fixed, window, paper=setup.paper)
+        fig = studyreport.rmse_maps(results, x, y, fixed, window, size=study_sizes[0],
+                                    paper=setup.paper)
         if fig is not None:
             plt.show()
-        fig = studyreport.claim_maps(results, x, y, fixed, window, setup.paper)
+        fig = studyreport.claim_maps(results, x, y, fixed, window, setup.paper, study_sizes)
         if fig is not None:
             plt.show()
 display(HTML(studyreport.dt_table(results, {"r_sd": d.r_sd, "q_sd": d.q_sd,
                                             "guess_omega_sd": d.guess_omega_sd},
-                                  setup.paper)))
+                                  setup.paper, study_sizes)))
 
 # %% [markdown]
 # ### Does the ensemble know how wrong it is? Spread against error
@@ -326,4 +330,5 @@ display(HTML(report.provenance_table(root, data, artifacts.package_versions(), d
 artifacts.write_json(Path(output_dir) / "report.json", {
     "inputs_hash": inputs_hash, "date": date, "runs": names, "mc": list(mcs),
     "verdicts": {"free": verdicts, **({"reach": reach_verdicts} if "reach" in scenarios else {})},
-    "burn_in_verdicts": burn_verdicts, "calibrated_verdicts": cal_verdicts, "summary": lines, "study_points": len(results)})
+    "burn_in_verdicts": burn_verdicts, "calibrated_verdicts": cal_verdicts,
+    "summary": lines, "study_points": len(results)})

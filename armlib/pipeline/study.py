@@ -74,16 +74,26 @@ def load_calibration(folder: str | Path) -> tuple[dict[str, Any], MC]:
 
 
 # ----------------------------------------------------------------------------- statistics
+#: Our ensemble sizes standing for the paper's 200 and 300 (the tiny test pipeline: 20, 30)
+Sizes = tuple[int, int]
+
+
+def _ours(cell: tuple[str, int], sizes: Sizes) -> str:
+    """Our cell name of the paper's (method, 200 or 300)."""
+    return f"{cell[0]}-{sizes[(200, 300).index(cell[1])]}"
+
+
 def _diff(cells: dict, a: tuple[str, int], b: tuple[str, int], state: int,
-          score: str) -> np.ndarray | None:
-    ca, cb = cells.get(f"{a[0]}-{a[1]}"), cells.get(f"{b[0]}-{b[1]}")
+          score: str, sizes: Sizes = (200, 300)) -> np.ndarray | None:
+    ca, cb = cells.get(_ours(a, sizes)), cells.get(_ours(b, sizes))
     if ca is None or cb is None:
         return None
     return ca[score][:, state] - cb[score][:, state]
 
 
-def _claim(cells: dict, a, b, state: int, score: str) -> dict | None:
-    d = _diff(cells, a, b, state, score)
+def _claim(cells: dict, a, b, state: int, score: str,
+           sizes: Sizes = (200, 300)) -> dict | None:
+    d = _diff(cells, a, b, state, score, sizes)
     if d is None:
         return None
     mean, low, high = mean_interval(d)
@@ -107,36 +117,40 @@ def _mc_cells(mc: MC, scenario: str = "free") -> dict[str, dict[str, np.ndarray]
     return out
 
 
-def _max_deviation(cells: dict, paper: dict, score: str) -> float | None:
+def _max_deviation(cells: dict, paper: dict, score: str,
+                   sizes: Sizes = (200, 300)) -> float | None:
     """The largest relative deviation of the eight mean RMSE (omega1, omega2 of Table 1's
     four cells) from the paper's; None if a cell is missing."""
     devs = []
     for name in PAPER_CELLS:
-        if name not in cells or score not in cells[name]:
+        method, n = name.split("-")
+        ours = _ours((method, int(n)), sizes)
+        if ours not in cells or score not in cells[ours]:
             return None
         for state, _ in STATES:
             theirs = paper["table1"][name][f"rmse_omega{state - 1}"]
-            devs.append(abs(cells[name][score][:, state].mean() - theirs) / theirs)
+            devs.append(abs(cells[ours][score][:, state].mean() - theirs) / theirs)
     return float(max(devs))
 
 
-def _sr_advantage(cells: dict, score: str) -> bool:
+def _sr_advantage(cells: dict, score: str, sizes: Sizes = (200, 300)) -> bool:
     """EnKF-SR's lower RMSE supported in all four comparisons (omega1, omega2; N = 200, 300)."""
-    found = [_claim(cells, a, b, s, score) for _, a, b in CLAIMS[:2] for s, _ in STATES]
+    found = [_claim(cells, a, b, s, score, sizes) for _, a, b in CLAIMS[:2] for s, _ in STATES]
     return all(c is not None and c["verdict"] == "supported" for c in found)
 
 
-def best_match(results: dict[str, dict], paper: dict) -> dict[str, Any]:
+def best_match(results: dict[str, dict], paper: dict,
+               sizes: Sizes = (200, 300)) -> dict[str, Any]:
     """The grid point (and window) closest to the paper: the smallest max relative deviation
     of the eight RMSE, overall and among the points where EnKF-SR's advantage is supported;
     and whether any point reproduces all eight (within REPRODUCED_WITHIN) with the advantage."""
     rows = []
     for name, r in results.items():
         for window, score in WINDOWS.items():
-            dev = _max_deviation(r["cells"], paper, score)
+            dev = _max_deviation(r["cells"], paper, score, sizes)
             if dev is not None:
                 rows.append({"point": name, "window": window, "deviation": dev,
-                             "sr_advantage": _sr_advantage(r["cells"], score)})
+                             "sr_advantage": _sr_advantage(r["cells"], score, sizes)})
     best = min(rows, key=lambda x: x["deviation"]) if rows else None
     with_sr = [x for x in rows if x["sr_advantage"]]
     best_sr = min(with_sr, key=lambda x: x["deviation"]) if with_sr else None
@@ -212,7 +226,7 @@ def rmse_maps(results: dict, x: str, y: str, fixed: dict[str, float], window: st
 
 
 def claim_maps(results: dict, x: str, y: str, fixed: dict[str, float], window: str,
-               paper: dict) -> plt.Figure | None:
+               paper: dict, sizes: Sizes = (200, 300)) -> plt.Figure | None:
     """Heatmaps of each claim's paired mean difference (rows: CLAIMS; columns omega1, omega2)
     with its verdict per cell (S supported, C contradicted, · not resolved; + where the
     paper's own difference lies inside our 95 % interval), and the contour where our mean
@@ -230,7 +244,7 @@ def claim_maps(results: dict, x: str, y: str, fixed: dict[str, float], window: s
             vals = np.full((len(ys), len(xs)), np.nan)
             notes = {}
             for (px, py), r in found.items():
-                c = _claim(r["cells"], a, b, state, score)
+                c = _claim(r["cells"], a, b, state, score, sizes)
                 if c is None:
                     continue
                 i, j = xs.index(px), ys.index(py)
@@ -257,7 +271,8 @@ def claim_maps(results: dict, x: str, y: str, fixed: dict[str, float], window: s
     return fig
 
 
-def dt_table(results: dict, fixed: dict[str, float], paper: dict) -> str:
+def dt_table(results: dict, fixed: dict[str, float], paper: dict,
+             sizes: Sizes = (200, 300)) -> str:
     """The dt scan: per dt and window, mean RMSE of EnKF and EnKF-SR at 200 and each claim's
     verdict."""
     xs, _, found = _map_grid(results, "dt", "r_sd", fixed)
@@ -266,16 +281,17 @@ def dt_table(results: dict, fixed: dict[str, float], paper: dict) -> str:
         r = next(v for k, v in found.items() if k[0] == dt)
         for window, score in WINDOWS.items():
             row = [f"{dt:g}", window]
-            for cell in ("enkf-200", "enkf_sr-200"):
+            for cell in (f"enkf-{sizes[0]}", f"enkf_sr-{sizes[0]}"):
                 c = r["cells"].get(cell)
                 row.append("—" if c is None else
                            f"{c[score][:, 2].mean():.4f} / {c[score][:, 3].mean():.4f}")
             for _, a, b in CLAIMS:
-                found_c = [_claim(r["cells"], a, b, s, score) for s, _ in STATES]
+                found_c = [_claim(r["cells"], a, b, s, score, sizes) for s, _ in STATES]
                 row.append(" / ".join("—" if c is None else f"{c['mean'] * 1e3:+.2f} "
                                       f"{c['verdict'].split(' ')[0]}" for c in found_c))
             rows.append(row)
-    return html_table(["dt (s)", "window", "EnKF 200 RMSE ω1 / ω2", "EnKF-SR 200",
+    return html_table(["dt (s)", "window", f"EnKF {sizes[0]} RMSE ω1 / ω2",
+                       f"EnKF-SR {sizes[0]}",
                        *[f"{c[0]} (×1e-3; ω1 / ω2)" for c in CLAIMS]], rows,
                       caption="The time-step scan at the default noise and guess spread "
                       "(Q per step unchanged): mean RMSE and the claims' paired mean "
@@ -344,10 +360,11 @@ def _cell_text(cells: dict, name: str, score: str = "rmse") -> str:
     return f"{c[:, 2].mean():.4f} / {c[:, 3].mean():.4f}"
 
 
-def _claims_text(cells: dict, claims, paper: dict, score: str = "rmse") -> tuple[str, int, int]:
+def _claims_text(cells: dict, claims, paper: dict, score: str = "rmse",
+                 sizes: Sizes = (200, 300)) -> tuple[str, int, int]:
     """'supported 0 of 4, contradicted ..., the paper's difference excluded in k of 4'."""
     found = [(c, _paper_diff(paper, a, b, s)) for _, a, b in claims for s, _ in STATES
-             if (c := _claim(cells, a, b, s, score)) is not None]
+             if (c := _claim(cells, a, b, s, score, sizes)) is not None]
     counts = {v: sum(c["verdict"] == v for c, _ in found)
               for v in ("supported", "contradicted")}
     excluded = sum(not c["low"] <= p <= c["high"] for c, p in found)
@@ -359,16 +376,21 @@ def _claims_text(cells: dict, claims, paper: dict, score: str = "rmse") -> tuple
 
 
 def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
-            fit: dict | None = None, pf_count: int | None = None) -> list[str]:
+            fit: dict | None = None, pf_count: int | None = None,
+            sizes: Sizes = (200, 300), study_sizes: Sizes | None = None) -> list[str]:
     """The report's opening sentences, every one computed from the results.
 
     tables: set-up name ('default', 'calibrated') -> its Table 1 Monte Carlo (report.MC, free
-    scenario; the references too); fit: calibration.json's "fit"; results: the study.
+    scenario; the references too); fit: calibration.json's "fit"; results: the study;
+    sizes, study_sizes: our ensemble sizes standing for the paper's 200 and 300 in the tables
+    and in the study (default: the same).
     """
     out = []
+    study_sizes = sizes if study_sizes is None else study_sizes
+    small, large = f"{sizes[0]}", f"{sizes[1]}"
     for name, mc in tables.items():
         cells = _mc_cells(mc)
-        dev = _max_deviation(cells, paper, "rmse")
+        dev = _max_deviation(cells, paper, "rmse", sizes)
         if dev is None:
             out.append(f"{name.capitalize()} set-up: Table 1 incomplete, nothing to compare.")
             continue
@@ -380,19 +402,20 @@ def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
         ok = dev <= REPRODUCED_WITHIN
         out.append(
             f"RMSE magnitude, {name} set-up{where}: {'reproduced' if ok else 'not reproduced'}"
-            f" — EnKF N = 200 gives {_cell_text(cells, 'enkf-200')} rad/s (ω1 / ω2) against "
+            f" — EnKF N = {small} gives {_cell_text(cells, 'enkf-' + small)} rad/s (ω1 / ω2) "
+            "against "
             f"the paper's {paper['table1']['enkf-200']['rmse_omega1']:g} / "
-            f"{paper['table1']['enkf-200']['rmse_omega2']:g}, EnKF-SR N = 300 "
-            f"{_cell_text(cells, 'enkf_sr-300')} against "
+            f"{paper['table1']['enkf-200']['rmse_omega2']:g}, EnKF-SR N = {large} "
+            f"{_cell_text(cells, 'enkf_sr-' + large)} against "
             f"{paper['table1']['enkf_sr-300']['rmse_omega1']:g} / "
             f"{paper['table1']['enkf_sr-300']['rmse_omega2']:g}; the largest deviation of the "
             f"eight values is {100 * dev:.0f} % (reproduced means within "
             f"{100 * REPRODUCED_WITHIN:.0f} %).")
-        text, k, n = _claims_text(cells, CLAIMS[:2], paper)
+        text, k, n = _claims_text(cells, CLAIMS[:2], paper, sizes=sizes)
         out.append(f"EnKF-SR lower than EnKF, {name} set-up: "
                    f"{'reproduced' if k == n and n else 'not reproduced'} — {text}.")
-        text, k, n = _claims_text(cells, CLAIMS[2:], paper)
-        out.append(f"300 members lower than 200, {name} set-up: "
+        text, k, n = _claims_text(cells, CLAIMS[2:], paper, sizes=sizes)
+        out.append(f"{large} members lower than {small}, {name} set-up: "
                    f"{'reproduced' if k == n and n else 'not reproduced'} — {text}.")
         pf = f"pf-{pf_count}" if pf_count else None
         if pf and pf in cells:
@@ -400,7 +423,8 @@ def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
                     for m in sorted(cells) if m.split("-")[0] in ("pf", "ekf", "ukf", "baseline")
                     and (not m.startswith("pf-") or m == pf)]
             ratios = []
-            for cell in ("enkf-200", "enkf_sr-200", "enkf-300", "enkf_sr-300"):
+            for cell in (f"enkf-{small}", f"enkf_sr-{small}", f"enkf-{large}",
+                         f"enkf_sr-{large}"):
                 if cell in cells:
                     r = cells[cell]["rmse"][:, 2:].mean(0) / cells[pf]["rmse"][:, 2:].mean(0)
                     ratios.append(f"{METHOD_LABELS[cell.split('-')[0]]} {cell.split('-')[1]} "
@@ -409,7 +433,7 @@ def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
                        f"{pf_count} particles): {'; '.join(refs)}. Ratio of each EnKF's RMSE "
                        f"to the PF's: {'; '.join(ratios)}.")
     if results:
-        best = best_match(results, paper)
+        best = best_match(results, paper, study_sizes)
         n_points = len(results)
         sr = best["sr_advantage_points"]
         out.append(f"Across the scanned set-up ({n_points} points, both windows): EnKF-SR's "

@@ -113,6 +113,15 @@ def test_report_holds_every_run_and_no_outside_url(built):
     stamp = json.loads((out / "report" / "report.json").read_text())
     verdicts = [v["verdict"] for v in stamp["verdicts"]["free"]]
     assert len(verdicts) == 12
+    # the study (2 x 2 map and more), the calibration, the references and the summary
+    assert stamp["study_points"] == 7 and stamp["summary"]
+    assert any(s.startswith("Across the scanned set-up (7 points") for s in stamp["summary"])
+    assert len(stamp["calibrated_verdicts"]) == 8  # RMSE rows only: no times calibrated
+    for label in ("Summary: what was reproduced", "The calibrated set-up", "Calibrated parameters",
+                  "Table 1 under the calibrated set-up", "Particle-filter convergence",
+                  "The time-step scan", "RMSE ω1, ω2 / the PF", "Across the scanned set-up"):
+        assert label in text, label
+    assert text.count("data:image/png") >= 12  # the maps among the figures
     assert set(verdicts) <= {"supported", "contradicted", "not resolved at this number of seeds"}
 
 
@@ -121,7 +130,7 @@ def test_second_report_does_no_work(built):
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     proc = pipeline(params_dir, out)
     assert "executing" not in proc.stdout
-    assert "13 of 13 executions up to date" in proc.stdout and "report up to date" in proc.stdout
+    assert "22 of 22 executions up to date" in proc.stdout and "report up to date" in proc.stdout
     after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     assert after == before  # (the lock file only says who holds it)
 

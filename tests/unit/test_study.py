@@ -1,0 +1,143 @@
+# ruff: noqa: E501  (the table of expected messages reads best one case a line)
+"""The study's statistics and the report's summary from synthetic results with planted
+differences; study.yaml's grid and validation."""
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from armlib.pipeline import params
+from armlib.pipeline import study as st
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = {"table1": {"enkf-200": {"rmse_omega1": 0.02351, "rmse_omega2": 0.0352, "time": 4.372},
+                    "enkf_sr-200": {"rmse_omega1": 0.0201, "rmse_omega2": 0.0315, "time": 4.721},
+                    "enkf-300": {"rmse_omega1": 0.02247, "rmse_omega2": 0.03309, "time": 6.845},
+                    "enkf_sr-300": {"rmse_omega1": 0.0195, "rmse_omega2": 0.02883,
+                                    "time": 7.213}}}
+
+
+def _cells(like_paper: bool, seeds: int = 40, scale: float = 1.0):
+    """Per-seed RMSE (S, 4) per cell: the paper's means (and its SR advantage) or 0.037 flat."""
+    rng = np.random.default_rng(1)
+    common = 1e-3 * rng.standard_normal((seeds, 4))  # the seed's difficulty, shared: paired
+    out = {}
+    for name, cell in PAPER["table1"].items():
+        mean = np.array([0.01, 0.01, cell["rmse_omega1"], cell["rmse_omega2"]]) * scale
+        if not like_paper:
+            mean = np.array([0.01, 0.01, 0.037, 0.037])
+        r = mean + common + 1e-5 * rng.standard_normal((seeds, 4))
+        out[name] = {"rmse": r, "rmse_burn_in": r / 6, "seeds": np.arange(seeds)}
+    return out
+
+
+def _mc(cells):
+    return {n: ({}, {f"free/{k}": v for k, v in c.items()}) for n, c in cells.items()}
+
+
+def _study(like_paper_at: str | None):
+    out = {}
+    for r in (0.001, 0.005):
+        for q in (0.0001, 0.001):
+            name = f"r{r:g}-q{q:g}-g1-dt0.01"
+            out[name] = {"point": {"r_sd": r, "q_sd": q, "guess_omega_sd": 1.0, "dt": 0.01},
+                         "cells": _cells(name == like_paper_at), "seeds": np.arange(40)}
+    return out
+
+
+def test_summary_says_reproduced_when_the_paper_is_planted():
+    fit = {"names": ["r_sd", "q_sd"], "values": [0.002, 0.003], "sd": [1e-4, 2e-4],
+           "residual": [0.001, -0.002]}
+    lines = st.summary({"default": _mc(_cells(False)), "calibrated": _mc(_cells(True))},
+                       PAPER, _study("r0.005-q0.001-g1-dt0.01"), fit)
+    text = "\n".join(lines)
+    assert "RMSE magnitude, default set-up: not reproduced" in text
+    assert "RMSE magnitude, calibrated set-up (r_sd = 0.002 ± 0.0001, q_sd = 0.003 ± 0.0002" \
+        in text and "calibrated set-up (r_sd" in text
+    assert [s for s in lines if s.startswith("RMSE magnitude, calibrated")][0].split(
+        ": ", 1)[1].startswith("reproduced")
+    assert "EnKF-SR lower than EnKF, calibrated set-up: reproduced — supported in 4 of 4" in text
+    assert "EnKF-SR lower than EnKF, default set-up: not reproduced — supported in 0 of 4" in text
+    assert "the paper's own difference excluded by our 95 % interval in 4 of 4" in text
+    assert "The set-up r0.005-q0.001-g1-dt0.01 (all steps) reproduces all eight" in text
+
+
+def test_summary_names_the_closest_miss_when_nothing_reproduces():
+    lines = st.summary({"default": _mc(_cells(False))}, PAPER, _study(None))
+    last = lines[-1]
+    assert last.startswith("No set-up in the scanned range reproduces all eight RMSE values")
+    assert "EnKF-SR's advantage holds at no point" in last
+    assert "supported in all four comparisons at 0 point(s)" in lines[-2]
+    # scaled paper numbers: the advantage holds, the magnitude misses by the planted 30 %
+    results = _study(None)
+    results["r0.001-q0.0001-g1-dt0.01"]["cells"] = _cells(True, scale=1.3)
+    best = st.best_match(results, PAPER)
+    assert best["best_with_sr_advantage"]["point"] == "r0.001-q0.0001-g1-dt0.01"
+    assert best["best_with_sr_advantage"]["deviation"] == pytest.approx(0.3, abs=0.01)
+    assert not best["reproduced"]
+    assert "misses by 30 %" in st.summary({}, PAPER, results)[-1]
+
+
+def test_summary_reference_ratios():
+    cells = _cells(False)
+    cells["pf-3000"] = {k: v / 2 for k, v in cells["enkf-200"].items()}
+    cells["ekf-300"] = cells["enkf-200"]
+    line = [s for s in st.summary({"default": _mc(cells)}, PAPER, pf_count=3000)
+            if s.startswith("Reference")][0]
+    assert "PF with 3000 particles" in line and "EnKF 200 2.00 / 2.00" in line
+
+
+def test_claim_maps_and_rmse_maps_draw():
+    results = _study("r0.005-q0.001-g1-dt0.01")
+    fixed = {"guess_omega_sd": 1.0, "dt": 0.01}
+    fig = st.claim_maps(results, "r_sd", "q_sd", fixed, "all steps", PAPER)
+    assert len(fig.axes) == 16  # 8 maps and their colour bars
+    assert st.rmse_maps(results, "r_sd", "q_sd", fixed, "after the burn-in") is not None
+    assert st.rmse_maps(results, "r_sd", "q_sd", {"dt": 0.5}, "all steps") is None
+
+
+def test_study_points_maps_and_full():
+    setup = params.load()
+    pts = params.study_points(setup)
+    s = setup.study["study"]
+    n_r, n_q, n_g, n_dt = (len(s[k]) for k in ("r_sd", "q_sd", "guess_omega_sd", "dt"))
+    assert len(pts) == len(set(pts)) == n_r * n_q + n_r * (n_g - 1) + (n_dt - 1)
+    full = params.Setup(**{f: getattr(setup, f) for f in setup.__dataclass_fields__} | {
+        "study": {**setup.study, "study": {**s, "grid": "full"}}, "_built": {}})
+    assert len(params.study_points(full)) == n_r * n_q * n_g * n_dt
+    v = params.variant(setup, dt=0.05, r_sd=0.01)
+    assert v.scenario("free").steps == 200 and setup.scenario("free").steps == 1000
+    assert v.noise.R[0, 0] == pytest.approx(1e-4) and setup.noise.R[0, 0] == 2.5e-5
+
+
+CASES = [
+    (lambda d: d["study"]["grid"].update(value="cube"), "key 'study.grid': got 'cube'; expected one of maps, full"),
+    (lambda d: d["study"]["r_sd"].update(value=[0.001, -0.01]), "key 'study.r_sd': got [0.001, -0.01]; expected a list of positive numbers (a positive number) in rad"),
+    (lambda d: d["study"]["q_sd"].update(unit="rad/s"), "key 'study.q_sd.unit': got 'rad/s'; expected 'rad/s per step'"),
+    (lambda d: d["study"]["methods"].update(value=["enkf", "pf"]), "key 'study.methods': got ['enkf', 'pf']; expected names from enkf, enkf_sr (unknown: pf)"),
+    (lambda d: d["study"]["dt"].update(value=[0.03]), "key 'study.dt': got [0.03]; expected time steps that divide the horizon (10.0 s)"),
+    (lambda d: d["study"]["burn_in"].update(value=10.0), "key 'study.burn_in': got 10.0; expected less than the horizon"),
+    (lambda d: d["study"]["seeds"].update(value=1), "key 'study.seeds': got 1; expected an integer >= 2 in runs"),
+    (lambda d: d["calibration"]["start"].update(value=[0.005]), "key 'calibration.start': got [0.005]; expected 2 numbers, one per parameter (r_sd, q_sd)"),
+    (lambda d: d["calibration"]["start"].update(value=[0.5, 0.001]), "key 'calibration.start': got [0.5, 0.001]; expected each start strictly between its bounds (r_sd: 0.0002 < 0.5 < 0.25)"),
+    (lambda d: d["calibration"]["parameters"].update(value=["r_sd", "tau"]), "expected names from r_sd, q_sd, guess_omega_sd (unknown: tau)"),
+    (lambda d: d["references"]["pf_particles"].update(value=[300, 300]), "key 'references.pf_particles': got [300, 300]; expected a list of integers >= 2, each once (repeated: 300)"),
+    (lambda d: d.pop("references"), "key 'references': missing"),
+]
+
+
+@pytest.mark.parametrize(("change", "expected"), CASES, ids=[c[1][:40] for c in CASES])
+def test_bad_study_value_is_one_clear_line(tmp_path, change, expected):
+    folder = tmp_path / "p"
+    shutil.copytree(ROOT / "params", folder)
+    data = yaml.safe_load((folder / "study.yaml").read_text())
+    change(data)
+    (folder / "study.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    with pytest.raises(params.ParamsError) as err:
+        params.load(folder)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith(f"{folder / 'study.yaml'}: ")
+    assert expected in message
