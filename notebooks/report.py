@@ -160,13 +160,14 @@ if pf_fig is not None:
 # %% [markdown]
 # ## The calibrated set-up
 #
-# The paper states no noise level. `armlib.calibration.fit` fits the two noise levels of
+# The paper states no noise level. `armlib.calibration.fit` fits the two parameters of
 # `params/study.yaml`'s `calibration` section (by default the angles' measurement noise sd and
-# the velocities' process noise sd: the two unstated levels of eqs. 4-5, two parameters for
-# the two targets; the first-guess spread and the RMSE window are mapped by the study below)
-# so that the Monte Carlo mean RMSE of our EnKF at 200 members over every analysis step equals
-# the paper's Table 1 (least squares on the logarithms, fixed seeds). Then Table 1, every
-# claim and the references again under that set-up, on the same seeds.
+# the velocities' first-guess spread: two parameters for the two targets, the two that set
+# the initial transient, which dominates the all-steps RMSE; the process noise and the RMSE
+# window are mapped by the study below) so that the Monte Carlo mean RMSE of our EnKF at 200
+# members over every analysis step equals the paper's Table 1 (least squares on the
+# logarithms, fixed seeds). Then Table 1, every claim and the references again under that
+# set-up, on the same seeds.
 
 # %%
 if has_calibration:

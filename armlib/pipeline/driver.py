@@ -373,6 +373,7 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float |
     task (the report is still built here). None: everything runs on this machine.
     """
     total = time.perf_counter()
+    params_dir = Path(params_dir).resolve()  # papermill changes the working folder meanwhile
     try:
         setup = params.load(params_dir, duration=duration)
     except params.ParamsError as err:

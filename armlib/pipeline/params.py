@@ -558,7 +558,6 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
     check_duration(s["duration"], s["dt"], f"{scen_file}: key 'duration'")
     if duration is not None:
         check_duration(duration, s["dt"], "--duration")
-    _check_study(folder / "study.yaml", values["study.yaml"], s["duration"], duration)
     r = values["runs.yaml"]["table1"]
     runs = tuple(Run(sc, m, size, r["seed"]) for sc in r["scenarios"] for m in r["methods"]
                  for size in r["ensemble_sizes"])
@@ -578,6 +577,7 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
         cells.setdefault((run.method, run.ensemble_size), {})[run.scenario] = mc["seeds"]
         timing[(run.method, run.ensemble_size)] = mc["timing_repeats"]
     _check_memory(folder, values, cells, duration, n["H"].shape[0])
+    _check_study(folder / "study.yaml", values["study.yaml"], s["duration"], duration)
     seed_lists: dict[int, tuple[int, ...]] = {}  # one tuple per length, shared by the cells
     for n_seeds in {k for per in cells.values() for k in per.values()}:
         seed_lists[n_seeds] = tuple(range(mc["first_seed"], mc["first_seed"] + n_seeds))
@@ -608,16 +608,18 @@ def _check_study(path: Path, v: dict[str, Any], file_duration: float,
     """study.yaml's cross-checks: every dt a whole number of steps of the horizon, the burn-in
     shorter than it, the calibration's lists as long as its parameters and start in bounds."""
     horizon = file_duration if duration is None else duration
+    of = "" if duration is None else ", set by --duration"
     st, cal = v["study"], v["calibration"]
     for dt in st["dt"]:
         steps = horizon / dt
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) > MAX_STEPS:
             raise ParamsError(f"{path}: key 'study.dt': got {_short(st['dt'])}; expected time "
-                              f"steps that divide the horizon ({horizon} s) into at most "
+                              f"steps that divide the horizon ({horizon} s{of}) into at most "
                               f"{MAX_STEPS} whole steps (not {dt})")
         if st["burn_in"] + dt > horizon + 1e-12:
             raise ParamsError(f"{path}: key 'study.burn_in': got {st['burn_in']}; expected less "
-                              f"than the horizon ({horizon} s) by at least one step of dt = {dt}")
+                              f"than the horizon ({horizon} s{of}) by at least one step of dt = "
+                              f"{dt}")
     k = len(cal["parameters"])
     for key in ("start", "lower", "upper"):
         if len(cal[key]) != k:

@@ -32,6 +32,7 @@ __all__ = [
     "html_table",
     "load_mc",
     "mc_table1",
+    "pf_ratio",
     "sweep_figure",
     "links_table",
     "provenance_table",
@@ -343,13 +344,9 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
                 continue
             if key == "ratio":
                 p = _mc_cell(mc, scenario, *_split_name(pf))
-                text = ", ".join(f"{a['rmse'][:, k].mean() / p['rmse'][:, k].mean():.2f}"
-                                 for k in (2, 3))
-                if burn:
-                    text += "; " + ", ".join(
-                        f"{a['rmse_burn_in'][:, k].mean() / p['rmse_burn_in'][:, k].mean():.2f}"
-                        for k in (2, 3))
-                row.append(text)
+                scores = ("rmse", "rmse_burn_in") if burn else ("rmse",)
+                row.append("; ".join(", ".join(f"{r:.2f}" for r in pf_ratio(a, p, sc))
+                                     for sc in scores))
                 continue
             if key == "time":
                 if "seconds" not in a:
@@ -376,8 +373,19 @@ def mc_table1(mc: MC, paper: dict[str, Any], scenario: str, methods: list[str],
                     "its machine)")
     if references:
         caption += ("; the references over the first seeds of the same list (EKF, UKF and no "
-                    "filter start from a first-guess ensemble of the N shown in their cell name)")
+                    "filter start from a first-guess ensemble of the N shown in their cell name)"
+                    "; ratios to the PF over the PF's seeds")
     return html_table(header, rows, caption=caption)
+
+
+def pf_ratio(cell: dict[str, np.ndarray], pf: dict[str, np.ndarray],
+             score: str = "rmse") -> np.ndarray:
+    """Mean RMSE of omega1, omega2 of ``cell`` over that of the particle filter's cell ``pf``
+    (2,), both over the seeds they share (the PF's are the first of the list)."""
+    n = min(len(cell["seeds"]), len(pf["seeds"]))
+    if not np.array_equal(cell["seeds"][:n], pf["seeds"][:n]):
+        raise ValueError("the particle filter's seeds are not the first of the cell's")
+    return cell[score][:n, 2:].mean(0) / pf[score][:n, 2:].mean(0)
 
 
 def _split_name(name: str) -> tuple[str, int]:

@@ -18,7 +18,7 @@ from matplotlib.colors import LogNorm, TwoSlopeNorm
 
 from armlib.metrics import mean_interval, verdict
 from armlib.pipeline.artifacts import verified
-from armlib.pipeline.report import MC, METHOD_LABELS, Raw, html_table
+from armlib.pipeline.report import MC, METHOD_LABELS, Raw, html_table, pf_ratio
 
 __all__ = ["CLAIMS", "REPRODUCED_WITHIN", "WINDOWS", "best_match", "claim_maps",
            "dt_table", "fit_table", "load_calibration", "load_study", "pf_convergence",
@@ -155,7 +155,7 @@ def best_match(results: dict[str, dict], paper: dict,
     with_sr = [x for x in rows if x["sr_advantage"]]
     best_sr = min(with_sr, key=lambda x: x["deviation"]) if with_sr else None
     return {"evaluated": len(rows), "best": best, "best_with_sr_advantage": best_sr,
-            "sr_advantage_points": sorted({x["point"] for x in with_sr}),
+            "sr_advantage_points": [f"{x['point']} ({x['window']})" for x in with_sr],
             "reproduced": bool(best_sr and best_sr["deviation"] <= REPRODUCED_WITHIN)}
 
 
@@ -426,18 +426,22 @@ def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
             for cell in (f"enkf-{small}", f"enkf_sr-{small}", f"enkf-{large}",
                          f"enkf_sr-{large}"):
                 if cell in cells:
-                    r = cells[cell]["rmse"][:, 2:].mean(0) / cells[pf]["rmse"][:, 2:].mean(0)
+                    r = [pf_ratio(cells[cell], cells[pf], sc) for sc in ("rmse", "rmse_burn_in")
+                         if sc in cells[cell] and sc in cells[pf]]
                     ratios.append(f"{METHOD_LABELS[cell.split('-')[0]]} {cell.split('-')[1]} "
-                                  f"{r[0]:.2f} / {r[1]:.2f}")
-            out.append(f"Reference estimators, {name} set-up (mean RMSE ω1 / ω2, PF with "
-                       f"{pf_count} particles): {'; '.join(refs)}. Ratio of each EnKF's RMSE "
-                       f"to the PF's: {'; '.join(ratios)}.")
+                                  + ", after the burn-in ".join(f"{x[0]:.2f} / {x[1]:.2f}"
+                                                                for x in r))
+            out.append(f"Reference estimators, {name} set-up (mean RMSE ω1 / ω2 over every step, "
+                       f"PF with {pf_count} particles): {'; '.join(refs)}. Ratio of each EnKF's "
+                       f"RMSE to the PF's on the PF's {len(cells[pf]['seeds'])} seeds (every "
+                       f"step, after the burn-in): {'; '.join(ratios)}.")
     if results:
         best = best_match(results, paper, study_sizes)
         n_points = len(results)
         sr = best["sr_advantage_points"]
-        out.append(f"Across the scanned set-up ({n_points} points, both windows): EnKF-SR's "
-                   f"lower RMSE is supported in all four comparisons at {len(sr)} point(s)"
+        out.append(f"Across the scanned set-up ({n_points} points, each over both windows): "
+                   f"EnKF-SR's lower RMSE is supported in all four comparisons at {len(sr)} "
+                   f"of {best['evaluated']} point-windows"
                    + (f" ({', '.join(sr[:4])}{', ...' if len(sr) > 4 else ''})" if sr else "")
                    + ".")
         b, bs = best["best"], best["best_with_sr_advantage"]

@@ -115,7 +115,7 @@ def test_report_holds_every_run_and_no_outside_url(built):
     assert len(verdicts) == 12
     # the study (2 x 2 map and more), the calibration, the references and the summary
     assert stamp["study_points"] == 7 and stamp["summary"]
-    assert any(s.startswith("Across the scanned set-up (7 points") for s in stamp["summary"])
+    assert any(s.startswith("Across the scanned set-up (7 points, each") for s in stamp["summary"])
     assert len(stamp["calibrated_verdicts"]) == 8  # RMSE rows only: no times calibrated
     for label in ("Summary: what was reproduced", "The calibrated set-up", "Calibrated parameters",
                   "Table 1 under the calibrated set-up", "Particle-filter convergence",

@@ -70,7 +70,7 @@ def test_summary_names_the_closest_miss_when_nothing_reproduces():
     last = lines[-1]
     assert last.startswith("No set-up in the scanned range reproduces all eight RMSE values")
     assert "EnKF-SR's advantage holds at no point" in last
-    assert "supported in all four comparisons at 0 point(s)" in lines[-2]
+    assert "supported in all four comparisons at 0 of 8 point-windows" in lines[-2]
     # scaled paper numbers: the advantage holds, the magnitude misses by the planted 30 %
     results = _study(None)
     results["r0.001-q0.0001-g1-dt0.01"]["cells"] = _cells(True, scale=1.3)
@@ -83,11 +83,11 @@ def test_summary_names_the_closest_miss_when_nothing_reproduces():
 
 def test_summary_reference_ratios():
     cells = _cells(False)
-    cells["pf-3000"] = {k: v / 2 for k, v in cells["enkf-200"].items()}
+    cells["pf-3000"] = {k: v if k == "seeds" else v / 2 for k, v in cells["enkf-200"].items()}
     cells["ekf-300"] = cells["enkf-200"]
     line = [s for s in st.summary({"default": _mc(cells)}, PAPER, pf_count=3000)
             if s.startswith("Reference")][0]
-    assert "PF with 3000 particles" in line and "EnKF 200 2.00 / 2.00" in line
+    assert "PF with 3000 particles" in line and "EnKF 200 2.00 / 2.00, after the burn-in 2.00 / 2.00" in line
 
 
 def test_claim_maps_and_rmse_maps_draw():
