@@ -113,6 +113,9 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
                                                   notebook_hash(notebook)])
         out.append(Job(name, notebook, parameters, digest, folder, timed))
 
+    # the calibration first: the longest execution, and one the others need not wait for
+    add("calibration", NOTEBOOKS / "calibration.py", calibration_parameters(setup),
+        "calibration")
     for run in setup.runs:
         add(run.name, NOTEBOOKS / "estimate.py",
             {"scenario": run.scenario, "method": run.method,
@@ -144,8 +147,6 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
              "ensemble_sizes": st["ensemble_sizes"],
              "seeds": list(range(first, first + st["seeds"])), "burn_in": burn_in},
             f"study/{group}")
-    add("calibration", NOTEBOOKS / "calibration.py", calibration_parameters(setup),
-        "calibration")
     cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
               "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
              for mc in setup.monte_carlo]
@@ -453,8 +454,12 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
 
     # Everything side by side, then the timing execution alone: it times the filter for the
     # paper's timing claims, and another execution on the other core would disturb it.
+    # The longest first (by the last build's times; unknown ones keep their order after
+    # them): the last executions to finish are short ones, the cores stay busy to the end.
+    side = sorted((j for j in todo if not j.timed and not j.blocks),
+                  key=lambda j: -(progress.left.get(j.folder) or 0.0))
     with ThreadPoolExecutor(max_workers=n_jobs) as pool:
-        list(pool.map(one, [j for j in todo if not j.timed and not j.blocks]))
+        list(pool.map(one, side))
     for job in todo:  # the Monte Carlo blocks merged, then the timing alone
         if job.blocks:
             one(job)

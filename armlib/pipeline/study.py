@@ -20,7 +20,7 @@ from armlib.metrics import mean_interval, verdict
 from armlib.pipeline.artifacts import verified
 from armlib.pipeline.report import MC, METHOD_LABELS, Raw, html_table, pf_ratio
 
-__all__ = ["CLAIMS", "REPRODUCED_WITHIN", "WINDOWS", "best_match", "claim_maps",
+__all__ = ["CLAIMS", "PF_CONVERGED", "REPRODUCED_WITHIN", "WINDOWS", "best_match", "claim_maps",
            "dt_table", "fit_table", "load_calibration", "load_study", "pf_convergence",
            "rmse_maps", "summary"]
 
@@ -34,6 +34,9 @@ CLAIMS = (("EnKF-SR − EnKF, N = 200", ("enkf_sr", 200), ("enkf", 200)),
           ("EnKF-SR 300 − 200", ("enkf_sr", 300), ("enkf_sr", 200)))
 #: A mean RMSE "reproduces" the paper's value within this relative deviation
 REPRODUCED_WITHIN = 0.05
+#: The particle filter counts as converged while its RMSE is at most this many times the best
+#: Kalman filter's (EKF or UKF) on its seeds
+PF_CONVERGED = 1.25
 STATES = ((2, "ω1"), (3, "ω2"))
 PAPER_CELLS = ("enkf-200", "enkf_sr-200", "enkf-300", "enkf_sr-300")
 
@@ -431,10 +434,19 @@ def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
                     ratios.append(f"{METHOD_LABELS[cell.split('-')[0]]} {cell.split('-')[1]} "
                                   + ", after the burn-in ".join(f"{x[0]:.2f} / {x[1]:.2f}"
                                                                 for x in r))
+            kalman = [c for c in cells if c.split("-")[0] in ("ekf", "ukf")]
+            warn = ""
+            if kalman:
+                best_kf = min(kalman, key=lambda c: cells[c]["rmse"][:, 2:].mean())
+                worse = 1.0 / pf_ratio(cells[best_kf], cells[pf]).max()
+                if worse > PF_CONVERGED:
+                    warn = (f" The particle filter has not converged here: its RMSE is "
+                            f"{worse:.1f} times the {METHOD_LABELS[best_kf.split('-')[0]]}'s "
+                            "on its seeds, so it is no yardstick for this set-up.")
             out.append(f"Reference estimators, {name} set-up (mean RMSE ω1 / ω2 over every step, "
                        f"PF with {pf_count} particles): {'; '.join(refs)}. Ratio of each EnKF's "
                        f"RMSE to the PF's on the PF's {len(cells[pf]['seeds'])} seeds (every "
-                       f"step, after the burn-in): {'; '.join(ratios)}.")
+                       f"step, after the burn-in): {'; '.join(ratios)}.{warn}")
     if results:
         best = best_match(results, paper, study_sizes)
         n_points = len(results)

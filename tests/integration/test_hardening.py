@@ -87,7 +87,7 @@ def test_interrupted_build_ends_in_one_line_and_resumes(built, tmp_path, signum,
     assert proc.returncode == code, (rest, err)
     assert "Traceback" not in rest + err and err.strip() == ""
     last = rest.strip().splitlines()[-1]
-    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 13 executions finished, the rest "
+    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 22 executions finished, the rest "
                          r"will run next time", last)
     assert found, last
     assert not (out / ".tmp").exists()
@@ -95,7 +95,7 @@ def test_interrupted_build_ends_in_one_line_and_resumes(built, tmp_path, signum,
     assert _kernels() <= kernels_before  # the running kernels were stopped
     again = pipeline(params_dir, out)
     done = int(found.group(1))
-    assert f"{13 - done} of 13 executions to run ({done} up to date)" in again.stdout
+    assert f"{22 - done} of 22 executions to run ({done} up to date)" in again.stdout
 
 
 def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):

@@ -88,6 +88,11 @@ def test_summary_reference_ratios():
     line = [s for s in st.summary({"default": _mc(cells)}, PAPER, pf_count=3000)
             if s.startswith("Reference")][0]
     assert "PF with 3000 particles" in line and "EnKF 200 2.00 / 2.00, after the burn-in 2.00 / 2.00" in line
+    assert "has not converged" not in line
+    cells["pf-3000"] = {k: v if k == "seeds" else v * 3 for k, v in cells["enkf-200"].items()}
+    line = [s for s in st.summary({"default": _mc(cells)}, PAPER, pf_count=3000)
+            if s.startswith("Reference")][0]
+    assert "The particle filter has not converged here: its RMSE is 3.0 times the EKF's" in line
 
 
 def test_claim_maps_and_rmse_maps_draw():
@@ -121,8 +126,8 @@ CASES = [
     (lambda d: d["study"]["dt"].update(value=[0.03]), "key 'study.dt': got [0.03]; expected time steps that divide the horizon (10.0 s)"),
     (lambda d: d["study"]["burn_in"].update(value=10.0), "key 'study.burn_in': got 10.0; expected less than the horizon"),
     (lambda d: d["study"]["seeds"].update(value=1), "key 'study.seeds': got 1; expected an integer >= 2 in runs"),
-    (lambda d: d["calibration"]["start"].update(value=[0.005]), "key 'calibration.start': got [0.005]; expected 2 numbers, one per parameter (r_sd, q_sd)"),
-    (lambda d: d["calibration"]["start"].update(value=[0.5, 0.001]), "key 'calibration.start': got [0.5, 0.001]; expected each start strictly between its bounds (r_sd: 0.0002 < 0.5 < 0.25)"),
+    (lambda d: d["calibration"]["start"].update(value=[0.005]), "key 'calibration.start': got [0.005]; expected 2 numbers, one per parameter (r_sd, guess_omega_sd)"),
+    (lambda d: d["calibration"]["start"].update(value=[0.5, 1.0]), "key 'calibration.start': got [0.5, 1.0]; expected each start strictly between its bounds (r_sd: 0.0002 < 0.5 < 0.25)"),
     (lambda d: d["calibration"]["parameters"].update(value=["r_sd", "tau"]), "expected names from r_sd, q_sd, guess_omega_sd (unknown: tau)"),
     (lambda d: d["references"]["pf_particles"].update(value=[300, 300]), "key 'references.pf_particles': got [300, 300]; expected a list of integers >= 2, each once (repeated: 300)"),
     (lambda d: d.pop("references"), "key 'references': missing"),
