@@ -186,7 +186,10 @@ def _heat(ax, xs, ys, values, norm, cmap, annotate):
     ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
     ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=7)
     for (j, i), text in annotate.items():
-        ax.text(i, j, text, ha="center", va="center", fontsize=6.5)
+        r, g, b, _ = im.cmap(im.norm(values[j, i]))
+        dark = 0.299 * r + 0.587 * g + 0.114 * b < 0.5  # white text on dark cells
+        ax.text(i, j, text, ha="center", va="center", fontsize=6.5,
+                color="white" if dark else "black")
     return im
 
 
