@@ -68,6 +68,7 @@ def _notebook_text(path: Path) -> str:
     return path.read_text()
 
 
+@functools.cache  # once per notebook and build: the same closure is parsed for every job
 def notebook_hash(path: Path, modules: tuple[str, ...] = (),
                   data: tuple[Path, ...] = ()) -> str:
     """The code an execution of notebook ``path`` runs: its text and the armlib modules it
