@@ -89,7 +89,7 @@ def _interrupt(params_dir: Path, out: Path, signum: int) -> int:
     assert proc.returncode == 128 + signum, (rest, err)
     assert "Traceback" not in rest + err and err.strip() == "", err
     last = rest.strip().splitlines()[-1]
-    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 13 executions finished, the rest "
+    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 22 executions finished, the rest "
                          r"will run next time", last)
     assert found, last
     assert not (out / ".tmp").exists()
@@ -105,7 +105,7 @@ def test_ctrl_c_and_sigterm_end_in_one_line_and_the_next_build_resumes(built, tm
     second = _interrupt(params_dir, out, signal.SIGTERM)         # exit 143, resuming
     assert second > first
     again = pipeline(params_dir, out)
-    assert f"{13 - second} of 13 executions to run ({second} up to date)" in again.stdout
+    assert f"{22 - second} of 22 executions to run ({second} up to date)" in again.stdout
 
 
 def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):
