@@ -23,9 +23,10 @@ PY := $(VENV)/bin/python
 ENV_STAMP := $(VENV)/.installed-$(PYVER)
 # pip prints a line for every find-links folder it skips on this machine; hide only those.
 QUIET := grep -v 'is ignored: it is neither a file nor a directory' || true
-# pip's "Collecting" lines, counted into one progress line every 20 packages.
+# pip's line per package (Collecting or Processing it, or Ignoring it for another Python),
+# counted into one progress line every 20 packages.
 PACKAGES = $(shell grep -c '^[A-Za-z0-9_.-]*==' environment.lock)
-COUNT := awk -v total=$(PACKAGES) '/^Collecting /{n++; if (n % 20 == 0 || n == total) \
+COUNT := awk -v total=$(PACKAGES) '/^(Collecting|Processing|Ignoring) /{n++; if (n % 20 == 0 || n == total) \
 	{printf "[env]   %d of %d packages\n", n, total; fflush()}} /^ERROR|^error/{print; fflush()}'
 RUN ?=
 UV_VERSION := 0.13.14
