@@ -44,8 +44,13 @@ def test_table1_rows_present(page):
     for cell in ("EnKF, N = 20", "EnKF-SR, N = 20", "EnKF, N = 30", "EnKF-SR, N = 30"):
         assert cell in header
     labels = [row[0] for row in tables[0][1:]]
-    assert labels == ["RMSE ω1 shoulder (rad/s)", "RMSE ω2 elbow (rad/s)",
-                      "median filter time (CPU s)", "accuracy ω1, ω2 (%; the paper: > 96)"]
+    assert labels[:6] == ["RMSE ω1 shoulder (rad/s)", "RMSE ω2 elbow (rad/s)",
+                          "RMSE ω1 after the burn-in (rad/s)", "RMSE ω2 after the burn-in (rad/s)",
+                          "median filter time (CPU s)", "accuracy ω1, ω2 (%; the paper: > 96)"]
+    # the reference estimators' columns, and each filter's RMSE over the particle filter's
+    for cell in ("EKF", "UKF", "particles"):
+        assert any(cell in h for h in header), header
+    assert labels[6:] == ["RMSE ω1, ω2 / the PF's (all steps; after the burn-in)"]
 
 
 def test_math_rendered(page):

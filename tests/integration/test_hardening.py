@@ -203,4 +203,4 @@ def test_a_full_disk_fails_in_one_line_within_seconds(built, small_disk):
     assert time.monotonic() - start < 240  # no hang: the first write that does not fit fails
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "No space left on device" in proc.stderr and "Traceback" not in proc.stderr
-    assert proc.stderr.startswith("error: run free-enkf-20 failed: ")
+    assert re.match(r"error: run free-enkf-\d+ failed: ", proc.stderr), proc.stderr
