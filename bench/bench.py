@@ -496,7 +496,8 @@ def section_dapper(setup, cfg, out):
 
 
 # ----------------------------------------------------------------- the whole pipeline
-_CATEGORIES = (("simulation and filtering", ("experiment.run(", "experiment.monte_carlo(")),
+_CATEGORIES = (("simulation and filtering", ("experiment.run(", "experiment.monte_carlo(",
+                                             "monte_carlo_means(")),
                ("recording", ("write_recording",)))
 
 
