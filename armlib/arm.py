@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "STATE_NAMES",
     "Arm",
     "accelerations",
     "arm_constants",
@@ -39,6 +40,10 @@ __all__ = [
     "stage_torques",
     "state_derivative",
 ]
+
+#: The arm's state x = (theta1, theta2, omega1, omega2) (rad, rad, rad/s, rad/s): its
+#: components' names, in state-vector order, wherever they are named.
+STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "omega1", "omega2")
 
 
 @dataclass(frozen=True)

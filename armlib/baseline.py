@@ -33,7 +33,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.signal import lfilter, savgol_coeffs
 
 from armlib.filters import Assimilation, Transition
 
@@ -47,6 +46,10 @@ METHOD = "baseline"
 
 def _coefficients(length: int, order: int, dt: float, deriv: int) -> np.ndarray:
     """FIR taps c (length,), y_k = sum_j c_j z_{k-j}: the end-point fit over `length` samples."""
+    # scipy.signal is imported where it is used: it takes half a second to import, and every
+    # process that reads the method registry (a no-op build, too) imports this module.
+    from scipy.signal import savgol_coeffs
+
     if length == 1:
         return np.array([1.0 if deriv == 0 else 0.0])
     return savgol_coeffs(length, min(order, length - 1), deriv=deriv, delta=dt,
@@ -68,6 +71,8 @@ def causal_savgol(signal: np.ndarray, dt: float, *, window: int = WINDOW, order:
         raise ValueError(f"deriv must be 0 or 1, got {deriv}")
     z = np.asarray(signal, dtype=float)
     steps = z.shape[-2]
+    from scipy.signal import lfilter  # see _coefficients
+
     taps = _coefficients(window, order, dt, deriv)
     out = lfilter(taps, 1.0, z, axis=-2)
     gain = np.full(steps, np.sqrt(np.sum(taps**2)))

@@ -16,10 +16,12 @@ from typing import Any, Protocol
 import numpy as np
 
 from armlib import compiled, methods, metrics  # noqa: F401  (registers the "numba" backend and the reference methods)
+from armlib.arm import STATE_NAMES
 from armlib.filters import Assimilation, assimilate
 from armlib.scenario import Noise, Scenario, Truth, first_guess, simulate
 
-__all__ = ["Outcome", "Setup", "generators", "monte_carlo", "run", "run_batch", "score"]
+__all__ = ["STATE_NAMES", "Outcome", "Setup", "generators", "monte_carlo", "run", "run_batch",
+           "score"]
 
 
 class Setup(Protocol):
@@ -34,7 +36,6 @@ class Setup(Protocol):
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario: ...
 
-STATE_NAMES = ("theta1", "theta2", "omega1", "omega2")
 #: The experiments' backend: armlib.compiled. backend="numpy" runs the reference code.
 BACKEND = "numba"
 

@@ -45,6 +45,7 @@ import matplotlib.pyplot as plt
 from IPython.display import HTML, display
 
 from armlib import experiment, kinematics
+from armlib.arm import STATE_NAMES
 from armlib.pipeline import artifacts, params
 
 setup = params.load(params_dir)
@@ -111,7 +112,7 @@ plt.show()
 # $=\overline{e^2}/\overline{\sigma^2}$, near 1 when the spread matches the error.
 
 # %%
-names = experiment.STATE_NAMES
+names = STATE_NAMES
 units = ("rad", "rad", "rad/s", "rad/s")
 rows = "".join(
     f"<tr><td>{n}</td><td>{out.scores['rmse'][i]:.5f} {units[i]}</td>"

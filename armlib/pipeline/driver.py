@@ -326,10 +326,11 @@ def _execute(job: Job, out: Path, state: _State, executor, extra: dict[str, Any]
 
 
 class _Progress:
-    """``[k/K] NAME: done in S s, about M min left``, estimated from the last build's times."""
+    """``NAME: executing X.py`` when an execution starts; ``[k/K] NAME: done in S s, about M min
+    left`` when it ends (k: executions finished so far), estimated from the last build's times."""
 
     def __init__(self, todo: list[Job], previous: dict[str, float], n_jobs: int):
-        self.total, self.started, self.done, self.n_jobs = len(todo), 0, 0, max(1, n_jobs)
+        self.total, self.done, self.n_jobs = len(todo), 0, max(1, n_jobs)
         self.observed: list[float] = []
         self.left = {j.folder: previous.get(j.folder) for j in todo}
         self.lock = threading.Lock()
@@ -346,12 +347,9 @@ class _Progress:
         return f", about {minutes:.1f} min left" if minutes >= 0.1 else ", under 10 s left"
 
     def start(self, job: Job) -> None:
-        with self.lock:
-            self.started += 1
-            k = self.started
         what = f"merging {len(job.blocks)} blocks" if job.notebook is None else \
             f"executing {job.notebook.name}"
-        _log(f"[{k}/{self.total}] {job.name}: {what}")
+        _log(f"{job.name}: {what}")
 
     def finish(self, job: Job, seconds: float | None) -> None:
         with self.lock:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from armlib import experiment
+from armlib.arm import STATE_NAMES
 from armlib.pipeline import artifacts
 
 __all__ = ["merge_blocks", "summary"]
@@ -33,7 +33,7 @@ def summary(arrays: dict[str, np.ndarray], steps: dict[str, int]) -> dict[str, A
         rmse = arrays[f"{scenario}/rmse"]
         out[scenario] = {
             "seeds": len(rmse), "steps": n_steps,
-            "rmse_mean": dict(zip(experiment.STATE_NAMES, rmse.mean(0), strict=True)),
+            "rmse_mean": dict(zip(STATE_NAMES, rmse.mean(0), strict=True)),
             "batch_seconds_per_run_step":
                 float(arrays[f"{scenario}/batch_seconds"]) / (len(rmse) * n_steps),
         }

@@ -85,7 +85,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from armlib.arm import Arm
+from armlib.arm import STATE_NAMES, Arm
 from armlib.kinematics import forward
 
 __all__ = [
@@ -104,8 +104,6 @@ __all__ = [
     "write_recording",
 ]
 
-#: Names of the four state components, in state-vector order (also the entity names).
-STATE_NAMES: tuple[str, str, str, str] = ("theta1", "theta2", "omega1", "omega2")
 _UNITS = ("rad", "rad", "rad/s", "rad/s")
 _TIMELINE = "t"
 

@@ -9,6 +9,7 @@ of the HTML exporter or of the report's tables changes the report's hash and no 
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
 from collections.abc import Iterable
 from pathlib import Path
@@ -31,6 +32,13 @@ def _module_file(name: str, package: Path) -> Path | None:
 
 def imported_modules(source: str, package: Path = PACKAGE) -> set[str]:
     """Names of the armlib modules that Python ``source`` imports (any depth, any scope)."""
+    return set(_imported(source, package))
+
+
+@functools.lru_cache(maxsize=512)
+def _imported(source: str, package: Path) -> frozenset[str]:
+    """``imported_modules``, parsed once per text in a process (a build hashes the same
+    library modules for every notebook)."""
     found = set()
     for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
@@ -44,7 +52,7 @@ def imported_modules(source: str, package: Path = PACKAGE) -> set[str]:
             if name == "armlib" or name.startswith("armlib."):
                 if _module_file(name, package) is not None:
                     found.add(name)
-    return found
+    return frozenset(found)
 
 
 def module_closure(sources: Iterable[str], package: Path = PACKAGE) -> list[Path]:

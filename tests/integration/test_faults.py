@@ -70,7 +70,7 @@ def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(
                                      if p.parts[:2] == ("runs", folder.name))
     # the next report executes only what is missing: not the runs that had finished
     rerun = pipeline(params_dir, out)
-    executed = set(re.findall(r"\[pipeline\] \[\d+/\d+\] (\S+): executing ", rerun.stdout))
+    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", rerun.stdout))
     runs = {f.name for f in (out / "runs").iterdir()}
     assert executed & runs == runs - changed
     seeds = {json.loads((f / "metrics.json").read_text())["seed"] for f in (out / "runs").iterdir()}

@@ -138,7 +138,7 @@ def test_damaged_runs_are_executed_again_and_say_so(built, tmp_path):
             in proc.stdout
         assert artifacts.check_manifest(out / "runs" / name) is None
         assert '"seed": 1' in (out / "runs" / name / "metrics.json").read_text()
-    executed = set(re.findall(r"\] (\S+): executing ", proc.stdout))
+    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", proc.stdout))
     assert executed == {*DAMAGES, "report"}  # those runs, and the report that reads them
 
 
