@@ -71,7 +71,7 @@ lint: $(ENV_STAMP)
 	@$(VENV)/bin/ruff check armlib tests tools notebooks bench
 
 bench: $(ENV_STAMP)
-	@$(PY) bench/bench.py
+	@$(PY) bench/bench.py $(if $(DAPPER),--dapper-path $(DAPPER),)
 	@$(PY) bench/cluster.py
 
 lab: $(ENV_STAMP)

@@ -29,7 +29,8 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
                    "colorama~=0.4.1" "tabulate~=0.8.3" "pathos~=0.3" "dill==0.3.8" \
                    "patlib==0.3.7" "struct-tools==0.2.5" "mpl-tools==0.4.1" \
                    "threadpoolctl>=3,<4" ipdb ppft pox multiprocess
-               PYTHONPATH=/tmp/dapper-site python bench/bench.py --section dapper
+               make bench DAPPER=/tmp/dapper-site
+               (or: python bench/bench.py --dapper-path /tmp/dapper-site --section dapper)
 
            (--no-deps: numpy, scipy and matplotlib stay the environment's.)
 - pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
@@ -641,7 +642,12 @@ def main(argv=None) -> int:
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
+    ap.add_argument("--dapper-path", type=Path,
+                    help="a folder DAPPER is installed in aside (pip install --target): "
+                         "put on this process's path only, not on the pipeline's")
     a = ap.parse_args(argv)
+    if a.dapper_path:
+        sys.path.append(str(a.dapper_path.resolve()))
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
