@@ -295,6 +295,14 @@ def _mc_cell(mc: MC, scenario: str, method: str, size: int) -> dict[str, np.ndar
             if k.startswith(f"{scenario}/") and np.ndim(v) > 0}  # per-seed arrays only
 
 
+def _digits(digits: int, width: float) -> int:
+    """Decimals to print an interval of this width with: ``digits``, or more (up to 12) when
+    the interval is narrower than a unit of the last one (it would print as zeros)."""
+    if not np.isfinite(width) or width <= 0 or width >= 10.0**-digits:
+        return digits
+    return min(12, int(np.ceil(-np.log10(width))) + 1)
+
+
 def _fmt_interval(samples: np.ndarray, digits: int = 4) -> str:
     from armlib.metrics import mean_interval
 
@@ -458,7 +466,7 @@ def claims(mc: MC, scenario: str, sizes: tuple[int, int] = (200, 300),
         d = _paired(mc, scenario, a, b, key, score)
         mean, low, high = mean_interval(d)
         v = verdict(low, high, sign)
-        digits = 5 if unit == "rad/s" else 4
+        digits = _digits(5 if unit == "rad/s" else 4, high - low)
         theirs = _paper_difference(paper, a, b, key) if key != "time" else None
         if key == "time":
             base = np.median(_mc_cell(mc, scenario, *b)["seconds"])

@@ -402,8 +402,10 @@ def summary(tables: dict[str, MC], paper: dict, results: dict | None = None,
             continue
         where = ""
         if name == "calibrated" and fit is not None:
-            where = " (" + ", ".join(f"{n} = {v:.3g} ± {s:.2g}" for n, v, s in
-                                     zip(fit["names"], fit["values"], fit["sd"], strict=True))
+            where = " (" + ", ".join(
+                f"{n} = {v:.3g} ± {s:.2g}" + (" at its bound" if b else "") for n, v, s, b in
+                zip(fit["names"], fit["values"], fit["sd"],
+                    fit.get("at_bound", [False] * len(fit["names"])), strict=True))
             where += f"; fit residual {', '.join(f'{100 * r:+.1f} %' for r in fit['residual'])})"
         ok = dev <= REPRODUCED_WITHIN
         out.append(

@@ -65,3 +65,11 @@ def test_claims_refuse_unpaired_seeds():
 def test_sweep_figure_draws_every_method():
     fig = report.sweep_figure(_mc(-0.001, 0.0), "free", PAPER)
     assert len(fig.axes) == 3 and len(fig.axes[2].lines) >= 2
+
+
+def test_a_narrow_interval_is_printed_with_enough_decimals_to_show_it():
+    # calibrated set-ups give paired differences of 1e-7 rad/s: five decimals print zeros
+    assert report._digits(5, 1e-3) == 5 and report._digits(5, 1e-5) == 5
+    assert report._digits(5, 2e-7) == 8
+    assert f"{-1.2e-7:+.{report._digits(5, 6e-8)}f}" == "-0.000000120"
+    assert report._digits(4, 0.0) == 4 and report._digits(4, float("nan")) == 4
