@@ -543,20 +543,26 @@ def section_pipeline(setup, cfg, out):
         start = time.perf_counter()
         subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
         noop = time.perf_counter() - start
-        timings = json.loads((tmp / "reports" / "timings.json").read_text())
-        split = _split(tmp / "reports", timings)
+        out["pipeline"] = pipeline_summary(tmp / "reports", full, noop, quick=bool(extra))
+
+
+def pipeline_summary(reports: Path, full: float, noop: float, *, quick: bool) -> dict:
+    """The bench's record of a build into ``reports`` (full and no-op wall seconds given):
+    its executions, the work per category and the study's executions per minute; printed."""
+    timings = json.loads((reports / "timings.json").read_text())
+    split = _split(reports, timings)
     study = [v for k, v in timings["executions"].items() if k.startswith("study/")]
-    out["pipeline"] = {"full_seconds": full, "noop_seconds": noop, "quick": bool(extra),
-                       "executions": len(timings["executions"]), "jobs": timings["jobs"],
-                       "work_seconds": split,
-                       "study": {"executions": len(study), "seconds": sum(study),
-                                 "per_minute": 60 * len(study) / max(sum(study), 1e-9)}}
     print(f"\nmake report, warm environment: full rebuild {full:.1f} s wall "
           f"({len(timings['executions'])} executions, {timings['jobs']} at a time), "
           f"nothing changed {noop:.2f} s")
     total = sum(split.values())
     for k, v in split.items():
         print(f"  {k:32s} {v:7.1f} s of work ({100 * v / total:4.1f} %)")
+    return {"full_seconds": full, "noop_seconds": noop, "quick": quick,
+            "executions": len(timings["executions"]), "jobs": timings["jobs"],
+            "work_seconds": split,
+            "study": {"executions": len(study), "seconds": sum(study),
+                      "per_minute": 60 * len(study) / max(sum(study), 1e-9)}}
 
 
 def verdicts(out):

@@ -1,5 +1,10 @@
-"""The benchmark runs (quick mode, no timing assertion) so that it cannot rot."""
+"""The benchmark runs (quick mode, no timing assertion) so that it cannot rot.
 
+Its pipeline section (a whole build twice) is checked on the session's tiny build instead of a
+build of its own: the same summary of the same kind of folder, a minute less of the suite.
+"""
+
+import importlib.util
 import json
 import subprocess
 import sys
@@ -8,18 +13,39 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _bench_module():
+    spec = importlib.util.spec_from_file_location("bench", ROOT / "bench" / "bench.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_bench_quick_runs_and_writes_every_section(tmp_path):
     out = tmp_path / "bench.json"
+    sections = [a for s in ("single", "scaling", "batch", "dapper") for a in ("--section", s)]
     proc = subprocess.run([sys.executable, str(ROOT / "bench" / "bench.py"), "--quick",
-                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+                           *sections, "--out", str(out)], capture_output=True, text=True,
+                          timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     data = json.loads(out.read_text())
-    assert {"single", "scaling", "batch", "pipeline", "targets"} <= set(data)
+    assert {"single", "scaling", "batch", "targets"} <= set(data)
     for method in ("enkf", "enkf_sr"):
         row = data["single"]["methods"][method]
         assert row["fast"]["median_us"] > 0 and row["plain_numpy"]["median_us"] > 0
+        assert data["single"]["floor"]["total_us"][method] > 0  # the floor beside the total
     assert data["single"]["methods"]["enkf"]["filterpy"]["median_us"] > 0
-    split = data["pipeline"]["work_seconds"]
-    assert split["simulation and filtering"] > 0 and split["report rendering"] > 0
-    assert data["pipeline"]["noop_seconds"] < data["pipeline"]["full_seconds"]
     assert "PASS" in proc.stdout or "FAIL" in proc.stdout
+
+
+def test_bench_pipeline_summary_of_a_build(built, capsys):
+    _, out, _ = built
+    summary = _bench_module().pipeline_summary(out, 60.0, 1.0, quick=True)
+    split = summary["work_seconds"]
+    assert split["simulation and filtering"] > 0 and split["report rendering"] > 0
+    assert split["kernel start-up and papermill"] > 0
+    timings = json.loads((out / "timings.json").read_text())
+    assert summary["executions"] == len(timings["executions"])
+    assert summary["study"]["executions"] == sum(k.startswith("study/")
+                                                 for k in timings["executions"])
+    assert summary["study"]["executions"] > 0
+    assert "nothing changed 1.00 s" in capsys.readouterr().out

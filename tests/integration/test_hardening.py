@@ -128,18 +128,23 @@ DAMAGES = {  # run -> (file, what is done to it, what the pipeline says)
 }
 
 
-def test_damaged_runs_are_executed_again_and_say_so(built, tmp_path):
+def test_damaged_runs_and_a_corrupt_manifest_are_executed_again_and_say_so(built, tmp_path):
     params_dir, out = _copy(built, tmp_path)
     for name, (file, damage, _) in DAMAGES.items():
         damage(out / "runs" / name / file)
+    (out / "mc" / "enkf-20" / artifacts.MANIFEST).write_bytes(b"\xff\x00 not json")
     proc = pipeline(params_dir, out)
     for name, (file, _, says) in DAMAGES.items():
         assert f"[pipeline] {name}: {out / 'runs' / name / file} {says}; executing it again" \
             in proc.stdout
         assert artifacts.check_manifest(out / "runs" / name) is None
         assert '"seed": 1' in (out / "runs" / name / "metrics.json").read_text()
+    assert "mc-enkf-20: " in proc.stdout and "is unreadable; executing it again" in proc.stdout
+    with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
+        assert a["free/rmse"].shape == (5, 4)
     executed = set(re.findall(r"\[pipeline\] (\S+): executing ", proc.stdout))
-    assert executed == {*DAMAGES, "report"}  # those runs, and the report that reads them
+    # those executions, and the report that reads them
+    assert executed == {*DAMAGES, "mc-enkf-20", "report"}
 
 
 @settings(max_examples=60, deadline=None,
@@ -170,15 +175,6 @@ def test_any_byte_corruption_of_a_finished_run_is_detected(built, data):
     finally:
         path.write_bytes(original)
     assert artifacts.check_manifest(folder) is None
-
-
-def test_a_corrupt_manifest_means_executing_again(built, tmp_path):
-    params_dir, out = _copy(built, tmp_path)
-    (out / "mc" / "enkf-20" / artifacts.MANIFEST).write_bytes(b"\xff\x00 not json")
-    proc = pipeline(params_dir, out)
-    assert "mc-enkf-20: " in proc.stdout and "is unreadable; executing it again" in proc.stdout
-    with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
-        assert a["free/rmse"].shape == (5, 4)
 
 
 @pytest.fixture
