@@ -1,10 +1,14 @@
-"""Shared helpers of the pipeline tests: tiny params and running the real pipeline."""
+"""Shared helpers of the tests: tiny params, running the real pipeline, an arm problem."""
 
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from armlib.experiment import generators
 from armlib.pipeline import params
+from armlib.scenario import first_guess, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 DURATION = 1.0  # s: 100 steps
@@ -24,3 +28,15 @@ def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):
     if check and proc.returncode != 0:
         raise AssertionError(f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return proc
+
+
+def arm_problem(setup, scenario: str, n_members: int, seeds: list[int], duration: float):
+    """(scenario, observations (B, T, m), first-guess ensembles (B, N, n), a function giving
+    fresh filter Generators): the arm's assimilation problem for ``seeds``, as experiment runs
+    it."""
+    sc = setup.scenario(scenario, duration)
+    pairs = [generators(s) for s in seeds]
+    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
+    ens = np.stack([first_guess(truth.z[i, 0], setup.noise, n_members, p[1])
+                    for i, p in enumerate(pairs)])
+    return sc, truth.z[:, 1:], ens, lambda: [generators(s)[1] for s in seeds]

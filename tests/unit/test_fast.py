@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from helpers import arm_problem
 
 from armlib import compiled, filters
-from armlib.experiment import generators
 from armlib.filters import FilterError
-from armlib.scenario import ArmTransition, first_guess, simulate
+from armlib.scenario import ArmTransition
 
 RTOL = 1e-10
 
@@ -126,18 +126,11 @@ def test_fault_messages_match_numpy(m):
 # ------------------------------------------------------------------------------- whole runs
 
 
-def _arm_problem(setup, scenario, n_members, seeds, duration):
-    sc = setup.scenario(scenario, duration)
-    pairs = [generators(s) for s in seeds]
-    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
-    ens = np.stack([first_guess(truth.z[i, 0], setup.noise, n_members, p[1])
-                    for i, p in enumerate(pairs)])
-    return sc, truth.z[:, 1:], ens, lambda: [generators(s)[1] for s in seeds]
 
 
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
 def test_whole_run_matches_numpy_single(setup, method):
-    sc, obs, ens, rngs = _arm_problem(setup, "free", 300, [1], 10.0)  # the paper's 1000 steps
+    sc, obs, ens, rngs = arm_problem(setup, "free", 300, [1], 10.0)  # the paper's 1000 steps
     n_ = setup.noise
     args = (method, sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0])
     ref = filters.assimilate(*args, rngs()[0])
@@ -148,7 +141,7 @@ def test_whole_run_matches_numpy_single(setup, method):
 
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
 def test_whole_run_matches_numpy_batched_reach(setup, method):
-    sc, obs, ens, rngs = _arm_problem(setup, "reach", 60, [3, 4, 5], 1.5)
+    sc, obs, ens, rngs = arm_problem(setup, "reach", 60, [3, 4, 5], 1.5)
     n_ = setup.noise
     for exact in (False, True):
         args = (method, sc.transition, n_.H, n_.Q, n_.R, ens, obs)
@@ -165,7 +158,7 @@ def test_whole_run_matches_numpy_batched_reach(setup, method):
 def test_batch_is_thread_count_independent(setup, monkeypatch):
     # Each ensemble is computed by one thread in a fixed order: splitting the batch over
     # threads (or not) gives the same bits.
-    sc, obs, ens, rngs = _arm_problem(setup, "free", 1100, [1, 2, 3, 4], 0.05)
+    sc, obs, ens, rngs = arm_problem(setup, "free", 1100, [1, 2, 3, 4], 0.05)
     n_ = setup.noise
     outs = []
     for threads in (1, 2, 3):
@@ -180,7 +173,7 @@ def test_batch_is_thread_count_independent(setup, monkeypatch):
         np.testing.assert_array_equal(a, b)
     # one large ensemble: its RK4 split by rows over the threads
     big_n = compiled.threads.PARALLEL_ROWS + 100
-    sc, obs, ens, rngs = _arm_problem(setup, "free", big_n, [7], 0.03)
+    sc, obs, ens, rngs = arm_problem(setup, "free", big_n, [7], 0.03)
     args = ("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0])
     big = []
     for threads in (1, 2):
@@ -207,7 +200,7 @@ def test_generic_transition_matches_numpy():
 @pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # numpy's RK4 on inf
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
 def test_run_faults_match_numpy(setup, method):
-    sc, obs, ens, rngs = _arm_problem(setup, "free", 30, [1, 2], 0.2)
+    sc, obs, ens, rngs = arm_problem(setup, "free", 30, [1, 2], 0.2)
     n_ = setup.noise
     bad = ens.copy()
     bad[1, 4, 3] = np.inf

@@ -6,21 +6,11 @@ the Generators' states after the run, must be equal to the last bit.
 
 import numpy as np
 import pytest
+from helpers import arm_problem
 
 from armlib import compiled, filters
 from armlib.compiled import whole_run
-from armlib.experiment import generators
 from armlib.filters import FilterError
-from armlib.scenario import first_guess, simulate
-
-
-def _problem(setup, scenario, n_members, seeds, duration):
-    sc = setup.scenario(scenario, duration)
-    pairs = [generators(s) for s in seeds]
-    truth = simulate(sc, setup.noise, [p[0] for p in pairs])
-    ens = np.stack([first_guess(truth.z[i, 0], setup.noise, n_members, p[1])
-                    for i, p in enumerate(pairs)])
-    return sc, truth.z[:, 1:], ens, lambda: [generators(s)[1] for s in seeds]
 
 
 def _both(monkeypatch, *args, rngs, **kwargs):
@@ -54,7 +44,7 @@ def _same_states(a, b):
 def test_whole_run_is_the_step_path_to_the_bit(setup, monkeypatch, method, exact):
     # 150 steps: two full noise chunks and a partial one; the free arm and the reach (torque).
     for scenario, seeds, n_members in (("free", [1], 300), ("reach", [3, 4, 5], 40)):
-        sc, obs, ens, rngs = _problem(setup, scenario, n_members, seeds, 1.5)
+        sc, obs, ens, rngs = arm_problem(setup, scenario, n_members, seeds, 1.5)
         n_ = setup.noise
         single = len(seeds) == 1
         args = (method, sc.transition, n_.H, n_.Q, n_.R, ens[0] if single else ens,
@@ -70,7 +60,7 @@ def test_whole_run_is_the_step_path_to_the_bit(setup, monkeypatch, method, exact
 
 def test_whole_run_batch_is_threads_independent(setup, monkeypatch):
     # A batch big enough to be split over the threads, member by member.
-    sc, obs, ens, rngs = _problem(setup, "free", 1100, [1, 2, 3, 4], 0.7)
+    sc, obs, ens, rngs = arm_problem(setup, "free", 1100, [1, 2, 3, 4], 0.7)
     n_ = setup.noise
     outs = []
     for n_threads in (1, 2, 3):
@@ -88,7 +78,7 @@ def test_whole_run_batch_is_threads_independent(setup, monkeypatch):
 def test_whole_run_faults_are_the_step_path_s(setup, monkeypatch, method):
     # A fault at a step of the second noise chunk: the same message (method, step, cause) and
     # the Generators left as the per-step path leaves them.
-    sc, obs, ens, rngs = _problem(setup, "free", 30, [1, 2, 3], 1.0)
+    sc, obs, ens, rngs = arm_problem(setup, "free", 30, [1, 2, 3], 1.0)
     n_ = setup.noise
     bad_obs = obs.copy()
     bad_obs[2, 70] = np.inf                  # member 2: C fine, analysed ensemble not finite
@@ -119,7 +109,7 @@ def test_whole_run_declines_what_it_cannot_do_exactly(setup):
     assert whole_run.exact_product(filters.noise_factor(n_.R))
     full = np.array([[2.0, 0.5], [0.5, 1.0]])
     assert not whole_run.exact_product(filters.noise_factor(full))
-    sc, obs, ens, _ = _problem(setup, "free", 20, [1, 2], 0.1)
+    sc, obs, ens, _ = arm_problem(setup, "free", 20, [1, 2], 0.1)
     method = filters.METHODS["enkf"]
     qf, rf = filters.noise_factor(n_.Q), filters.noise_factor(n_.R)
     g = np.random.default_rng(0)
