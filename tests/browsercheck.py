@@ -17,8 +17,8 @@ from typing import Any
 
 CHROMIUM = "/usr/bin/chromium"
 
-#: Flags from .library/env/machines/python.md: without the background-networking ones
-#: Chromium keeps trying (and failing) to reach Google's hosts.
+#: Headless Chromium on a machine without a display or network: without the
+#: background-networking flags Chromium keeps trying (and failing) to reach Google's hosts.
 CHROMIUM_ARGS = [
     "--headless",
     "--no-sandbox",
