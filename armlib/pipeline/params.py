@@ -657,9 +657,16 @@ def default_point(setup: Setup) -> Point:
     """The point of noise.yaml and scenario.yaml (R, Q's velocity block, the velocities' guess
     spread as their root-mean-square diagonal values)."""
     n = setup.noise
-    return Point(float(np.sqrt(np.mean(np.diag(n.R)))),
-                 float(np.sqrt(np.mean(np.diag(n.Q)[2:]))),
-                 float(np.sqrt(np.mean(n.guess_sigma[2:] ** 2))), float(setup.dt))
+    return Point(_rms(np.sqrt(np.diag(n.R))), _rms(np.sqrt(np.diag(n.Q)[2:])),
+                 _rms(n.guess_sigma[2:]), float(setup.dt))
+
+
+def _rms(x: np.ndarray) -> float:
+    """sqrt(mean(x^2)) of x (k,) >= 0, scaled by its largest value so that no square
+    overflows (a spread of 1e200 is valid input: the filter, not this, reports it)."""
+    x = np.abs(np.asarray(x, dtype=float))
+    top = float(x.max())
+    return top * float(np.sqrt(np.mean((x / top) ** 2))) if 0.0 < top < np.inf else top
 
 
 def study_points(setup: Setup) -> list[Point]:

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import yaml
@@ -83,10 +84,14 @@ def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
     _set(params_dir, "noise.yaml", ["guess_sigma"], [0.05, 0.05, 1e200, 1e200])  # overflows
     proc = pipeline(params_dir, out, "--jobs", "1", check=False)
     assert proc.returncode == 1
-    assert "error: run free-enkf-20 failed: FilterError: enkf: step 0: forecast ensemble is " \
-           "not finite" in proc.stderr
-    assert f"see {out / 'failed' / 'free-enkf-20' / 'estimate.ipynb'}" in proc.stderr
-    assert "FilterError" in (out / "failed" / "free-enkf-20" / "estimate.ipynb").read_text()
+    # Every execution fails on these params; the first to start (the longest by the last
+    # build's times, so any of them) stops the build and names itself.
+    found = re.fullmatch(r"error: run (\S+) failed: FilterError: \w+: step 0: forecast "
+                         r"[^\n]*not finite[^\n]*\n  see (\S+)\n", proc.stderr)
+    assert found, proc.stderr
+    first, notebook = found.groups()
+    assert notebook.startswith(f"{out / 'failed' / first}/") and notebook.endswith(".ipynb")
+    assert "FilterError" in Path(notebook).read_text()
     assert _snapshot(out) == before                 # every earlier result exactly as it was
 
 
