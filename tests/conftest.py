@@ -2,11 +2,17 @@ from pathlib import Path
 
 import pytest
 from helpers import pipeline, tiny_params
+from hypothesis import settings
 
 from armlib.arm import Arm
 from armlib.pipeline import params
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# The property tests draw the same examples on every run and every Python (a failure is
+# reproduced by running the suite again, not by luck); no example database is written.
+settings.register_profile("armlib", derandomize=True, database=None)
+settings.load_profile("armlib")
 
 
 @pytest.fixture(scope="session")

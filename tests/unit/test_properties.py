@@ -44,12 +44,19 @@ def test_sr_posterior_is_the_kalman_update_of_its_prior(problem, exact):
     mean, cov = _kalman(x, h, r, z)
     aa = xa - xa.mean(0)
     scale = max(1.0, np.abs(cov).max(), np.abs(x).max() ** 2)
-    np.testing.assert_allclose(aa.T @ aa / (len(x) - 1), cov, rtol=0, atol=1e-9 * scale)
-    # 1e-8: the m x m eigen form (C and X2 X2^T eigen-decomposed) loses up to ~1e-9 relative
-    # on ill-conditioned random problems (N = 4 members, m = 3 observations)
-    np.testing.assert_allclose(xa.mean(0), mean, rtol=0, atol=1e-8 * np.sqrt(scale))
+    # Rounding grows with the condition number of the innovation covariance C = H P H^T + R
+    # (the m x m eigen form solves with it): over 3000 random problems the errors stayed
+    # below 1e-14 cond(C) of the scales below. 1e-12 cond(C), and never looser than 1e-6
+    # relative, which a wrong analysis (errors of order 1) cannot pass.
+    a = x - x.mean(0)
+    c = h @ (a.T @ a / (len(x) - 1)) @ h.T + r
+    tol = min(1e-6, 1e-12 * np.linalg.cond(c))
+    np.testing.assert_allclose(aa.T @ aa / (len(x) - 1), cov, rtol=0, atol=tol * scale)
+    # the mean's scale: the prior's, plus how far the analysis moves it
+    reach = np.sqrt(scale) + np.abs(mean - x.mean(0)).max()
+    np.testing.assert_allclose(xa.mean(0), mean, rtol=0, atol=tol * reach)
     # anomalies sum to zero about the analysed mean: the transform preserves the mean
-    assert np.abs((xa - mean).sum(0)).max() <= 1e-9 * np.sqrt(scale) * len(x)
+    assert np.abs((xa - mean).sum(0)).max() <= tol * reach * len(x)
 
 
 @settings(max_examples=50, deadline=None)
