@@ -18,7 +18,15 @@ from matplotlib.colors import LogNorm, TwoSlopeNorm
 
 from armlib.metrics import mean_interval, verdict
 from armlib.pipeline.artifacts import verified
-from armlib.pipeline.report import MC, METHOD_LABELS, Raw, html_table, pf_ratio
+from armlib.pipeline.report import (
+    MC,
+    METHOD_LABELS,
+    Raw,
+    _mc_cell,
+    _split_name,
+    html_table,
+    pf_ratio,
+)
 
 __all__ = ["CLAIMS", "PF_CONVERGED", "REPRODUCED_WITHIN", "WINDOWS", "best_match", "claim_maps",
            "dt_table", "fit_table", "load_calibration", "load_study", "pf_convergence",
@@ -111,13 +119,10 @@ def _paper_diff(paper: dict, a, b, state: int) -> float:
 
 
 def _mc_cells(mc: MC, scenario: str = "free") -> dict[str, dict[str, np.ndarray]]:
-    """A report.MC as study cells {METHOD-N: {score: (S, 4)}} on one scenario."""
-    out = {}
-    for name, (_, a) in mc.items():
-        cell = {k.split("/", 1)[1]: v for k, v in a.items() if k.startswith(f"{scenario}/")}
-        if "rmse" in cell:
-            out[name] = cell
-    return out
+    """A report.MC as study cells {METHOD-N: {score: (S, 4)}} on one scenario (the cells with
+    results there: ``report._mc_cell`` of each)."""
+    cells = {name: _mc_cell(mc, scenario, *_split_name(name)) for name in mc}
+    return {name: cell for name, cell in cells.items() if cell is not None}
 
 
 def _max_deviation(cells: dict, paper: dict, score: str,
