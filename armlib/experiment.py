@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -24,15 +24,21 @@ __all__ = ["STATE_NAMES", "Outcome", "Setup", "generators", "monte_carlo", "run"
            "score"]
 
 
+class FilterChoice(Protocol):
+    """The filter's options of a set-up: sr_obs_cov, "sampled" or "exact"."""
+
+    sr_obs_cov: str
+
+
 class Setup(Protocol):
     """What a run needs of its set-up (``armlib.pipeline.params.Setup`` is one, read from YAML).
 
-    noise: the noise model; options["filter"]["sr_obs_cov"]: "sampled" or "exact";
+    noise: the noise model; filter.sr_obs_cov: "sampled" or "exact";
     scenario(name, duration): the named scenario, optionally with another horizon (s).
     """
 
     noise: Noise
-    options: dict[str, Any]
+    filter: FilterChoice
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario: ...
 
@@ -95,7 +101,7 @@ def _scores(truth: Truth, result: Assimilation, burn_in_steps: int) -> dict[str,
 
 
 def _filter_options(setup: Setup) -> dict:
-    return {"exact_obs_cov": setup.options["filter"]["sr_obs_cov"] == "exact"}
+    return {"exact_obs_cov": setup.filter.sr_obs_cov == "exact"}
 
 
 def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int, *,

@@ -67,6 +67,7 @@ from armlib.arm import rk4_arm  # noqa: E402
 from armlib.experiment import generators  # noqa: E402
 from armlib.pipeline import params  # noqa: E402
 from armlib.scenario import first_guess, simulate  # noqa: E402
+from bench.quick import write_quick_copy  # noqa: E402
 
 # The ensemble filters (those with a compiled kernel); the reference estimators (pf, ekf, ...)
 # have their own whole-run functions and no fast path to measure.
@@ -173,7 +174,7 @@ class Problem:
         self.rngs = [p[1] for p in pairs]
         self.obs = truth.z[:, 1:steps + 1]
         self.single = len(seeds) == 1
-        self.exact = setup.options["filter"]["sr_obs_cov"] == "exact"
+        self.exact = setup.filter.sr_obs_cov == "exact"
 
     def args(self, steps):
         n = self.setup.noise
@@ -533,7 +534,7 @@ def section_pipeline(setup, cfg, out):
         extra = []
         params_dir = ROOT / "params"
         if cfg.get("pipeline_quick"):
-            params_dir = params.write_quick_copy(ROOT / "params", tmp / "params")
+            params_dir = write_quick_copy(ROOT / "params", tmp / "params")
             extra = ["--duration", "1"]
         cmd = [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
                "--out", str(tmp / "reports"), *extra]

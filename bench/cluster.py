@@ -2,7 +2,7 @@
 
     python bench/cluster.py [--out reports/bench-cluster.json]
 
-Runs the tiny pipeline (params.write_quick_copy: a few dozen members, a handful of seeds, 1 s
+Runs the tiny pipeline (bench/quick.py: a few dozen members, a handful of seeds, 1 s
 horizons) from clean folders twice: with the local executor (2 side by side) and through a
 Dask cluster of 2 single-thread workers started here with the dask CLI on 127.0.0.1. Reports
 the executions per minute of both and the per-task overhead of Dask (a task's wall time seen by
@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from armlib.pipeline import params  # noqa: E402
+from bench.quick import write_quick_copy  # noqa: E402
 
 BIN = Path(sys.executable).parent
 TARGET_OVERHEAD_S = 0.5
@@ -59,7 +59,7 @@ def main() -> int:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-cluster-") as tmp:
         tmp = Path(tmp)
-        params_dir = params.write_quick_copy(ROOT / "params", tmp / "params")
+        params_dir = write_quick_copy(ROOT / "params", tmp / "params")
         local = _pipeline(params_dir, tmp / "local")
         port = _port()
         address = f"tcp://127.0.0.1:{port}"
@@ -89,7 +89,7 @@ def main() -> int:
     median = overheads[len(overheads) // 2] if overheads else float("nan")
     result = {"local": local, "dask": dask, "median_task_overhead_seconds": median,
               "target_overhead_seconds": TARGET_OVERHEAD_S}
-    print("tiny pipeline (params.write_quick_copy, 1 s horizons), this machine:")
+    print("tiny pipeline (bench/quick.py, 1 s horizons), this machine:")
     for name, r in (("local, 2 side by side", local), ("Dask, 2 workers x 1 thread", dask)):
         print(f"  {name:28s} {r['executions']} executions in {r['wall_seconds']:.1f} s: "
               f"{r['executions_per_minute']:.1f} per minute")

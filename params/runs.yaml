@@ -1,6 +1,6 @@
 # Which runs make up the report. Every combination of the lists in `table1` is one papermill
 # execution of notebooks/estimate.ipynb (named SCENARIO-METHOD-N); adding a method or an
-# ensemble size is one edit here.
+# ensemble size is one edit here. `limits.memory` is the memory every execution must fit in.
 table1:
   scenarios:      {value: [free, reach], unit: "1", source: "free: paper eq. 2; reach: the paper's title (docs/setup.md)"}
   methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
@@ -22,3 +22,5 @@ sweep:
   ensemble_sizes: {value: [10, 20, 50, 100, 200, 300, 500, 1000, 3000], unit: members, source: "assumed: roughly log-spaced from 10 to 3000, with the paper's 200 and 300 (more: add sizes here)"}
   seeds:          {value: 20, unit: runs, source: "assumed: seeds per sweep point (Table 1 cells keep monte_carlo.seeds)"}
   timing_repeats: {value: 3, unit: runs, source: "assumed: single runs timed per sweep point"}
+limits:
+  memory: {value: 8, unit: GiB, source: "assumed: the memory every execution's estimate must fit in (armlib.pipeline.memory), stated here rather than read from the machine so that every machine gives the same answer; raise it on a larger machine"}

@@ -1,5 +1,6 @@
 """Shared helpers of the tests: tiny params, running the real pipeline, an arm problem."""
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -7,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from armlib.experiment import generators
-from armlib.pipeline import params
 from armlib.scenario import first_guess, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -16,8 +16,13 @@ STEPS = 100
 
 
 def tiny_params(folder: Path) -> Path:
-    """A copy of params/ with a few dozen members and a handful of seeds."""
-    return params.write_quick_copy(ROOT / "params", folder)
+    """A copy of params/ with a few dozen members and a handful of seeds: bench/quick.py's, as
+    ``make bench`` runs it (imported by its path: the tests do not put the checkout on
+    sys.path)."""
+    spec = importlib.util.spec_from_file_location("bench_quick", ROOT / "bench" / "quick.py")
+    quick = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(quick)
+    return quick.write_quick_copy(ROOT / "params", folder)
 
 
 def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):

@@ -30,7 +30,7 @@ def viewed(tmp_path_factory: pytest.TempPathFactory) -> dict:
         path, t=out.truth.t[1:], truth=out.truth.x[1:], estimate=out.result.mean,
         spread=out.result.spread, observations=out.truth.z[1:], arm=setup.arm,
         ensembles=out.result.ensembles, application_id="armlib", recording_id="viewer-check",
-        max_ensemble_points=setup.options["recording"]["max_ensemble_points"],
+        max_ensemble_points=setup.recording.max_ensemble_points,
     )
     SHOT.parent.mkdir(exist_ok=True)
     return viewercheck.screenshot_recording(path, SHOT)

@@ -1,5 +1,8 @@
 """Validation of params/: every bad input is one line naming file, key, value and expectation."""
 
+import builtins
+import dataclasses
+import io
 import os
 import shutil
 import subprocess
@@ -12,7 +15,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armlib.pipeline import params
+from armlib.pipeline import params, schema
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -137,8 +140,17 @@ GIB = 2**30
 
 @pytest.fixture
 def memory(monkeypatch):
-    """A machine with 8 GiB available: the memory messages do not depend on this one."""
-    monkeypatch.setattr(params, "available_memory", lambda: 8 * GIB)
+    """A machine that says it has 1 kB available: the memory answers follow runs.yaml's
+    limits.memory (8 GiB), never the machine."""
+    real_open = builtins.open
+
+    def tiny_meminfo(file, *args, **kwargs):
+        if str(file) == "/proc/meminfo":
+            return io.StringIO("MemTotal: 1 kB\nMemFree: 1 kB\nMemAvailable: 1 kB\n")
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", tiny_meminfo)
+    monkeypatch.setattr(os, "sysconf", lambda name: 1)
 
 
 def sizes(key, value):
@@ -156,10 +168,13 @@ LIMIT_CASES = [
     ("scenario.yaml", lambda d: d["duration"].update(value=0.015), "key 'duration': got 0.015; expected a whole number of time steps of dt = 0.01 s"),
     ("scenario.yaml", lambda d: d["duration"].update(value=1e7), "key 'duration': got 10000000.0; expected at most 1000000 time steps of dt = 0.01 s (10000 s)"),
     ("scenario.yaml", lambda d: d["reach"]["targets"].update(value=[[0.1, 0] for _ in range(1001)]), "key 'reach.targets': got [[0.1, 0], [0.1, 0], [0.1, 0], [0.1, 0], [0.1, 0], [0.1, ...; expected a list of at most 1000 hand displacements [dx, dy] in m"),
-    ("runs.yaml", lambda d: d["monte_carlo"]["seeds"].update(value=10**9), "key 'monte_carlo.seeds': got 1000000000; expected runs that fit in memory (the seed lists of 18 Monte Carlo executions, 8000000560 seeds in all: about 1.9 TiB; 8.0 GiB available)"),
-    ("runs.yaml", sizes("table1", [200, 10**9]), "key 'table1.ensemble_sizes': got 1000000000; expected runs that fit in memory (a single run of 1000000000 members over 1000 steps, keeping every ensemble: about 34.8 TiB; 8.0 GiB available)"),
-    ("runs.yaml", sizes("sweep", [10, 10**8]), "key 'sweep.ensemble_sizes': got 100000000; expected runs that fit in memory (the Monte Carlo enkf-100000000, in batches of 1 seed over 1000 steps: about 584.1 GiB; 8.0 GiB available)"),
-    ("scenario.yaml", lambda d: d["duration"].update(value=5000.0), "key 'duration': got 5000.0; expected runs that fit in memory (the Monte Carlo enkf-200, in batches of 100 seeds over 500000 steps: about 12.5 GiB; 8.0 GiB available)"),
+    ("runs.yaml", lambda d: d["monte_carlo"]["seeds"].update(value=10**9), "key 'monte_carlo.seeds': got 1000000000; expected runs that fit in memory (the seed lists of 18 Monte Carlo executions, 8000000560 seeds in all: about 1.9 TiB; the limit is 8.0 GiB, runs.yaml key 'limits.memory')"),
+    ("runs.yaml", sizes("table1", [200, 10**9]), "key 'table1.ensemble_sizes': got 1000000000; expected runs that fit in memory (a single run of 1000000000 members over 1000 steps, keeping every ensemble: about 34.8 TiB; the limit is 8.0 GiB, runs.yaml key 'limits.memory')"),
+    ("runs.yaml", sizes("sweep", [10, 10**8]), "key 'sweep.ensemble_sizes': got 100000000; expected runs that fit in memory (the Monte Carlo enkf-100000000, in batches of 1 seed over 1000 steps: about 584.1 GiB; the limit is 8.0 GiB, runs.yaml key 'limits.memory')"),
+    ("runs.yaml", lambda d: d["limits"]["memory"].update(value=0), "key 'limits.memory': got 0; expected a positive number in GiB"),
+    ("runs.yaml", lambda d: d["limits"]["memory"].update(unit="GB"), "key 'limits.memory.unit': got 'GB'; expected 'GiB'"),
+    ("runs.yaml", lambda d: d.pop("limits"), "key 'limits': missing"),
+    ("scenario.yaml", lambda d: d["duration"].update(value=5000.0), "key 'duration': got 5000.0; expected runs that fit in memory (the Monte Carlo enkf-200, in batches of 100 seeds over 500000 steps: about 12.5 GiB; the limit is 8.0 GiB, runs.yaml key 'limits.memory')"),
 ]
 
 
@@ -237,7 +252,7 @@ DURATIONS = [
     ("3", "got '3'; expected a positive finite number in s"),
     (0.015, "got 0.015; expected a whole number of time steps of dt = 0.01 s"),
     (1e5, "got 100000.0; expected at most 1000000 time steps of dt = 0.01 s (10000 s)"),
-    (9000.0, "got 9000.0; expected runs that fit in memory (a single run of 300 members over 900000 steps, keeping every ensemble: about 9.1 GiB; 8.0 GiB available)"),
+    (9000.0, "got 9000.0; expected runs that fit in memory (a single run of 300 members over 900000 steps, keeping every ensemble: about 9.1 GiB; the limit is 8.0 GiB, runs.yaml key 'limits.memory')"),
 ]
 
 
@@ -253,8 +268,110 @@ def test_notebook_run_is_checked_against_memory(setup, memory):
         params.check_run(setup, scenario="free", method="enkf", ensemble_size=10**8, seed=1)
     assert str(err.value) == ("notebook parameters: key 'ensemble_size': got 100000000; expected "
                               "runs that fit in memory (a single run of 100000000 members over "
-                              "1000 steps, keeping every ensemble: about 3.5 TiB; 8.0 GiB "
-                              "available)")
+                              "1000 steps, keeping every ensemble: about 3.5 TiB; the limit is "
+                              "8.0 GiB, runs.yaml key 'limits.memory')")
+
+
+def _answers(*folders):
+    """What `check` answers for each folder: ok with the plan's numbers, or the error line."""
+    out = []
+    for f in folders:
+        try:
+            s = params.load(f)
+        except params.ParamsError as err:
+            out.append(str(err))
+        else:
+            out.append(("ok", s.inputs_hash("runs.yaml", "study.yaml"), len(s.monte_carlo)))
+    return out
+
+
+@pytest.mark.parametrize(("meminfo", "pages"), [("MemAvailable: 1 kB", 1),
+                                               ("MemAvailable: 1099511627776 kB", 2**40),
+                                               ("", None)],
+                         ids=["nothing-free", "1-PiB-free", "unreadable"])
+def test_memory_answer_is_the_same_whatever_the_machine_says(folder, tmp_path, monkeypatch,
+                                                             meminfo, pages):
+    roomy, over = tmp_path / "roomy", tmp_path / "over"
+    for f in (roomy, over):
+        shutil.copytree(folder, f)
+    edit(roomy, "runs.yaml", lambda d: d["limits"]["memory"].update(value=1000.0))
+    edit(roomy, "runs.yaml", sizes("sweep", [10, 10**8]))  # about 584 GiB: within 1000 GiB
+    edit(over, "runs.yaml", sizes("table1", [200, 10**9]))  # about 34.8 TiB: over 8 GiB
+    before = _answers(folder, roomy, over)
+    assert before[0][0] == before[1][0] == "ok" and "'limits.memory'" in before[2]
+    real_open = builtins.open
+
+    def machine_open(file, *args, **kwargs):
+        if str(file) == "/proc/meminfo":
+            if pages is None:
+                raise PermissionError(13, "Permission denied", file)
+            return io.StringIO(f"MemTotal: 1 kB\n{meminfo}\n")
+        return real_open(file, *args, **kwargs)
+
+    def sysconf(name):
+        if pages is None:
+            raise ValueError(name)
+        return pages if "PAGES" in str(name) else 4096
+
+    monkeypatch.setattr(builtins, "open", machine_open)
+    monkeypatch.setattr(os, "sysconf", sysconf)
+    assert _answers(folder, roomy, over) == before
+
+
+def test_check_never_asks_the_machine_for_its_memory(tmp_path):
+    """`python -m armlib.pipeline check` (make check) opens no /proc/meminfo and calls no
+    sysconf: an audit hook fails the process if it tries."""
+    hook = ("import os, runpy, sys\n"
+            "def hook(event, args):\n"
+            "    if event == 'open' and 'meminfo' in str(args[0]):\n"
+            "        os._exit(7)\n"
+            "sys.addaudithook(hook)\n"
+            "os.sysconf = lambda name: os._exit(8)\n"
+            "sys.argv = ['armlib.pipeline', 'check']\n"
+            "runpy.run_module('armlib.pipeline', run_name='__main__')\n")
+    proc = subprocess.run([sys.executable, "-c", hook], capture_output=True, text=True,
+                          timeout=120, env=os.environ | {"PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.strip().endswith(": ok")
+
+
+def test_a_lower_memory_limit_fails_with_one_line_naming_the_key(folder, setup):
+    edit(folder, "runs.yaml", lambda d: d["limits"]["memory"].update(value=0.25))
+    with pytest.raises(params.ParamsError) as err:
+        params.load(folder)
+    assert str(err.value) == (
+        f"{folder / 'runs.yaml'}: key 'sweep.ensemble_sizes': got 3000; expected runs that fit "
+        "in memory (the Monte Carlo enkf-3000, in batches of 20 seeds over 1000 steps: about "
+        "364.8 MiB; the limit is 256.0 MiB, runs.yaml key 'limits.memory')")
+    lower = dataclasses.replace(setup, limits=params.Limits(memory=0.01))
+    with pytest.raises(params.ParamsError) as err:
+        params.check_run(lower, scenario="free", method="enkf", ensemble_size=300, seed=1)
+    assert str(err.value) == (
+        "notebook parameters: key 'ensemble_size': got 300; expected runs that fit in memory "
+        "(a single run of 300 members over 1000 steps, keeping every ensemble: about 12.2 MiB; the "
+        "limit is 10.2 MiB, runs.yaml key 'limits.memory')")
+    params.check_run(setup, scenario="free", method="enkf", ensemble_size=300, seed=1)
+
+
+def test_typed_sections_are_the_files_sections(folder, setup):
+    _, values, _ = schema.read_files(folder)
+    for file, per in params.SECTIONS.items():
+        assert list(per) == list(schema.SCHEMA[file])  # every section of the file, typed
+        for name, (attr, cls) in per.items():
+            section = getattr(setup, attr)
+            assert type(section) is cls and dataclasses.is_dataclass(section)
+            assert [f.name for f in dataclasses.fields(cls)] == list(schema.SCHEMA[file][name])
+            for key, value in values[file][name].items():
+                typed = getattr(section, key)
+                assert (list(typed) if isinstance(typed, tuple) else typed) == value, (attr, key)
+                assert not isinstance(typed, list | dict)  # frozen all the way down
+            with pytest.raises(dataclasses.FrozenInstanceError):
+                setattr(section, next(iter(values[file][name])), None)
+    # the older mapping views are the validated values, as before
+    assert setup.options == {k: v for k, v in values["runs.yaml"].items() if k != "table1"}
+    assert setup.study == values["study.yaml"]
+    assert setup.table1.ensemble_sizes == (200, 300) and setup.monte_carlo_options.first_seed == 1000
+    assert setup.limits.memory == 8.0 and setup.filter.sr_obs_cov == "sampled"
 
 
 def test_tiny_but_valid_covariance_is_accepted(folder):
@@ -315,7 +432,7 @@ def test_random_bytes_give_only_our_error(tmp_path_factory, file, edits, whole):
         else:
             del data[i:i + len(chunk)]
     (folder / file).write_bytes(bytes(data))
-    with mock.patch.object(params, "MAX_STEPS", 10**4):  # a mutated duration stays quick
+    with mock.patch.object(schema, "MAX_STEPS", 10**4):  # a mutated duration stays quick
         try:
             params.load(folder)
         except params.ParamsError as err:

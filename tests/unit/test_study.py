@@ -2,6 +2,7 @@
 """The study's statistics and the report's summary from synthetic results with planted
 differences; study.yaml's grid and validation."""
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -107,11 +108,10 @@ def test_claim_maps_and_rmse_maps_draw():
 def test_study_points_maps_and_full():
     setup = params.load()
     pts = params.study_points(setup)
-    s = setup.study["study"]
-    n_r, n_q, n_g, n_dt = (len(s[k]) for k in ("r_sd", "q_sd", "guess_omega_sd", "dt"))
+    s = setup.study_grid
+    n_r, n_q, n_g, n_dt = (len(getattr(s, k)) for k in ("r_sd", "q_sd", "guess_omega_sd", "dt"))
     assert len(pts) == len(set(pts)) == n_r * n_q + n_r * (n_g - 1) + (n_dt - 1)
-    full = params.Setup(**{f: getattr(setup, f) for f in setup.__dataclass_fields__} | {
-        "study": {**setup.study, "study": {**s, "grid": "full"}}, "_built": {}})
+    full = dataclasses.replace(setup, study_grid=dataclasses.replace(s, grid="full"), _built={})
     assert len(params.study_points(full)) == n_r * n_q * n_g * n_dt
     v = params.variant(setup, dt=0.05, r_sd=0.01)
     assert v.scenario("free").steps == 200 and setup.scenario("free").steps == 1000

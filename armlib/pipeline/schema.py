@@ -1,0 +1,442 @@
+"""The schema of ``params/``: each leaf's check and unit, and the walk that validates the files.
+
+Each leaf of ``arm.yaml``, ``scenario.yaml``, ``noise.yaml``, ``runs.yaml`` and ``study.yaml`` is
+a mapping ``{value: ..., unit: ..., source: ...}``: the value must pass its check, the unit must
+be exactly the schema's, the source must say where the number comes from ("paper ..." or
+"assumed: why"). ``read_files(folder)`` checks every leaf of every file and builds the set-up
+table (every parameter, with "paper" or "assumed"); the cross-checks between leaves
+(``check_noise``, ``check_horizon``, ``check_timing``, ``check_study``) and ``check_duration``
+follow. Every bad input raises ``ParamsError`` with one line naming the file, the key, the value
+and what was expected.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armlib.calibration import PARAMETERS
+from armlib.methods import ENSEMBLE_METHODS, METHODS
+from armlib.pipeline.yamlread import ReadError, read_yaml
+
+__all__ = ["MAX_STEPS", "MAX_TARGETS", "N_STATE", "SCENARIOS", "SCHEMA", "Leaf", "ParamsError",
+           "check_duration", "check_horizon", "check_noise", "check_study", "check_timing",
+           "hashable", "read_files", "read_paper", "short"]
+
+SCENARIOS = ("free", "reach")
+#: The state's size: theta1, theta2, omega1, omega2.
+N_STATE = 4
+#: Longest horizon, in time steps of dt (the reach's inverse dynamics alone take ~1 kB a step).
+MAX_STEPS = 10**6
+
+
+class ParamsError(ValueError):
+    """A bad parameter file: the message is one line naming file, key, value and expectation."""
+
+
+# ----------------------------------------------------------------------------- value checks
+Check = Callable[[Any], Any]  # returns the converted value, or raises _Bad(expected)
+
+
+class _Bad(Exception):
+    pass
+
+
+def _number(x: Any) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not np.isfinite(x):
+        raise _Bad("a finite number")
+    return float(x)
+
+
+def positive(x: Any) -> float:
+    """``x`` as a float if it is a finite number > 0."""
+    v = _number(x)
+    if v <= 0:
+        raise _Bad("a positive number")
+    return v
+
+
+def nonnegative(x: Any) -> float:
+    """``x`` as a float if it is a finite number >= 0."""
+    v = _number(x)
+    if v < 0:
+        raise _Bad("a non-negative number")
+    return v
+
+
+def integer(low: int) -> Check:
+    """A check of an integer >= ``low`` (not a bool, not a float)."""
+    def check(x: Any) -> int:
+        if isinstance(x, bool) or not isinstance(x, int) or x < low:
+            raise _Bad(f"an integer >= {low}")
+        return x
+    return check
+
+
+def _repeated(x: list) -> list:
+    """The items (hashable) that appear again after their first place."""
+    seen: set = set()
+    return [e for e in x if e in seen or seen.add(e)]
+
+
+def vector(length: int | None, elem: Check = _number, what: str = "numbers",
+           unique: bool = False, most: int | None = None) -> Check:
+    """A check of a non-empty list (of ``length`` items, or at most ``most``), each item
+    passing ``elem`` (``what`` names the items in the message), each once if ``unique``."""
+    def check(x: Any) -> list:
+        n = "" if length is None else f"{length} "
+        n = n if most is None else f"at most {most} "
+        if (not isinstance(x, list) or (length is not None and len(x) != length) or not x
+                or (most is not None and len(x) > most)):
+            raise _Bad(f"a list of {n}{what}")
+        try:
+            out = [elem(e) for e in x]
+        except _Bad as bad:
+            raise _Bad(f"a list of {n}{what} ({bad})") from None
+        if unique and _repeated(out):
+            raise _Bad(f"a list of {n}{what}, each once (repeated: {short(_repeated(out)[0])})")
+        return out
+    return check
+
+
+def choices(options: tuple[str, ...]) -> Check:
+    """A check of a non-empty list of names from ``options``, each once."""
+    def check(x: Any) -> list[str]:
+        if not isinstance(x, list) or not x or not all(isinstance(e, str) for e in x):
+            raise _Bad(f"a non-empty list of names from {', '.join(options)}")
+        bad = [e for e in x if e not in options]
+        if bad:
+            raise _Bad(f"names from {', '.join(options)} (unknown: {', '.join(map(_text, bad))})")
+        if _repeated(x):
+            raise _Bad(f"names from {', '.join(options)}, each once (repeated: {_repeated(x)[0]})")
+        return x
+    return check
+
+
+def one_of(options: tuple[str, ...]) -> Check:
+    """A check of one name from ``options``."""
+    def check(x: Any) -> str:
+        if x not in options:
+            raise _Bad(f"one of {', '.join(options)}")
+        return x
+    return check
+
+
+def matrix(psd: bool = False, spd: bool = False, square: bool = True) -> Check:
+    """A check of a matrix (a list of equal-length lists of finite numbers), returned as a
+    (rows, cols) array; square if ``square``, symmetric positive (semi)definite if ``spd``
+    (``psd``)."""
+    def check(x: Any) -> np.ndarray:
+        if (not isinstance(x, list) or not x or not all(isinstance(r, list) for r in x)
+                or len({len(r) for r in x}) != 1):
+            raise _Bad("a matrix (a list of equal-length lists of numbers)")
+        try:
+            a = np.array([[_number(e) for e in r] for r in x])
+        except _Bad:
+            raise _Bad("a matrix of finite numbers") from None
+        if square and a.shape[0] != a.shape[1]:
+            raise _Bad(f"a square matrix (got {a.shape[0]}x{a.shape[1]})")
+        if psd or spd:  # tolerances relative to the matrix's scale: 1e-13 I is SPD
+            if not np.allclose(a, a.T, rtol=0, atol=1e-12 * np.abs(a).max()):
+                raise _Bad("a symmetric matrix")
+            lam = np.linalg.eigvalsh(a)
+            tol = 1e-12 * np.abs(lam).max()
+            if spd and lam.min() <= tol:
+                raise _Bad("a symmetric positive definite matrix")
+            if psd and lam.min() < -tol:
+                raise _Bad("a symmetric positive semidefinite matrix")
+        return a
+    return check
+
+
+@dataclass(frozen=True)
+class Leaf:
+    """A parameter: its check and its unit (the file must state exactly this unit)."""
+
+    check: Check
+    unit: str
+
+
+#: Most reach targets (each is a loop over the whole horizon when the reach is built).
+MAX_TARGETS = 1000
+TARGETS = vector(None, vector(2), "hand displacements [dx, dy]", most=MAX_TARGETS)
+SIZES = vector(None, integer(2), "integers >= 2", unique=True)
+LEVELS = vector(None, positive, "positive numbers", unique=True)
+BOUNDS = vector(None, positive, "positive numbers", most=len(PARAMETERS))
+FIT_UNIT = "rad, rad/s per step, rad/s"
+SCHEMA: dict[str, dict[str, Any]] = {
+    "arm.yaml": {
+        "m1": Leaf(positive, "kg"), "m2": Leaf(positive, "kg"),
+        "L1": Leaf(positive, "m"), "L2": Leaf(positive, "m"),
+        "Lg1": Leaf(positive, "m"), "Lg2": Leaf(positive, "m"),
+        "I1": Leaf(nonnegative, "kg m^2"), "I2": Leaf(nonnegative, "kg m^2"),
+        "B": Leaf(matrix(spd=True), "N m s/rad"),
+    },
+    "scenario.yaml": {
+        "dt": Leaf(positive, "s"), "duration": Leaf(positive, "s"),
+        "free": {"theta0": Leaf(vector(2), "rad"), "omega0": Leaf(vector(2), "rad/s")},
+        "reach": {
+            "theta0": Leaf(vector(2), "rad"),
+            "targets": Leaf(TARGETS, "m"),
+            "move_time": Leaf(positive, "s"), "hold_time": Leaf(nonnegative, "s"),
+        },
+    },
+    "noise.yaml": {
+        "H": Leaf(matrix(square=False), "1"),
+        "R": Leaf(matrix(spd=True), "rad^2"),
+        "Q": Leaf(matrix(psd=True), "rad^2 (angles), (rad/s)^2 (velocities), per step"),
+        "guess_sigma": Leaf(vector(N_STATE, nonnegative, "non-negative numbers"),
+                            "rad, rad, rad/s, rad/s"),
+    },
+    "runs.yaml": {
+        "table1": {
+            "scenarios": Leaf(choices(SCENARIOS), "1"),
+            "methods": Leaf(choices(METHODS), "1"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
+            "seed": Leaf(integer(0), "1"),
+        },
+        "filter": {"sr_obs_cov": Leaf(one_of(("sampled", "exact")), "1")},
+        "recording": {"max_ensemble_points": Leaf(integer(1), "members")},
+        "monte_carlo": {
+            "seeds": Leaf(integer(2), "runs"),
+            "first_seed": Leaf(integer(0), "1"),
+            "timing_repeats": Leaf(integer(2), "runs"),
+            "timing_best_of": Leaf(integer(1), "runs"),
+            "block_seeds": Leaf(integer(1), "runs"),
+        },
+        "sweep": {
+            "scenarios": Leaf(choices(SCENARIOS), "1"),
+            "methods": Leaf(choices(METHODS), "1"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "timing_repeats": Leaf(integer(2), "runs"),
+        },
+        "limits": {"memory": Leaf(positive, "GiB")},
+    },
+    "study.yaml": {
+        "study": {
+            "grid": Leaf(one_of(("maps", "full")), "1"),
+            "methods": Leaf(choices(ENSEMBLE_METHODS), "1"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "burn_in": Leaf(positive, "s"),
+            "r_sd": Leaf(LEVELS, "rad"),
+            "q_sd": Leaf(LEVELS, "rad/s per step"),
+            "guess_omega_sd": Leaf(LEVELS, "rad/s"),
+            "dt": Leaf(LEVELS, "s"),
+        },
+        "calibration": {
+            "parameters": Leaf(choices(PARAMETERS), "1"),
+            "start": Leaf(BOUNDS, FIT_UNIT),
+            "lower": Leaf(BOUNDS, FIT_UNIT),
+            "upper": Leaf(BOUNDS, FIT_UNIT),
+            "targets": Leaf(one_of(("enkf-200", "enkf_sr-200", "enkf-300", "enkf_sr-300")), "1"),
+            "method": Leaf(one_of(ENSEMBLE_METHODS), "1"),
+            "ensemble_size": Leaf(integer(2), "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "max_evaluations": Leaf(integer(3), "runs"),
+        },
+        "references": {
+            "methods": Leaf(choices(("ekf", "ukf", "baseline")), "1"),
+            "ensemble_size": Leaf(integer(2), "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "pf_particles": Leaf(SIZES, "particles"),
+            "pf_seeds": Leaf(integer(2), "runs"),
+        },
+    },
+}
+
+
+def _read(folder: Path, name: str) -> Any:
+    try:
+        return read_yaml(folder / name)
+    except ReadError as err:
+        raise ParamsError(str(err)) from None
+
+
+def short(v: Any) -> str:
+    """``repr(v)``, cut to 60 characters: a value as a one-line message shows it."""
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _text(v: Any) -> str:
+    """A name as written, or its repr if it is not a printable one-line text."""
+    return v if isinstance(v, str) and v.isprintable() else short(v)
+
+
+def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: list) -> None:
+    if not isinstance(data, dict):
+        where = f"key '{prefix[:-1]}'" if prefix else "top level"
+        raise ParamsError(f"{path}: {where}: got {short(data)}; expected a mapping of keys")
+    unknown = [k for k in data if k not in schema]
+    if unknown:
+        raise ParamsError(f"{path}: key '{prefix}{_text(unknown[0])}': unknown key; expected "
+                          f"one of {', '.join(prefix + k for k in schema)}")
+    for key, spec in schema.items():
+        name = prefix + key
+        if key not in data:
+            raise ParamsError(f"{path}: key '{name}': missing")
+        if isinstance(spec, dict):
+            out[key] = {}
+            _walk(path, spec, data[key], name + ".", out[key], table)
+            continue
+        leaf = data[key]
+        if not isinstance(leaf, dict) or set(leaf) != {"value", "unit", "source"}:
+            raise ParamsError(f"{path}: key '{name}': got {short(leaf)}; expected a mapping "
+                              "with exactly value, unit and source")
+        if leaf["unit"] != spec.unit:
+            raise ParamsError(f"{path}: key '{name}.unit': got {short(leaf['unit'])}; "
+                              f"expected {spec.unit!r}")
+        source = leaf["source"]
+        if not isinstance(source, str) or not source.strip():
+            raise ParamsError(f"{path}: key '{name}.source': got {short(source)}; expected a "
+                              "non-empty text such as 'paper eq. N' or 'assumed: why'")
+        try:
+            out[key] = spec.check(leaf["value"])
+        except _Bad as bad:
+            unit = "" if spec.unit == "1" else f" in {spec.unit}"
+            raise ParamsError(f"{path}: key '{name}': got {short(leaf['value'])}; "
+                              f"expected {bad}{unit}") from None
+        origin = "paper" if source.lower().startswith("paper") else "assumed"
+        table.append({"file": path.name, "key": name, "value": short(leaf["value"]),
+                      "unit": spec.unit, "origin": origin, "source": source})
+
+
+def hashable(schema: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
+    """The validated ``values`` of a file (``schema``: its part of SCHEMA) with their units, as
+    plain JSON data (arrays as nested lists)."""
+    out = {}
+    for key, spec in schema.items():
+        if isinstance(spec, dict):
+            out[key] = hashable(spec, values[key])
+        else:
+            v = values[key]
+            out[key] = {"value": v.tolist() if isinstance(v, np.ndarray) else v,
+                        "unit": spec.unit}
+    return out
+
+
+def _without_sources(data: Any) -> Any:
+    """``data`` without its ``source`` texts (at every level)."""
+    if isinstance(data, dict):
+        return {k: _without_sources(v) for k, v in data.items() if k != "source"}
+    if isinstance(data, list):
+        return [_without_sources(v) for v in data]
+    return data
+
+
+def read_files(folder: Path) -> tuple[dict[str, Any], dict[str, Any], list[dict[str, str]]]:
+    """Read and check every leaf of every file of SCHEMA in ``folder``, in SCHEMA's order.
+
+    Returns (raw, values, table): file -> its data as read; file -> its validated values
+    (nested like the file, each leaf converted by its check: floats, ints, lists, arrays);
+    the set-up table, one row per leaf (file, key, value, unit, origin, source).
+    """
+    raw: dict[str, Any] = {}
+    values: dict[str, Any] = {}
+    table: list[dict[str, str]] = []
+    for name, schema in SCHEMA.items():
+        raw[name] = _read(folder, name)
+        values[name] = {}
+        _walk(folder / name, schema, raw[name], "", values[name], table)
+    return raw, values, table
+
+
+def read_paper(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``paper.yaml`` of ``folder``: (its data as read, the same without its source texts, as
+    hashed). It must hold the paper's Table 1 as a mapping of METHOD-N cells."""
+    paper = _read(folder, "paper.yaml")
+    if not isinstance(paper, dict) or not isinstance(paper.get("table1"), dict):
+        raise ParamsError(f"{folder / 'paper.yaml'}: key 'table1': missing; expected the "
+                          "paper's Table 1 as a mapping of METHOD-N cells")
+    return paper, _without_sources(paper)
+
+
+def check_noise(path: Path, noise: dict[str, Any]) -> None:
+    """noise.yaml's shapes: H (m, N_STATE), R (m, m) to fit H, Q (N_STATE, N_STATE)."""
+    H, R, Q = noise["H"], noise["R"], noise["Q"]
+    if H.shape[1] != N_STATE:
+        raise ParamsError(f"{path}: key 'H': got a {H.shape[0]}x{H.shape[1]} matrix; expected "
+                          f"m x {N_STATE} (the state is theta1, theta2, omega1, omega2)")
+    if R.shape[0] != H.shape[0]:
+        raise ParamsError(f"{path}: key 'R': got a {R.shape[0]}x{R.shape[0]} matrix; expected "
+                          f"{H.shape[0]}x{H.shape[0]} to fit H")
+    if Q.shape[0] != N_STATE:
+        raise ParamsError(f"{path}: key 'Q': got a {Q.shape[0]}x{Q.shape[0]} matrix; expected "
+                          f"{N_STATE}x{N_STATE}")
+
+
+def check_horizon(path: Path, scenario: dict[str, Any], duration: float | None) -> None:
+    """scenario.yaml's dt at most its duration, the duration (and the ``--duration`` override,
+    if given) a whole number of steps of dt (``check_duration``)."""
+    dt, file_duration = scenario["dt"], scenario["duration"]
+    if dt > file_duration:
+        raise ParamsError(f"{path}: key 'dt': got {dt}; expected at most the duration "
+                          f"({file_duration} s)")
+    check_duration(file_duration, dt, f"{path}: key 'duration'")
+    if duration is not None:
+        check_duration(duration, dt, "--duration")
+
+
+def check_timing(path: Path, runs: dict[str, Any]) -> None:
+    """runs.yaml's timed seeds: monte_carlo's and sweep's timing_repeats at most their seeds."""
+    for name in ("monte_carlo", "sweep"):
+        sect = runs[name]
+        if sect["timing_repeats"] > sect["seeds"]:
+            raise ParamsError(f"{path}: key '{name}.timing_repeats': got "
+                              f"{sect['timing_repeats']}; expected at most {name}.seeds "
+                              f"({sect['seeds']})")
+
+
+def check_study(path: Path, v: dict[str, Any], file_duration: float,
+                duration: float | None) -> None:
+    """study.yaml's cross-checks: every dt a whole number of steps of the horizon, the burn-in
+    shorter than it, the calibration's lists as long as its parameters and start in bounds."""
+    horizon = file_duration if duration is None else duration
+    of = "" if duration is None else ", set by --duration"
+    st, cal = v["study"], v["calibration"]
+    for dt in st["dt"]:
+        steps = horizon / dt
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) > MAX_STEPS:
+            raise ParamsError(f"{path}: key 'study.dt': got {short(st['dt'])}; expected time "
+                              f"steps that divide the horizon ({horizon} s{of}) into at most "
+                              f"{MAX_STEPS} whole steps (not {dt})")
+        if st["burn_in"] + dt > horizon + 1e-12:
+            raise ParamsError(f"{path}: key 'study.burn_in': got {st['burn_in']}; expected less "
+                              f"than the horizon ({horizon} s{of}) by at least one step of dt = "
+                              f"{dt}")
+    k = len(cal["parameters"])
+    for key in ("start", "lower", "upper"):
+        if len(cal[key]) != k:
+            raise ParamsError(f"{path}: key 'calibration.{key}': got {short(cal[key])}; "
+                              f"expected {k} numbers, one per parameter "
+                              f"({', '.join(cal['parameters'])})")
+    for name, lo, x0, hi in zip(cal["parameters"], cal["lower"], cal["start"], cal["upper"],
+                                strict=True):
+        if not lo < x0 < hi:
+            raise ParamsError(f"{path}: key 'calibration.start': got {short(cal['start'])}; "
+                              f"expected each start strictly between its bounds ({name}: "
+                              f"{lo} < {x0} < {hi})")
+
+
+def check_duration(duration: Any, dt: float, where: str) -> float:
+    """``duration`` as a float if it is a finite positive whole number of steps of ``dt``, at
+    most MAX_STEPS of them; else ParamsError naming ``where`` (a file and key, or an option)."""
+    number = isinstance(duration, int | float | np.integer | np.floating)
+    value = float(duration) if number and not isinstance(duration, bool) else float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise ParamsError(f"{where}: got {short(duration)}; expected a positive finite number "
+                          "in s")
+    steps = value / dt
+    if not steps <= MAX_STEPS:
+        raise ParamsError(f"{where}: got {short(duration)}; expected at most {MAX_STEPS} time "
+                          f"steps of dt = {dt} s ({MAX_STEPS * dt:g} s)")
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+        raise ParamsError(f"{where}: got {short(duration)}; expected a whole number of time "
+                          f"steps of dt = {dt} s")
+    return value

@@ -1,0 +1,1 @@
+"""The benchmarks (``bench.py``, ``cluster.py``) and their quick parameters (``quick``)."""
