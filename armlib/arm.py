@@ -11,6 +11,11 @@ batch shape (ensemble members, Monte Carlo seeds, ...) and never loops over it i
 The paper's closed form for omega_dot drops a minus sign (design.md, erratum 1); ``omega_dot``
 implements the corrected ``M^-1 (tau - C omega - B omega)`` and ``omega_dot_as_printed`` the
 paper's version, kept only to demonstrate the erratum.
+
+The transition (eq. 4), one classical RK4 step: ``rk4_arm_scalar`` in scalar form, the only
+copy of its maths (numpy runs it on arrays of components, armlib.compiled compiles it on one
+member's scalars); ``rk4_arm``, the vectorized numpy step of states (..., 4); ``ArmTransition``,
+the ``f(x, k)`` the filters call (the stage torques of step k, an RK4 of choice).
 """
 
 from __future__ import annotations
@@ -24,10 +29,11 @@ import numpy as np
 __all__ = [
     "STATE_NAMES",
     "Arm",
+    "ArmRK4",
+    "ArmTransition",
     "accelerations",
     "arm_constants",
     "arm_derivative",
-    "arm_rk4",
     "coriolis_matrix",
     "inverse_mass_matrix",
     "kinetic_energy",
@@ -36,6 +42,7 @@ __all__ = [
     "omega_dot_as_printed",
     "numpy_sincos",
     "rk4_arm",
+    "rk4_arm_scalar",
     "rk4_step",
     "stage_torques",
     "state_derivative",
@@ -163,7 +170,7 @@ def arm_derivative(th2, w1, w2, tau, p: ArmConstants, sincos: SinCos):
     return w1, w2, a1, a2
 
 
-def arm_rk4(x, dt: float, tau: StageTorques, p: ArmConstants, sincos: SinCos):
+def rk4_arm_scalar(x, dt: float, tau: StageTorques, p: ArmConstants, sincos: SinCos):
     """One classical RK4 step of the arm (f of eq. 4) in scalar form, the only copy of it.
 
     x = (theta1, theta2, omega1, omega2), scalars or arrays (...,); tau: the stage torques
@@ -199,15 +206,43 @@ def stage_torques(tau: np.ndarray | None) -> StageTorques:
 def rk4_arm(x: np.ndarray, arm: Arm, dt: float, tau: np.ndarray | None = None) -> np.ndarray:
     """One RK4 step of the arm for states x (..., 4), numpy; tau (3, 2) stage torques or None.
 
-    ``arm_rk4`` on the arrays of components. Returns a new (..., 4) array, complex for a
-    complex x (so that complex-step derivatives of the transition work).
+    ``rk4_arm_scalar`` on the arrays of components, vectorized over the batch. Returns a new
+    (..., 4) array, complex for a complex x (so that complex-step derivatives of the transition
+    work).
     """
     x = np.asarray(x, dtype=complex if np.iscomplexobj(x) else float)
     if x.shape[-1:] != (4,):
         raise ValueError(f"the arm's state is (..., 4), got {x.shape}")
-    out = arm_rk4(tuple(np.moveaxis(x, -1, 0)), float(dt), stage_torques(tau),
-                  arm_constants(arm), numpy_sincos)
+    out = rk4_arm_scalar(tuple(np.moveaxis(x, -1, 0)), float(dt), stage_torques(tau),
+                         arm_constants(arm), numpy_sincos)
     return np.stack(out, -1)
+
+
+#: The arm's RK4 over a batch: ``rk4(x (..., 4), arm, dt, tau (3, 2) or None) -> (..., 4)``:
+#: ``rk4_arm`` (numpy) or armlib.compiled's ``rk4_arm`` (the same numbers to ~1e-16).
+ArmRK4 = Callable[..., np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class ArmTransition:
+    """f of eq. 4: one RK4 step of the arm, x_k -> x_{k+1}, for any batch (..., 4).
+
+    Called as ``transition(x, k)``; k selects the stage torques (3, 2) of step k in
+    tau_stages (steps, 3, 2) (None means tau = 0). rk4: the RK4 that evaluates it (``rk4_arm``,
+    numpy, by default; ``scenario.simulate(backend=...)`` chooses it by name).
+    ``filters.assimilate(..., backend="numba")`` fuses any ArmTransition into its compiled
+    step, whatever its rk4.
+    """
+
+    arm: Arm
+    dt: float
+    tau_stages: np.ndarray | None = None
+    rk4: ArmRK4 = rk4_arm
+
+    def __call__(self, x: np.ndarray, k: int) -> np.ndarray:
+        """x (..., 4) at step k -> (..., 4) at step k + 1."""
+        tau = None if self.tau_stages is None else self.tau_stages[k]
+        return self.rk4(x, self.arm, self.dt, tau)
 
 
 def omega_dot(
@@ -253,7 +288,7 @@ def rk4_step(
     """One classical fourth-order Runge-Kutta step of any dx/dt = f(x, t). x: (..., n). (..., n).
 
     General ODEs only (the report's erratum demonstration integrates the printed omega_dot with
-    it); the arm's transition is ``arm_rk4``.
+    it); the arm's transition is ``ArmTransition`` (``rk4_arm``).
     """
     k1 = f(x, t)
     k2 = f(x + 0.5 * dt * k1, t + 0.5 * dt)

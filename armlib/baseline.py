@@ -21,7 +21,7 @@ window or a line (p = 1) lowers the noise but lags: on the free arm (slow, dampe
 and (2, 51) reach ~0.02 rad/s, on the reaching arm (0.7 s moves) they give 0.3-0.5 rad/s,
 while (2, 21) gives ~0.07 (free) and ~0.1-0.14 rad/s (reach). (2, 21) is the compromise.
 
-The result has the shape of ``filters.Assimilation``: mean (..., T, n) is [angles, velocities],
+The result has the shape of ``assimilation.Assimilation``: mean (..., T, n) is [angles, velocities],
 the angles being the measurements themselves (or, with ``smooth_angles``, the end-point value
 of the same fit). spread is the measurement-noise part of the error only, sqrt(diag R) for
 raw angles and sqrt(sum c_j^2) sqrt(R_ii) for the fitted values: an honest lower bound that
@@ -34,7 +34,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from armlib.filters import Assimilation, Transition
+from armlib.assimilation import Assimilation, Transition
 
 __all__ = ["WINDOW", "ORDER", "causal_savgol", "derivative_baseline", "run"]
 

@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from armlib import compiled, methods, metrics  # noqa: F401  (registers the "numba" backend and the reference methods)
+from armlib import backends, metrics
 from armlib.arm import STATE_NAMES
 from armlib.filters import Assimilation, assimilate
 from armlib.scenario import Noise, Scenario, Truth, first_guess, simulate
@@ -36,7 +36,7 @@ class Setup(Protocol):
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario: ...
 
-#: The experiments' backend: armlib.compiled. backend="numpy" runs the reference code.
+#: The experiments' backend: "numba" (armlib.compiled). backend="numpy" runs the reference code.
 BACKEND = "numba"
 
 
@@ -94,55 +94,58 @@ def _scores(truth: Truth, result: Assimilation, burn_in_steps: int) -> dict[str,
     return out
 
 
-def _filter_options(setup: Setup) -> dict:
-    return {"exact_obs_cov": setup.options["filter"]["sr_obs_cov"] == "exact"}
+def _filtered(setup: Setup, sc: Scenario, method: str, truth: Truth, ensemble: np.ndarray,
+              rng, *, keep_ensembles: bool, backend: str, burn_in_steps: int) -> Outcome:
+    """The filter over the truth's measurements after z_0 from ``ensemble`` (the first guess),
+    timed, and scored."""
+    noise = setup.noise
+    backends.prepare(backend)  # compiled or loaded from the cache now: never inside the timing
+    start, cpu = time.perf_counter(), time.process_time()
+    result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
+                        truth.z[..., 1:, :], rng, keep_ensembles=keep_ensembles,
+                        backend=backend,
+                        exact_obs_cov=setup.options["filter"]["sr_obs_cov"] == "exact")
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return Outcome(sc, truth, result, _scores(truth, result, burn_in_steps), seconds, cpu)
 
 
 def run(setup: Setup, scenario: str, method: str, ensemble_size: int, seed: int, *,
-        duration: float | None = None, keep_ensembles: bool = False,
-        backend: str = BACKEND) -> Outcome:
-    """One run. duration overrides the horizon (s), e.g. for quick tests.
+        duration: float | None = None, keep_ensembles: bool = False, backend: str = BACKEND,
+        burn_in_steps: int = 0) -> Outcome:
+    """One run: the truth of ``seed``, the first guess (N = ensemble_size) and the filter.
 
-    backend: "numba" (armlib.compiled) or "numpy" (the reference code), for the truth's RK4 and
-    the filter; both give the same numbers (to ~1e-15).
+    The keyword options are the same as ``run_batch``'s: duration overrides the scenario's
+    horizon (s), e.g. for quick tests; keep_ensembles keeps every analysed ensemble
+    (result.ensembles (T, N, 4)); backend: "numba" (armlib.compiled) or "numpy" (the reference
+    code), for the truth's RK4 and the filter, the same numbers (to ~1e-15); burn_in_steps > 0
+    adds the scores after that many analysis steps as NAME_burn_in (see ``score``).
     """
     sc = setup.scenario(scenario, duration)
     truth_rng, filter_rng = generators(seed)
     truth = simulate(sc, setup.noise, truth_rng, backend=backend)
     ensemble = first_guess(truth.z[0], setup.noise, ensemble_size, filter_rng)
-    noise = setup.noise
-    if backend == "numba":
-        compiled.prepare()  # compiled or loaded from the cache now: never inside the timing
-    start, cpu = time.perf_counter(), time.process_time()
-    result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble, truth.z[1:],
-                        filter_rng, keep_ensembles=keep_ensembles, backend=backend,
-                        **_filter_options(setup))
-    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
-    return Outcome(sc, truth, result, score(truth, result), seconds, cpu)
+    return _filtered(setup, sc, method, truth, ensemble, filter_rng,
+                     keep_ensembles=keep_ensembles, backend=backend,
+                     burn_in_steps=burn_in_steps)
 
 
 def run_batch(setup: Setup, scenario: str, method: str, ensemble_size: int,
               seeds: Sequence[int], *, duration: float | None = None,
-              backend: str = BACKEND, burn_in_steps: int = 0) -> Outcome:
+              keep_ensembles: bool = False, backend: str = BACKEND,
+              burn_in_steps: int = 0) -> Outcome:
     """Many seeds at once, as one leading array axis (S,) through the filter.
 
-    Seed by seed, the numbers equal those of ``run`` with that seed. burn_in_steps > 0 adds
-    the scores after that many analysis steps as NAME_burn_in (see ``score``).
+    Seed by seed, the numbers equal those of ``run`` with that seed. The keyword options are
+    ``run``'s (with keep_ensembles, result.ensembles is (S, T, N, 4)).
     """
     sc = setup.scenario(scenario, duration)
     pairs = [generators(s) for s in seeds]
     truth = simulate(sc, setup.noise, [p[0] for p in pairs], backend=backend)
     ensemble = np.stack([first_guess(truth.z[i, 0], setup.noise, ensemble_size, p[1])
                          for i, p in enumerate(pairs)])
-    noise = setup.noise
-    if backend == "numba":
-        compiled.prepare()  # compiled or loaded from the cache now: never inside the timing
-    start, cpu = time.perf_counter(), time.process_time()
-    result = assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
-                        truth.z[:, 1:], [p[1] for p in pairs], backend=backend,
-                        **_filter_options(setup))
-    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
-    return Outcome(sc, truth, result, _scores(truth, result, burn_in_steps), seconds, cpu)
+    return _filtered(setup, sc, method, truth, ensemble, [p[1] for p in pairs],
+                     keep_ensembles=keep_ensembles, backend=backend,
+                     burn_in_steps=burn_in_steps)
 
 
 def monte_carlo(setup: Setup, scenario: str, method: str, ensemble_size: int,

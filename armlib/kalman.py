@@ -1,9 +1,12 @@
-"""Extended and unscented Kalman filters: the Gaussian, linearising references.
+"""The Kalman filters: the exact linear one and the extended and unscented references.
+
+``kalman_filter`` is the exact Kalman filter of a linear-Gaussian model (the tests' reference
+for the ensemble filters); the EKF and the UKF are the Gaussian, linearising references.
 
 Model as in ``armlib.filters``: x_{k+1} = f(x_k, k) + w_k, w ~ N(0, Q); z_k = H x_k + v_k,
 v ~ N(0, R), with a linear observation operator H. One predict, then one update with z_k, per
-step k = 0 .. T-1 (the order of ``filters.assimilate`` and ``filters.kalman_filter``). Both
-filters are vectorized over a leading batch (Monte Carlo seeds): mean0 (..., n), cov0
+step k = 0 .. T-1 (the order of ``filters.assimilate`` and of ``kalman_filter``). Both
+nonlinear filters are vectorized over a leading batch (Monte Carlo seeds): mean0 (..., n), cov0
 (..., n, n), observations (..., T, m). The transition is called on stacks (..., K, n) of
 states, K = 2n + 1 (the EKF's point and its finite-difference perturbations, or the UKF's
 sigma points, as "members"), so ``scenario.ArmTransition`` works unchanged.
@@ -46,9 +49,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from armlib.filters import Assimilation, FilterError, Transition
+from armlib.analysis import FilterError
+from armlib.assimilation import Assimilation, Transition
 
-if TYPE_CHECKING:  # scenario imports filters: keep this module importable from filters
+if TYPE_CHECKING:  # scenario is a layer above this module
     from armlib.scenario import Noise
 
 __all__ = [
@@ -60,6 +64,7 @@ __all__ = [
     "prior_from_ensemble",
     "prior_from_guess",
     "from_ensemble",
+    "kalman_filter",
     "run_ekf",
     "run_ukf",
     "unscented_kalman_filter",
@@ -288,3 +293,32 @@ def from_ensemble(estimator: Callable[..., KalmanResult]) -> Callable[..., Kalma
 #: The EKF and the UKF as whole runs from a first-guess ensemble (see ``from_ensemble``).
 run_ekf = from_ensemble(extended_kalman_filter)
 run_ukf = from_ensemble(unscented_kalman_filter)
+
+
+def kalman_filter(
+    F: np.ndarray,
+    H: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    mean0: np.ndarray,
+    cov0: np.ndarray,
+    observations: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Kalman filter for x_{k+1} = F x_k + w, z = H x + v: the reference for the tests.
+
+    F, Q: (n, n); H: (m, n); R: (m, m); mean0 (n,), cov0 (n, n) the prior before step 0;
+    observations (T, m). Same order as ``assimilate``: predict, then update with z_k.
+    Returns the filtered means (T, n) and covariances (T, n, n).
+    """
+    x, p = np.asarray(mean0, dtype=float), np.asarray(cov0, dtype=float)
+    steps, n = observations.shape[0], x.shape[0]
+    means, covs = np.empty((steps, n)), np.empty((steps, n, n))
+    for k, z in enumerate(observations):
+        x, p = F @ x, F @ p @ F.T + Q
+        s = H @ p @ H.T + R
+        gain = np.linalg.solve(s, H @ p).T
+        x = x + gain @ (z - H @ x)
+        p = p - gain @ s @ gain.T
+        p = 0.5 * (p + p.T)
+        means[k], covs[k] = x, p
+    return means, covs

@@ -1,8 +1,12 @@
 """Every estimator by name: the paper's two ensemble filters and the reference estimators.
 
-This is the one place a method is added: ``filters.METHODS`` holds the ensemble filters
-(``enkf``, ``enkf_sr``), and this module registers the references beside them, each as a
-whole-run function with ``assimilate``'s arguments:
+This is the one place a method is added: ``METHODS`` is written here, complete, once: the
+ensemble filters (``armlib.analysis``'s analyses, run step by step by ``filters.assimilate``):
+
+- ``enkf``: the stochastic EnKF with perturbed observations (eqs. 7-16);
+- ``enkf_sr``: Evensen's symmetric square-root EnKF (eqs. 17-34, corrected);
+
+and the references, each a whole-run function with ``assimilate``'s arguments:
 
 - ``pf``: a bootstrap particle filter (``armlib.particle``), the ensemble size as its particle
   count, with roughening (the arm's process noise is too small to keep resampled particles
@@ -12,8 +16,8 @@ whole-run function with ``assimilate``'s arguments:
 - ``baseline``: no filter: the velocities differentiated from the measured angles by a causal
   Savitzky-Golay filter (``armlib.baseline``), what the filters must beat.
 
-Import ``METHODS`` from here (``armlib.experiment`` does): it is ``filters.METHODS`` with every
-method registered. Tables and figures take each method's ``label``.
+Nothing is registered anywhere else, nor on import: ``filters.METHODS`` is this very dict.
+Tables and figures take each method's ``label``.
 """
 
 from __future__ import annotations
@@ -24,7 +28,8 @@ from typing import Any
 import numpy as np
 
 from armlib import baseline, kalman, particle
-from armlib.filters import METHODS, Assimilation, Method
+from armlib.analysis import analysis_enkf, analysis_enkf_sr
+from armlib.assimilation import Assimilation, Method, Registry
 
 __all__ = ["ENSEMBLE_METHODS", "METHODS", "PF_ROUGHENING", "REFERENCE_METHODS"]
 
@@ -54,10 +59,15 @@ def _baseline(transition, H, Q, R, ensemble, observations, rng: Generators,
     return baseline.run(transition, H, Q, R, ensemble, observations, rng)
 
 
-METHODS.register(Method("pf", "PF", run=_pf))
-METHODS.register(Method("ekf", "EKF", run=_ekf))
-METHODS.register(Method("ukf", "UKF", run=_ukf))
-METHODS.register(Method("baseline", "no filter", run=_baseline))
+#: Every estimator, by name, in the tables' order: the paper's two first.
+METHODS = Registry([
+    Method("enkf", "EnKF", analysis_enkf, "stochastic"),
+    Method("enkf_sr", "EnKF-SR", analysis_enkf_sr, "square_root"),
+    Method("pf", "PF", run=_pf),
+    Method("ekf", "EKF", run=_ekf),
+    Method("ukf", "UKF", run=_ukf),
+    Method("baseline", "no filter", run=_baseline),
+])
 
 #: The paper's methods (ensemble analyses) and the references, by name.
 ENSEMBLE_METHODS = tuple(name for name, m in METHODS.items() if m.analysis is not None)

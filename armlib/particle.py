@@ -38,7 +38,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from armlib.filters import Assimilation, FilterError, Transition, noise_factor
+from armlib.analysis import FilterError
+from armlib.assimilation import Assimilation, Transition, noise_factor
 
 __all__ = ["particle_filter", "run", "systematic_resample"]
 

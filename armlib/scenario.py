@@ -6,22 +6,24 @@
            simulation driven by that torque.
 
 Both are vectorized over a leading batch of seeds: ``simulate`` with a sequence of Generators.
+``Scenario.transition`` is the scenario's ``ArmTransition`` (``armlib.arm``'s, also importable
+from here), f of eq. 4; ``simulate``'s ``backend`` names the RK4 of the truth
+(``armlib.backends``: "numpy" or "numba", the same truth to ~1e-16).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from armlib import kinematics
-from armlib.arm import Arm, coriolis_matrix, mass_matrix, rk4_arm
-from armlib.filters import noise_factor
+from armlib import backends, kinematics
+from armlib.arm import Arm, ArmTransition, coriolis_matrix, mass_matrix
+from armlib.assimilation import noise_factor
 
 __all__ = [
-    "RK4_BACKENDS",
     "ArmTransition",
     "Noise",
     "Scenario",
@@ -75,31 +77,6 @@ class Scenario:
     def transition(self) -> ArmTransition:
         """The deterministic transition f of eq. 4 for this scenario."""
         return ArmTransition(self.arm, self.dt, self.tau_stages)
-
-
-#: Backend name -> the arm's RK4 step ``(x (..., 4), arm, dt, tau (3, 2) or None) -> (..., 4)``:
-#: "numpy" is ``arm.rk4_arm``; ``import armlib.compiled`` adds "numba" (the same to ~1e-16).
-RK4_BACKENDS: dict[str, Callable[..., np.ndarray]] = {"numpy": rk4_arm}
-
-
-@dataclass(frozen=True, eq=False)
-class ArmTransition:
-    """f of eq. 4: one RK4 step of the arm, x_k -> x_{k+1}, for any batch (..., 4).
-
-    Called as ``transition(x, k)``; k selects the torque of step k (None means tau = 0).
-    backend: a name in RK4_BACKENDS. ``filters.assimilate(..., backend="numba")`` fuses any
-    ArmTransition into its compiled step, whatever its backend.
-    """
-
-    arm: Arm
-    dt: float
-    tau_stages: np.ndarray | None = None
-    backend: str = "numpy"
-
-    def __call__(self, x: np.ndarray, k: int) -> np.ndarray:
-        """x (..., 4) at step k -> (..., 4) at step k + 1."""
-        tau = None if self.tau_stages is None else self.tau_stages[k]
-        return RK4_BACKENDS[self.backend](x, self.arm, self.dt, tau)
 
 
 def make_free(arm: Arm, theta0: Sequence[float], omega0: Sequence[float], dt: float,
@@ -202,7 +179,8 @@ def simulate(
 
     rng: one Generator, or a sequence of B Generators for a batch (leading axis B). Each batch
     member draws from its own Generator only, so a batch equals the single runs seed by seed.
-    backend: the ArmTransition's, a name in RK4_BACKENDS (the same truth, to ~1e-16).
+    backend: the RK4 of the truth by name, "numpy" or "numba" (``backends.rk4``; the same
+    truth to ~1e-16).
     """
     single = isinstance(rng, np.random.Generator)
     rngs = [rng] if single else list(rng)
@@ -210,7 +188,7 @@ def simulate(
     q_factor, r_factor = noise_factor(noise.Q), noise_factor(noise.R)
     w = np.stack([g.standard_normal((steps, q_factor.shape[1])) for g in rngs]) @ q_factor.T
     v = np.stack([g.standard_normal((steps + 1, r_factor.shape[1])) for g in rngs]) @ r_factor.T
-    f = dataclasses.replace(scenario.transition, backend=backend)
+    f = dataclasses.replace(scenario.transition, rk4=backends.rk4(backend))
     x = np.empty((len(rngs), steps + 1, n))
     x[:, 0] = scenario.x0
     for k in range(steps):  # a loop over time; the batch is vectorized

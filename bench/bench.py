@@ -6,20 +6,20 @@
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
 - single:  time per step (transition + analysis, what ``assimilate`` does per step) of enkf and
-           enkf_sr through armlib's compiled path ("fast": the whole run in one compiled call),
-           its compiled per-step path ("per_step": one compiled call per step, numpy's noise
-           draws; the fast path before the whole run) and its pure-numpy path, a plain
+           enkf_sr through armlib's backend "numba" ("numba": the whole run in one compiled
+           call), its compiled per-step path ("per_step": ``whole_run=False``, one compiled
+           call per step, numpy's noise draws) and its pure-numpy path, a plain
            vectorized numpy EnKF / EnKF-SR written here (one numpy expression per equation of
            the paper; the arm's RK4 is armlib.arm's, numpy, on the (N, 4) ensemble), and
            filterpy's EnsembleKalmanFilter (a Python loop over members: fewer steps, scaled
            per step); the ratios, measured in the same run. And the floor: the arm's RK4 of
            the N members alone, the step's normal draws alone (compiled), the analysis (with
            mean and spread) alone, per step, next to the total.
-- scaling: fast path time per step and peak traced memory at N = 100 .. 1e5, and the growth
+- scaling: the numba path's time per step and peak traced memory at N = 100 .. 1e5, and the growth
            from N = 1e3 to 1e5.
 - batch:   B seeds at once, (B, N, 4): time per run-step.
 - dapper:  DAPPER's EnKF ('PertObs', and 'Sqrt' at the smaller N) on the same arm, truth and
-           noise, against the fast path at N = 300 and 3000, in alternating rounds (best of
+           noise, against the numba path at N = 300 and 3000, in alternating rounds (best of
            each). Its statistics are switched off (``Stats.assess`` a no-op): its filter alone.
            Optional: skipped, with a line saying so, if DAPPER is not importable. It is not in
            environment.lock; DAPPER >= 1.8 needs Python 3.12, so on 3.11 install 1.7.1 aside::
@@ -69,7 +69,7 @@ from armlib.pipeline import params  # noqa: E402
 from armlib.scenario import first_guess, simulate  # noqa: E402
 
 # The ensemble filters (those with a compiled kernel); the reference estimators (pf, ekf, ...)
-# have their own whole-run functions and no fast path to measure.
+# have their own whole-run functions and no numba path to measure.
 METHODS = tuple(name for name, spec in filters.METHODS.items() if spec.kernel)
 TARGET_STEP_US = 30.0        # one step, N = 300, single run
 TARGET_SPEEDUP = 5.0         # against the plain vectorized numpy baseline
@@ -79,21 +79,18 @@ TARGET_GROWTH = 1.3          # t(1e5) / t(1e3) at most 1.3 x (1e5 / 1e3)
 TARGET_DAPPER = {300: 10.0, 3000: 5.0}
 
 # ----------------------------------------------------------------- the two armlib paths
-def assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng, *,
-                    exact_obs_cov=False):
+def assimilate_numba(method, transition, H, Q, R, ensemble, observations, rng, *,
+                     exact_obs_cov=False):
+    """The backend "numba", its default path: the whole run where it has one (the arm's)."""
     return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
                               exact_obs_cov=exact_obs_cov, backend="numba")
 
 
 def assimilate_per_step(method, transition, H, Q, R, ensemble, observations, rng, *,
                         exact_obs_cov=False):
-    """The compiled per-step path: the fast path without its whole-run function."""
-    whole = filters.WHOLE_RUNS.pop("numba")
-    try:
-        return assimilate_fast(method, transition, H, Q, R, ensemble, observations, rng,
-                               exact_obs_cov=exact_obs_cov)
-    finally:
-        filters.WHOLE_RUNS["numba"] = whole
+    """The compiled per-step path: the backend "numba" with ``whole_run=False``."""
+    return filters.assimilate(method, transition, H, Q, R, ensemble, observations, rng,
+                              exact_obs_cov=exact_obs_cov, backend="numba", whole_run=False)
 
 
 def assimilate_numpy(method, transition, H, Q, R, ensemble, observations, rng, *,
@@ -281,7 +278,7 @@ def floor_us(setup, n_members, repeats, exact):
 def warm_up(setup):
     p = Problem(setup, 8, [0], 3)
     for method in METHODS:
-        assimilate_fast(method, *p.args(3))
+        assimilate_numba(method, *p.args(3))
         compiled.rk4_arm(np.zeros((2, 4)), setup.arm, 0.01)
 
 
@@ -294,7 +291,8 @@ def section_single(setup, cfg, out):
     for method in METHODS:
         ex = {"exact_obs_cov": p.exact}
         fns = {
-            "fast": (lambda m=method, ex=ex: assimilate_fast(m, *p.args(steps), **ex), steps),
+            "numba": (lambda m=method, ex=ex: assimilate_numba(m, *p.args(steps), **ex),
+                      steps),
             "per_step": (lambda m=method, ex=ex: assimilate_per_step(m, *p.args(steps), **ex),
                          steps),
             "numpy": (lambda m=method, ex=ex: assimilate_numpy(m, *p.args(steps), **ex), steps),
@@ -307,12 +305,12 @@ def section_single(setup, cfg, out):
             fns["filterpy"] = (lambda: filterpy_filter(sc.arm, sc.transition, n.H, n.Q, n.R,
                                                        p.ens[0], p.obs[0, :fp_steps]), fp_steps)
         r = alternating_us(fns, steps, repeats)
-        base = r["fast"]["min_us"]
-        r["ratios"] = {f"{k}_over_fast": v["min_us"] / base for k, v in r.items()
-                       if k != "fast"}
+        base = r["numba"]["min_us"]
+        r["ratios"] = {f"{k}_over_numba": v["min_us"] / base for k, v in r.items()
+                       if k != "numba"}
         rows[method] = r
-        # a sanity check that the fast path is the numpy path, on this very problem
-        a = assimilate_fast(method, *p.args(min(steps, 50)), **ex).mean
+        # a sanity check that the numba path is the numpy path, on this very problem
+        a = assimilate_numba(method, *p.args(min(steps, 50)), **ex).mean
         b = assimilate_numpy(method, *p.args(min(steps, 50)), **ex).mean
         r["max_rel_diff_vs_numpy"] = float(np.abs(a - b).max() / np.abs(b).max())
         c = assimilate_per_step(method, *p.args(min(steps, 50)), **ex).mean
@@ -322,7 +320,7 @@ def section_single(setup, cfg, out):
                      "methods": rows, "floor": floor}
     print(f"\nsingle run, free arm, N = {n_members}, {steps} steps "
           f"(filterpy {fp_steps}), alternating rounds; us per step, best (median)")
-    names = ["fast", "per_step", "numpy", "plain_numpy", "filterpy"]
+    names = ["numba", "per_step", "numpy", "plain_numpy", "filterpy"]
     print(f"{'method':9s}" + "".join(f"{k:>20s}" for k in names))
     for method, r in rows.items():
         cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:6.1f})" if k in r else
@@ -331,14 +329,14 @@ def section_single(setup, cfg, out):
     for method, r in rows.items():
         print(f"{method:9s} ratios: " + ", ".join(f"{k} {v:.1f}x" for k, v in
                                                    r["ratios"].items())
-              + f"; fast vs numpy max rel diff {r['max_rel_diff_vs_numpy']:.1e}, "
-              f"fast {'==' if r['equal_to_per_step'] else '!='} per_step (bits)")
+              + f"; numba vs numpy max rel diff {r['max_rel_diff_vs_numpy']:.1e}, "
+              f"numba {'==' if r['equal_to_per_step'] else '!='} per_step (bits)")
     for method in floor["total_us"]:
         r = rows[method]
         print(f"{method:9s} floor per step: RK4 {floor['rk4_us']:.1f} + draws "
               f"{floor['draws_us']:.1f} ({floor['draws_per_step']} normals) + analysis "
               f"{floor['analysis_us'][method]:.1f} = {floor['total_us'][method]:.1f} us; "
-              f"the whole run {r['fast']['min_us']:.1f} us")
+              f"the whole run {r['numba']['min_us']:.1f} us")
 
 
 def _scaling_point(method, n_members, steps, repeats, trace):
@@ -346,11 +344,11 @@ def _scaling_point(method, n_members, steps, repeats, trace):
     warm_up(setup)
     p = Problem(setup, n_members, [1], steps)
     ex = {"exact_obs_cov": p.exact}
-    r = per_step_us(lambda: assimilate_fast(method, *p.args(steps), **ex), steps, repeats)
+    r = per_step_us(lambda: assimilate_numba(method, *p.args(steps), **ex), steps, repeats)
     if trace:
         args = p.args(steps)
         tracemalloc.start()
-        assimilate_fast(method, *args, **ex)
+        assimilate_numba(method, *args, **ex)
         r["peak_traced_bytes"] = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
     return r
@@ -373,7 +371,7 @@ def section_scaling(setup, cfg, out):
                           "memory_ratio": m_hi / m_lo}
     out["scaling"] = {"points": {m: {str(k): v for k, v in r.items()} for m, r in res.items()},
                       "growth": growth, "from": lo, "to": hi}
-    print("\nscaling, fast path: us per step, best of the repeats; peak traced memory "
+    print("\nscaling, numba path: us per step, best of the repeats; peak traced memory "
           "(tracemalloc)")
     print(f"{'N':>8s}" + "".join(f"{m + ' us':>14s}{m + ' MB':>12s}{'B/member':>10s}"
                                    for m in METHODS))
@@ -398,7 +396,8 @@ def section_batch(setup, cfg, out):
     for method in METHODS:
         ex = {"exact_obs_cov": p.exact}
         rows[method] = alternating_us({
-            "fast": (lambda m=method, ex=ex: assimilate_fast(m, *p.args(steps), **ex), steps),
+            "numba": (lambda m=method, ex=ex: assimilate_numba(m, *p.args(steps), **ex),
+                      steps),
             "per_step": (lambda m=method, ex=ex: assimilate_per_step(m, *p.args(steps), **ex),
                          steps),
             "numpy": (lambda m=method, ex=ex: assimilate_numpy(m, *p.args(np_steps), **ex),
@@ -454,13 +453,13 @@ def dapper_hmm(modelling, sc, noise, truth, steps):
 
 
 def _dapper_point(setup, cfg, modelling, da, n_members, steps, sqrt):
-    """armlib's fast path and DAPPER's EnKF ('Sqrt' too if ``sqrt``) at N members."""
+    """armlib's numba path and DAPPER's EnKF ('Sqrt' too if ``sqrt``) at N members."""
     p = Problem(setup, n_members, [cfg["seed"]], steps)
     truth = simulate(p.sc, setup.noise, generators(cfg["seed"])[0])
     hmm, xx, yy = dapper_hmm(modelling, p.sc, setup.noise, truth, steps)
     ex = {"exact_obs_cov": p.exact}
-    fns = {"armlib_enkf": (lambda: assimilate_fast("enkf", *p.args(steps), **ex), steps),
-           "armlib_enkf_sr": (lambda: assimilate_fast("enkf_sr", *p.args(steps), **ex), steps),
+    fns = {"armlib_enkf": (lambda: assimilate_numba("enkf", *p.args(steps), **ex), steps),
+           "armlib_enkf_sr": (lambda: assimilate_numba("enkf_sr", *p.args(steps), **ex), steps),
            "dapper_pertobs": (lambda: da.EnKF("PertObs", N=n_members).assimilate(hmm, xx, yy),
                               steps)}
     if sqrt:
@@ -573,17 +572,17 @@ def verdicts(out):
 
     if "single" in out:
         for m, r in out["single"]["methods"].items():
-            t = r["fast"]["min_us"]
+            t = r["numba"]["min_us"]
             floor = out["single"]["floor"]["total_us"].get(m)
             check(f"{m} step <= {TARGET_STEP_US:g} us (N = {out['single']['N']}, best round)",
                   t <= TARGET_STEP_US, f"{t:.1f} us" + (f" (floor {floor:.1f} us)"
                                                         if floor is not None else ""))
-            sp = r["ratios"]["plain_numpy_over_fast"]
+            sp = r["ratios"]["plain_numpy_over_numba"]
             check(f"{m} >= {TARGET_SPEEDUP:g}x the plain numpy baseline", sp >= TARGET_SPEEDUP,
                   f"{sp:.1f}x ({r['plain_numpy']['min_us']:.1f} us vs {t:.1f} us)")
     if "batch" in out:
         for m, r in out["batch"]["methods"].items():
-            t = r["fast"]["min_us"]
+            t = r["numba"]["min_us"]
             check(f"{m} batched <= {TARGET_BATCH_US:g} us per run-step (B = "
                   f"{out['batch']['B']}, best round)", t <= TARGET_BATCH_US, f"{t:.1f} us")
     if "dapper" in out and "points" in out["dapper"]:

@@ -1,13 +1,14 @@
-"""The compiled (numba) backend: the library's maths compiled, a whole run (or a step) per call.
+"""The backend "numba": the library's maths compiled with numba, a whole run (or a step) per call.
 
-Importing it registers the backend "numba" in ``filters.BACKENDS`` (the fused ``Stepper``),
-in ``filters.WHOLE_RUNS`` (``assimilate_whole``, the arm's whole run) and in
-``scenario.RK4_BACKENDS`` (the arm's ``rk4_arm``); armlib.experiment imports it. Modules:
+``backend="numba"`` of ``filters.assimilate``, ``scenario.simulate`` and armlib.experiment's
+runs is this package: ``armlib.backends`` imports it on first use and takes from it the fused
+step (``Stepper``), the arm's whole run (``assimilate_whole``) and the arm's RK4
+(``rk4_arm``). Importing it registers nothing anywhere. Modules:
 
 - ``trig``: fdlibm's sin and cos, which vectorize, and libm's fallback;
-- ``jit``: the library's scalar-form maths (armlib.arm, armlib.algebra, the filters'
+- ``jit``: the library's scalar-form maths (armlib.arm, armlib.algebra, armlib.analysis'
   thresholds) made callable from kernels, and one-signature compilation;
-- ``arm``: the arm's RK4 (armlib.arm.arm_rk4) over the members of an ensemble;
+- ``arm``: the arm's RK4 (armlib.arm.rk4_arm_scalar) over the members of an ensemble;
 - ``threads``: the pool and how a step is split (results independent of the thread count);
 - ``linalg``: m x m symmetric eigen-decomposition and inverse without LAPACK;
 - ``analysis`` (and ``unrolled``, its n = 4, m = 2 member passes): both analyses' passes;
@@ -21,7 +22,6 @@ import warnings
 
 from numba.core.errors import NumbaIRAssumptionWarning
 
-from armlib import filters, scenario
 from armlib.compiled import threads
 from armlib.compiled.arm import arm_parameters, rk4_arm
 from armlib.compiled.stepper import Stepper, analysis_enkf, analysis_enkf_sr
@@ -33,7 +33,3 @@ __all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters",
 # numba's internal "pedantic check" about the inlined maths' loop variables: harmless, and
 # it would bury the first run's output under a page of text.
 warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
-
-filters.BACKENDS["numba"] = Stepper
-filters.WHOLE_RUNS["numba"] = assimilate_whole
-scenario.RK4_BACKENDS["numba"] = rk4_arm

@@ -1,7 +1,7 @@
 """Numba's on-disk cache for armlib.compiled, invalidated when any of the maths' sources changes.
 
 numba keys a cached kernel to its own source file only, but these kernels compile functions
-of armlib.arm, armlib.algebra and armlib.filters too: this locator stamps a kernel with every
+of armlib.arm, armlib.algebra and armlib.analysis too: this locator stamps a kernel with every
 one of those files (and of this package), so an edit to the maths recompiles them.
 """
 
@@ -14,7 +14,7 @@ from numba.core import caching
 
 _PACKAGE = Path(__file__).resolve().parent
 _SOURCES = (_PACKAGE.parent / "arm.py", _PACKAGE.parent / "algebra.py",
-            _PACKAGE.parent / "filters.py", *sorted(_PACKAGE.glob("*.py")))
+            _PACKAGE.parent / "analysis.py", *sorted(_PACKAGE.glob("*.py")))
 
 
 class _Stamped:

@@ -4,7 +4,7 @@ A first pass (``gather``) collects the mean, S^T S, S^T A (and E^T E) and the in
 covariance C; the m x m algebra in between is armlib.algebra's (compiled) and ``linalg``'s; a
 second pass updates the members (``enkf_members``, ``sr_members``); a last one gives the mean
 and spread. O(N n m) work and memory, no N x N matrix. ``analyse`` is one ensemble's analysis
-and returns a status: OK or the code of a ``filters.CAUSES`` entry (``cause``).
+and returns a status: OK or the code of an ``armlib.analysis.CAUSES`` entry (``cause``).
 
 The arm's sizes, n = 4 states and m = 2 observations, have hand-unrolled member passes
 (``unrolled``); same sums in the same order as the generic ones here.
@@ -17,22 +17,23 @@ import math
 import numpy as np
 from numba import njit
 
-from armlib import algebra, filters
+from armlib import algebra
+from armlib import analysis as maths
 from armlib.compiled import jit, unrolled  # noqa: F401  (jit: the maths made callable)
 from armlib.compiled.linalg import sym_eig, sym_inv
 
 __all__ = ["ANALYSED", "COV_NOT_FINITE", "COV_SINGULAR", "FORECAST", "OK", "all_finite",
            "analyse", "cause", "mean_spread"]
 
-# Status codes of the kernels: 0 or 1 + the index of the fault in filters.CAUSES (the order in
+# Status codes of the kernels: 0 or 1 + the index of the fault in maths.CAUSES (the order in
 # which the numpy step checks them, so the lowest code of a batch is the numpy path's error).
 OK, FORECAST, COV_NOT_FINITE, COV_SINGULAR, ANALYSED = 0, 1, 2, 3, 4
-assert filters.CAUSES[COV_SINGULAR - 1] == filters.COV_SINGULAR
+assert maths.CAUSES[COV_SINGULAR - 1] == maths.COV_SINGULAR
 
 
 def cause(code: int) -> str:
     """The FilterError cause of a non-zero status code."""
-    return filters.CAUSES[code - 1]
+    return maths.CAUSES[code - 1]
 
 
 @njit(cache=True, error_model="numpy")
@@ -181,7 +182,7 @@ def all_finite(x):
 
 @njit(cache=True, error_model="numpy")
 def cov_status(c, lam, z, scale):
-    """filters._check_innovation_cov for one C (m, m) with eigenvalues lam (ascending)."""
+    """armlib.analysis._check_innovation_cov for one C (m, m) with eigenvalues lam (ascending)."""
     m = c.shape[0]
     for r in range(m):
         for q in range(m):
@@ -190,7 +191,7 @@ def cov_status(c, lam, z, scale):
     z_max = 0.0
     for r in range(z.shape[0]):
         z_max = max(z_max, abs(z[r]))
-    if filters.innovation_singular(lam[0], lam[m - 1], z_max, scale):
+    if maths.innovation_singular(lam[0], lam[m - 1], z_max, scale):
         return COV_SINGULAR
     return OK
 

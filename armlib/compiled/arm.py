@@ -1,4 +1,4 @@
-"""The arm's RK4 (armlib.arm.arm_rk4, compiled) over the rows (members) of a (rows, 4) array.
+"""The arm's RK4 (armlib.arm.rk4_arm_scalar, compiled) over the rows (members) of a (rows, 4) array.
 
 Blocks of BLOCK members are transposed into columns so that the loop over members vectorizes
 with the polynomial sin and cos (trig.sincos_poly); a block with an angle beyond its range is
@@ -40,14 +40,14 @@ def cached_parameters(arm: Arm) -> np.ndarray:
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _rk4_block(ci, co, n_rows, dt, tau, prm, sincos):
-    """co[:, l] = arm_rk4 of the state ci[:, l] (columns), l < n_rows; returns how many results
-    are NaN (a stage angle beyond sincos's range, or a NaN state)."""
+    """co[:, l] = rk4_arm_scalar of the state ci[:, l] (columns), l < n_rows; returns how many
+    results are NaN (a stage angle beyond sincos's range, or a NaN state)."""
     taus = ((tau[0, 0], tau[0, 1]), (tau[1, 0], tau[1, 1]), (tau[2, 0], tau[2, 1]))
     p = (prm[0], prm[1], prm[2], prm[3], prm[4], prm[5], prm[6])
     nan = 0
     for col in range(n_rows):
-        y0, y1, y2, y3 = maths.arm_rk4((ci[0, col], ci[1, col], ci[2, col], ci[3, col]), dt,
-                                       taus, p, sincos)
+        y0, y1, y2, y3 = maths.rk4_arm_scalar((ci[0, col], ci[1, col], ci[2, col], ci[3, col]),
+                                              dt, taus, p, sincos)
         co[0, col], co[1, col], co[2, col], co[3, col] = y0, y1, y2, y3
         nan += y2 != y2
     return nan

@@ -2,20 +2,20 @@
 one-signature compilation.
 
 ``register_jitable`` applied to the very function objects of armlib.arm, armlib.algebra and
-armlib.filters (those modules do not import numba): inside a kernel, a call to e.g.
-``armlib.arm.arm_rk4`` compiles that function, inlined, for the kernel's scalar arguments.
+armlib.analysis (those modules do not import numba): inside a kernel, a call to e.g.
+``armlib.arm.rk4_arm_scalar`` compiles that function, inlined, for the kernel's scalar arguments.
 """
 
 from __future__ import annotations
 
 from numba.extending import register_jitable
 
-from armlib import algebra, arm, filters
+from armlib import algebra, analysis, arm
 from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator)
 
 __all__ = ["compiled"]
 
-for _fn in (arm.accelerations, arm.arm_derivative, arm.arm_rk4, filters.innovation_singular,
+for _fn in (arm.accelerations, arm.arm_derivative, arm.rk4_arm_scalar, analysis.innovation_singular,
             algebra.innovation, algebra.analysed_mean, algebra.enkf_gain, algebra.sr_whitened,
             algebra.shrink_weight, algebra.sr_weights, algebra.matmul):
     register_jitable(inline="always", error_model="numpy")(_fn)

@@ -1,10 +1,11 @@
 """The fused assimilation step: forecast, checks, analysis, mean and spread in one call.
 
-``Stepper`` is the "numba" backend of ``filters.assimilate`` (``filters.BACKENDS``): the loop
-body of ``filters.NumpyStep`` compiled, the arm's RK4 inside it when the transition is a
-``scenario.ArmTransition``. ``analysis_enkf`` / ``analysis_enkf_sr`` are drop-in compiled
-replacements of the filters' analyses. Same results (to ~1e-15) and the same FilterErrors.
-The step's body for one ensemble, ``one_ensemble``, is also each step of ``whole_run``'s.
+``Stepper`` is the "numba" backend's step of ``filters.assimilate``'s per-step path
+(``backends.step_factory``): the loop body of ``assimilation.NumpyStep`` compiled, the arm's
+RK4 inside it when the transition is an ``arm.ArmTransition``. ``analysis_enkf`` /
+``analysis_enkf_sr`` are drop-in compiled replacements of ``armlib.analysis``'s. Same results
+(to ~1e-15) and the same FilterErrors. The step's body for one ensemble, ``one_ensemble``, is
+also each step of ``whole_run``'s.
 
 Kernels compile on first use for one signature each and are cached on disk (``cache=True``);
 a large batch of ensembles (or one large ensemble's RK4) runs in ``threads``. ``error_model=
@@ -16,13 +17,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from armlib import filters
+from armlib import analysis as maths
+from armlib.arm import ArmTransition
+from armlib.assimilation import Method
 from armlib.compiled import analysis, threads, unrolled
 from armlib.compiled.analysis import ANALYSED, COV_NOT_FINITE, COV_SINGULAR, FORECAST, OK
 from armlib.compiled.arm import RK4_SIG, arm_parameters, rk4_rows
 from armlib.compiled.jit import compiled
-from armlib.filters import FilterError, Method
-from armlib.scenario import ArmTransition
+from armlib.methods import METHODS
 
 __all__ = ["KERNELS", "RK4_FORECAST", "Stepper", "analysis_enkf", "analysis_enkf_sr",
            "compiled_method", "one_ensemble", "owned", "prepare"]
@@ -117,7 +119,7 @@ _ZERO_TAU, _ZERO_PRM = np.zeros((3, 2)), np.zeros(7)
 
 def compiled_method(method: str | Method) -> Method:
     """The registry entry of a method (by name or itself); it must have a compiled kernel."""
-    spec = filters.METHODS[method] if isinstance(method, str) else method
+    spec = METHODS[method] if isinstance(method, str) else method
     if spec.kernel not in KERNELS:
         raise ValueError(f"method {spec.name!r} has no compiled kernel")
     return spec
@@ -147,13 +149,12 @@ def _analysis(method, ensemble, H, R, z, perturbations, exact_obs_cov, step):
     status = compiled(_step, _STEP_SIG)(x, x, v, z, H, R, _ZERO_TAU, _ZERO_PRM, 0.0,
                                         NO_FORECAST, sr, bool(exact_obs_cov), stats, stats)
     if status in (COV_NOT_FINITE, COV_SINGULAR):  # numpy's analyses check nothing else
-        raise FilterError(method, step, analysis.cause(status))
+        raise maths.FilterError(method, step, analysis.cause(status))
     return x.reshape(ensemble.shape)
 
 
-def _drop_in(name: str) -> filters.Analysis:
-    """The compiled drop-in replacement of METHODS[name].analysis."""
-    reference = filters.METHODS[name].analysis
+def _drop_in(name: str, reference: maths.Analysis) -> maths.Analysis:
+    """The compiled drop-in replacement of the analysis ``reference`` of the method ``name``."""
 
     def analysis(ensemble: np.ndarray, H: np.ndarray, R: np.ndarray, z: np.ndarray,
                  perturbations: np.ndarray | None = None, *, exact_obs_cov: bool = False,
@@ -161,24 +162,25 @@ def _drop_in(name: str) -> filters.Analysis:
         return _analysis(name, ensemble, H, R, z, perturbations, exact_obs_cov, step)
 
     analysis.__name__ = analysis.__qualname__ = reference.__name__
-    analysis.__doc__ = (f"``filters.{reference.__name__}``, compiled: the same arguments "
+    analysis.__doc__ = (f"``armlib.analysis.{reference.__name__}``, compiled: the same arguments "
                         "(ensemble (..., N, n), H (m, n), R (m, m), z (..., m), perturbations "
                         "(..., N, m)), results (the analysed (..., N, n)) and errors.")
     return analysis
 
 
-#: Compiled ``filters.analysis_enkf`` (eqs. 11-14) and ``filters.analysis_enkf_sr`` (24-34).
-analysis_enkf = _drop_in("enkf")
-analysis_enkf_sr = _drop_in("enkf_sr")
+#: Compiled ``analysis.analysis_enkf`` (eqs. 11-14) and ``analysis.analysis_enkf_sr`` (24-34).
+analysis_enkf = _drop_in("enkf", maths.analysis_enkf)
+analysis_enkf_sr = _drop_in("enkf_sr", maths.analysis_enkf_sr)
 
 
 class Stepper:
-    """The loop body of ``filters.assimilate``: transition + w, checks, analysis, mean, spread.
+    """The per-step path's step of ``filters.assimilate``: transition + w, checks, analysis,
+    mean and spread.
 
     ``step = Stepper(method, transition, H, R, exact_obs_cov=...)``, then for each step k
     ``ensemble, mean, spread = step(ensemble, k, w, v, z)`` with w (..., N, n), v (..., N, m),
-    z (..., m) as ``assimilate`` has them; method: a name or entry of filters.METHODS with a
-    compiled kernel. If ``transition`` is a ``scenario.ArmTransition`` its RK4 runs inside the
+    z (..., m) as ``assimilate`` has them; method: a name or entry of methods.METHODS with a
+    compiled kernel. If ``transition`` is an ``arm.ArmTransition`` its RK4 runs inside the
     compiled step; any other transition is called from Python, as in the numpy loop. Raises
     ``FilterError`` with the numpy loop's messages. The returned arrays are buffers that the
     next call overwrites: copy them to keep them.
@@ -237,7 +239,7 @@ class Stepper:
         parts = threads.split(n_batch) if big else [(0, n_batch)]
         status = _first_failure(threads.in_threads(part, parts))
         if status != OK:
-            raise FilterError(self.method, k, analysis.cause(status))
+            raise maths.FilterError(self.method, k, analysis.cause(status))
         out = tuple(batch) + (n,)
         return self.view, mean.reshape(out), spread.reshape(out)
 

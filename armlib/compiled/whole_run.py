@@ -1,20 +1,20 @@
 """The whole assimilation of the arm in one compiled call per batch member: all T steps.
 
-``assimilate_whole`` is the "numba" entry of ``filters.WHOLE_RUNS``: for a
-``scenario.ArmTransition`` it runs every step (process and observation noise, RK4 forecast,
+``assimilate_whole`` is the "numba" backend's whole run (``backends.whole_run``): for an
+``arm.ArmTransition`` it runs every step (process and observation noise, RK4 forecast,
 finiteness checks, analysis, mean and spread) inside ``run_member``, which draws the noise
 from the member's own ``numpy.random.Generator`` in compiled code. numba's normal draws are
-NumPy's, bit for bit, and they come in ``filters._NoiseStream``'s order: per member, per chunk
-of ``filters.NOISE_CHUNK`` steps, first the chunk's process-noise normals (k, N, q), then its
-observation normals (k, N, r). So the results (and the Generators' states after the run) are
-the per-step path's to the last bit.
+NumPy's, bit for bit, and they come in ``assimilation.NoiseStream``'s order: per member, per
+chunk of ``assimilation.NOISE_CHUNK`` steps, first the chunk's process-noise normals
+(k, N, q), then its observation normals (k, N, r). So the results (and the Generators' states
+after the run) are the per-step path's to the last bit.
 
 The step itself is ``stepper.one_ensemble``, the fused step's body, and the noise is
 ``draws @ factor.T`` as numpy's ``matmul`` gives it. That product is exact, whatever the order
 of the sums, when every row of the factor has at most one non-zero (a diagonal Q or R:
-``filters.noise_factor`` of a diagonal matrix is such a factor); for any other factor, or
+``assimilation.noise_factor`` of a diagonal matrix is such a factor); for any other factor, or
 Generators shared between members, ``assimilate_whole`` declines (returns None) and
-``assimilate`` runs its per-step loop.
+``assimilate`` runs its per-step loop (or, with ``whole_run=True``, says so).
 
 Threads: a batch of at least ``threads.PARALLEL_ROWS`` rows is split by whole members (each
 member's Generator is used by one thread only), so the results do not depend on the count.
@@ -27,15 +27,15 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit, typeof, types
 
-from armlib import filters
+from armlib.analysis import FilterError
+from armlib.arm import ArmTransition
+from armlib.assimilation import NOISE_CHUNK, Method
 from armlib.compiled import analysis, threads
 from armlib.compiled.analysis import ANALYSED, FORECAST, OK
 from armlib.compiled.arm import cached_parameters
 from armlib.compiled.jit import compiled
 from armlib.compiled.stepper import KERNELS, RK4_FORECAST, compiled_method, one_ensemble, owned
 from armlib.compiled.stepper import prepare as prepare_stepper
-from armlib.filters import FilterError, Method
-from armlib.scenario import ArmTransition
 
 __all__ = ["RUN_SIG", "assimilate_whole", "exact_product", "prepare", "run_member",
            "sparse_rows"]
@@ -77,7 +77,7 @@ def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, d
     flags = np.zeros(3, dtype=np.int64)
     for start in range(0, steps, chunk):
         k = min(chunk, steps - start)
-        _draw(g, draw_w, k)  # filters._NoiseStream's order: the chunk's w, then its v
+        _draw(g, draw_w, k)  # assimilation.NoiseStream's order: the chunk's w, then its v
         _draw(g, draw_v, k)
         for i in range(k):
             step = start + i
@@ -132,8 +132,8 @@ def _redraw(rngs, states, fault_step: int, steps: int, shapes) -> None:
     their ``states`` before the run, every chunk up to the fault's drawn again."""
     for g, state in zip(rngs, states, strict=True):
         g.bit_generator.state = state
-        for start in range(0, fault_step + 1, filters.NOISE_CHUNK):
-            k = min(filters.NOISE_CHUNK, steps - start)
+        for start in range(0, fault_step + 1, NOISE_CHUNK):
+            k = min(NOISE_CHUNK, steps - start)
             for shape in shapes:
                 g.standard_normal((k, *shape))
 
@@ -144,10 +144,10 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
                      keep_ensembles: bool = False, exact_obs_cov: bool = False):
     """``filters.assimilate``'s run in one compiled call per member, or None if it does not apply.
 
-    method: a registry entry; transition: applies if a scenario.ArmTransition (n = 4);
-    H (m, n), R (m, m); q_factor (n, q), r_factor (m, r): filters.noise_factor of Q and R;
+    method: a registry entry; transition: applies if an arm.ArmTransition (n = 4);
+    H (m, n), R (m, m); q_factor (n, q), r_factor (m, r): assimilation.noise_factor of Q and R;
     ensemble (..., N, n), observations (..., T, m); rngs: one Generator per batch member.
-    Returns (mean, spread, ensembles or None) shaped as ``filters.Assimilation``'s. Raises
+    Returns (mean, spread, ensembles or None) shaped as an ``assimilation.Assimilation``'s. Raises
     FilterError at the first faulty step (the lowest cause code among the members there).
     """
     if (method.kernel not in KERNELS or not isinstance(transition, ArmTransition)
@@ -172,7 +172,7 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
     no_kept = np.empty((1, 1, n))
     states = [g.bit_generator.state for g in rngs]
     kernel = compiled(run_member, RUN_SIG)
-    chunk = max(1, min(filters.NOISE_CHUNK, steps))
+    chunk = max(1, min(NOISE_CHUNK, steps))
 
     def part(lo: int, hi: int) -> list[tuple[int, int]]:
         """Members lo..hi-1 in turn, with this thread's scratch: [(status, fault step)]."""

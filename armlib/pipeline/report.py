@@ -603,12 +603,14 @@ def bench_table(bench: dict[str, Any]) -> str:
     rows = []
 
     def us(r: dict[str, Any], k: str) -> str:
+        if k == "numba" and k not in r:
+            k = "fast"  # what bench.json called the numba path before
         return f"{r[k].get('min_us', r[k]['median_us']):.1f}" if k in r else "—"
 
     single = bench.get("single")
     if single:
         for m, r in single["methods"].items():
-            cells = [us(r, k) for k in ("fast", "numpy", "plain_numpy", "filterpy")]
+            cells = [us(r, k) for k in ("numba", "numpy", "plain_numpy", "filterpy")]
             rows.append([f"{METHOD_LABELS.get(m, m)}, one run, N = {single['N']}", *cells])
         floor = single.get("floor")
         if floor:
@@ -620,7 +622,7 @@ def bench_table(bench: dict[str, Any]) -> str:
     if batch:
         for m, r in batch["methods"].items():
             rows.append([f"{METHOD_LABELS.get(m, m)}, {batch['B']} seeds batched, per run-step",
-                         us(r, "fast"), us(r, "numpy"), "—", "—"])
+                         us(r, "numba"), us(r, "numpy"), "—", "—"])
     dapper = bench.get("dapper") or {}
     for n, r in dapper.get("points", {}).items():
         for ours, theirs, label in (("armlib_enkf", "dapper_pertobs", "EnKF 'PertObs'"),

@@ -31,7 +31,8 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
     assert {"single", "scaling", "batch", "targets"} <= set(data)
     for method in ("enkf", "enkf_sr"):
         row = data["single"]["methods"][method]
-        assert row["fast"]["median_us"] > 0 and row["plain_numpy"]["median_us"] > 0
+        assert row["numba"]["median_us"] > 0 and row["plain_numpy"]["median_us"] > 0
+        assert row["equal_to_per_step"]  # whole_run=False: the same bits, one call a step
         assert data["single"]["floor"]["total_us"][method] > 0  # the floor beside the total
     assert data["single"]["methods"]["enkf"]["filterpy"]["median_us"] > 0
     assert "PASS" in proc.stdout or "FAIL" in proc.stdout

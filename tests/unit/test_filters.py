@@ -12,7 +12,6 @@ from oscillator import linear as _linear  # noqa: E402
 from oscillator import observations as _observations  # noqa: E402
 from scipy import stats
 
-from armlib import filters
 from armlib.filters import (
     METHODS,
     Assimilation,
@@ -184,7 +183,7 @@ def test_bad_arguments_are_clear_errors():
 
 
 def test_method_registry_names_labels_and_order():
-    # the paper's two first; armlib.methods registers the references after them
+    # the paper's two first, the references after them
     assert tuple(METHODS)[:2] == ("enkf", "enkf_sr")
     assert "enkf_sr" in METHODS and METHODS.index("enkf_sr") == 1
     assert [m.label for m in METHODS.values()][:2] == ["EnKF", "EnKF-SR"]
@@ -201,34 +200,33 @@ def test_whole_run_method_is_dispatched(monkeypatch):
         mean = np.cumsum(observations, axis=-2) @ H
         return Assimilation("mean_of_z", mean, np.ones_like(mean))
 
-    registry = Registry(METHODS)
-    registry.register(Method("mean_of_z", "running sum", run=run))
-    monkeypatch.setattr(filters, "METHODS", registry)
+    mean_of_z = Method("mean_of_z", "running sum", run=run)
     obs = np.array([[1.0], [2.0], [4.0]])
-    out = assimilate("mean_of_z", None, np.array([[1.0, 0.0]]), np.eye(2), np.eye(1),
-                     np.zeros((5, 2)), obs, np.random.default_rng(0), exact_obs_cov=True)
+    args = (None, np.array([[1.0, 0.0]]), np.eye(2), np.eye(1), np.zeros((5, 2)), obs,
+            np.random.default_rng(0))
+    out = assimilate(mean_of_z, *args, exact_obs_cov=True)  # a Method outside the registry
     np.testing.assert_array_equal(out.mean, [[1.0, 0.0], [3.0, 0.0], [7.0, 0.0]])
     assert seen == {"keep_ensembles": False, "exact_obs_cov": True, "backend": "numpy"}
+    assert assimilate(mean_of_z, *args, whole_run=True).mean.shape == (3, 2)
+    with pytest.raises(ValueError, match="runs only as a whole run"):
+        assimilate(mean_of_z, *args, whole_run=False)
+    with pytest.raises(ValueError, match="unknown method 'mean_of_z'; expected one of enkf, "):
+        assimilate("mean_of_z", *args)
     with pytest.raises(ValueError, match="either an analysis or a whole-run"):
-        registry.register(Method("neither", "x"))
-    with pytest.raises(ValueError, match="registered already"):
-        registry.register(Method("enkf", "EnKF", analysis_enkf))
+        Method("neither", "x")
+    with pytest.raises(ValueError, match="'enkf' is in the registry twice"):
+        Registry([METHODS["enkf"], Method("enkf", "EnKF", analysis_enkf)])
+    assert tuple(Registry([mean_of_z, METHODS["enkf"]])) == ("mean_of_z", "enkf")
 
 
-def test_library_layers_import_in_one_direction():
-    # filters and scenario never import the compiled backend, not even lazily.
-    root = Path(__file__).resolve().parents[2] / "armlib"
-    for name in ("arm.py", "algebra.py", "kinematics.py", "filters.py", "scenario.py"):
-        tree = ast.parse((root / name).read_text())
-        imported = [a.name for node in ast.walk(tree) if isinstance(node, ast.Import)
-                    for a in node.names]
-        imported += [f"{node.module}.{a.name}" for node in ast.walk(tree)
-                     if isinstance(node, ast.ImportFrom) for a in node.names]
-        assert not [m for m in imported if "compiled" in m or "numba" in m], name
-    code = ("import sys, armlib.filters, armlib.scenario; "
+def test_the_core_and_the_dispatcher_import_no_numba():
+    # Nothing below armlib.compiled in the import map imports it (test_layers checks that);
+    # armlib.filters and armlib.scenario load it only when backend="numba" is asked for.
+    root = Path(__file__).resolve().parents[2]
+    code = ("import sys, armlib.filters, armlib.scenario, armlib.experiment; "
             "print(sorted(m for m in sys.modules if m.startswith(('armlib.compiled', 'numba'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, cwd=root.parent).stdout
+                         check=True, cwd=root).stdout
     assert out.strip() == "[]"
 
 
@@ -237,4 +235,12 @@ def test_every_method_is_registered_in_one_place():
 
     assert tuple(methods.METHODS) == ("enkf", "enkf_sr", "pf", "ekf", "ukf", "baseline")
     assert methods.ENSEMBLE_METHODS == ("enkf", "enkf_sr")
+    assert methods.REFERENCE_METHODS == ("pf", "ekf", "ukf", "baseline")
     assert methods.METHODS is METHODS
+    # written in one place: no module adds to a registry or to a table of backends
+    root = Path(__file__).resolve().parents[2] / "armlib"
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Subscript) and isinstance(node.ctx, ast.Store):
+                target = ast.unparse(node.value)
+                assert not target.endswith(("METHODS", "BACKENDS", "WHOLE_RUNS")), (path, target)

@@ -94,27 +94,21 @@ def _graph() -> dict[str, set[str]]:
     return graph
 
 
-def test_every_module_has_a_layer():
-    layers, _ = _map()
-    missing = [m for m in MODULES if m != "armlib" and _layer_of(m, layers) is None]
-    assert missing == []
-
-
-def test_no_module_imports_a_layer_above_its_own():
-    layers, _ = _map()
+def _upward(graph: dict[str, set[str]], layers: list[list[str]]) -> list[str]:
+    """The imports ``graph`` has from a layer to one above it."""
     upward = []
-    for name, targets in _graph().items():
+    for name, targets in graph.items():
         mine = _layer_of(name, layers)
         for target in targets:
             theirs = _layer_of(target, layers)
             if mine is not None and theirs is not None and theirs < mine:
                 upward.append(f"{name} -> {target}")
-    assert upward == []
+    return sorted(upward)
 
 
-def test_no_import_circles():
-    graph = _graph()
-    # Tarjan's strongly connected components: any component of two or more is a circle
+def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of ``graph``: its strongly connected components of two or more."""
+    # Tarjan's strongly connected components
     index, low, stack, on, circles, counter = {}, {}, [], set(), [], [0]
 
     def visit(v):
@@ -122,7 +116,7 @@ def test_no_import_circles():
         counter[0] += 1
         stack.append(v)
         on.add(v)
-        for w in graph[v]:
+        for w in graph.get(v, ()):
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
@@ -142,26 +136,71 @@ def test_no_import_circles():
     for v in graph:
         if v not in index:
             visit(v)
-    assert circles == []
+    return circles
 
 
-def test_the_library_imports_only_its_packages():
-    _, allowed = _map()
+def _foreign(imports: dict[str, set[str]], allowed: dict[str, set[str]]) -> list[str]:
+    """The library modules' imports of packages outside their lists (module -> imported)."""
     bad = []
-    for name, path in MODULES.items():
+    for name, targets in imports.items():
         if name.startswith("armlib.pipeline"):
             continue
-        for target in _imports(path):
+        for target in targets:
             top = target.split(".")[0]
             if top in ("armlib", "__future__") or top in sys.stdlib_module_names:
                 continue
             who = allowed.get(top)
             if who is None or (who and not any(name.startswith(w) for w in who)):
                 bad.append(f"{name} imports {target}")
-    assert bad == []
+    return sorted(bad)
 
 
-def test_the_map_check_would_catch_an_upward_import(monkeypatch):
+def test_every_module_has_a_layer():
     layers, _ = _map()
+    missing = [m for m in MODULES if m != "armlib" and _layer_of(m, layers) is None]
+    assert missing == []
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    layers, _ = _map()
+    assert _upward(_graph(), layers) == []
+
+
+def test_no_import_circles():
+    assert _circles(_graph()) == []
+
+
+def test_the_library_imports_only_its_packages():
+    _, allowed = _map()
+    assert _foreign({name: _imports(path) for name, path in MODULES.items()}, allowed) == []
+
+
+def test_the_map_puts_the_dispatcher_above_the_backends_above_the_core():
+    layers, _ = _map()
+    order = ["armlib.experiment", "armlib.filters", "armlib.backends", "armlib.compiled",
+             "armlib.methods", "armlib.particle", "armlib.assimilation", "armlib.analysis",
+             "armlib.arm"]
+    assert [_layer_of(m, layers) for m in order] == sorted(_layer_of(m, layers) for m in order)
+    assert _layer_of("armlib.filters", layers) == _layer_of("armlib.scenario", layers)
+    assert _layer_of("armlib.compiled.stepper", layers) == _layer_of("armlib.compiled", layers)
     assert _layer_of("armlib.pipeline.report", layers) < _layer_of("armlib.filters", layers)
     assert _layer_of("armlib.arm", layers) == len(layers) - 1
+
+
+def test_the_checks_catch_an_upward_import_a_circle_and_a_foreign_package():
+    layers, allowed = _map()
+    graph = _graph()
+    # armlib.backends imports armlib.compiled lazily: downward, allowed ...
+    assert "armlib.compiled" in graph["armlib.backends"]
+    # ... the same import from armlib.methods (below armlib.compiled) would be upward
+    bad = {**graph, "armlib.methods": graph["armlib.methods"] | {"armlib.compiled"}}
+    assert _upward(bad, layers) == ["armlib.methods -> armlib.compiled"]
+    # the core importing the dispatcher back: upward, and a circle
+    bad = {**graph, "armlib.analysis": graph["armlib.analysis"] | {"armlib.filters"}}
+    assert "armlib.analysis -> armlib.filters" in _upward(bad, layers)
+    assert any({"armlib.analysis", "armlib.filters"} <= set(c) for c in _circles(bad))
+    # numba outside armlib.compiled, and a package of no list
+    imports = {"armlib.filters": {"numba", "numpy"}, "armlib.arm": {"matplotlib.pyplot"},
+               "armlib.compiled.jit": {"numba.extending"}, "armlib.pipeline.report": {"rerun"}}
+    assert _foreign(imports, allowed) == ["armlib.arm imports matplotlib.pyplot",
+                                          "armlib.filters imports numba"]

@@ -73,3 +73,14 @@ def test_a_narrow_interval_is_printed_with_enough_decimals_to_show_it():
     assert report._digits(5, 2e-7) == 8
     assert f"{-1.2e-7:+.{report._digits(5, 6e-8)}f}" == "-0.000000120"
     assert report._digits(4, 0.0) == 4 and report._digits(4, float("nan")) == 4
+
+
+@pytest.mark.parametrize("key", ["numba", "fast"])  # bench.json's key now, and before
+def test_bench_table_reads_the_numba_path_s_times(key):
+    row = {key: {"min_us": 12.5, "median_us": 13.0}, "numpy": {"min_us": 250.0},
+           "plain_numpy": {"median_us": 90.0}}
+    bench = {"single": {"N": 300, "methods": {"enkf": row}},
+             "batch": {"B": 4, "methods": {"enkf": {key: {"min_us": 7.25}}}}}
+    html = report.bench_table(bench)
+    assert "<td>12.5</td>" in html and "<td>250.0</td>" in html and "<td>90.0</td>" in html
+    assert "<td>7.2</td>" in html

@@ -35,9 +35,11 @@ def test_the_copy_hashes_like_the_checkout(package):
     assert _hashes(package) == _hashes(sources.PACKAGE)
 
 
-def test_a_filter_edit_reruns_the_runs_and_the_report(package):
+@pytest.mark.parametrize("edited", ["filters.py", "analysis.py", "compiled/stepper.py"])
+def test_a_filter_edit_reruns_the_runs_and_the_report(package, edited):
+    # armlib.compiled is imported inside a function (backends.compiled): it counts
     before = _hashes(package)
-    _edit(package / "filters.py")
+    _edit(package / edited)
     after = _hashes(package)
     assert all(a != b for a, b in zip(after, before, strict=True))
 

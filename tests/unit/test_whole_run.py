@@ -13,25 +13,19 @@ from armlib.compiled import whole_run
 from armlib.filters import FilterError
 
 
-def _both(monkeypatch, *args, rngs, **kwargs):
-    """(whole run, per-step run) of filters.assimilate(backend="numba"), and their Generators."""
-    calls = []
-    real = filters.WHOLE_RUNS["numba"]
+def _one(g):
+    return g if len(g) > 1 else g[0]
 
-    def spy(*a, **k):
-        out = real(*a, **k)
-        calls.append(out is not None)
-        return out
 
-    monkeypatch.setitem(filters.WHOLE_RUNS, "numba", spy)
-    g_whole = rngs()
-    whole = filters.assimilate(*args, g_whole if len(g_whole) > 1 else g_whole[0],
-                               backend="numba", **kwargs)
-    assert calls == [True]  # the whole run did run
-    monkeypatch.delitem(filters.WHOLE_RUNS, "numba")
-    g_step = rngs()
-    step = filters.assimilate(*args, g_step if len(g_step) > 1 else g_step[0], backend="numba",
-                              **kwargs)
+def _both(*args, rngs, **kwargs):
+    """(whole run, per-step run) of filters.assimilate(backend="numba"), and their Generators;
+    and the default path's (the whole run's) numbers."""
+    g_whole, g_step, g_default = rngs(), rngs(), rngs()
+    whole = filters.assimilate(*args, _one(g_whole), backend="numba", whole_run=True, **kwargs)
+    step = filters.assimilate(*args, _one(g_step), backend="numba", whole_run=False, **kwargs)
+    default = filters.assimilate(*args, _one(g_default), backend="numba", **kwargs)
+    np.testing.assert_array_equal(default.mean, whole.mean)
+    _same_states(g_default, g_whole)
     return whole, step, g_whole, g_step
 
 
@@ -41,7 +35,7 @@ def _same_states(a, b):
 
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
 @pytest.mark.parametrize("exact", [False, True])
-def test_whole_run_is_the_step_path_to_the_bit(setup, monkeypatch, method, exact):
+def test_whole_run_is_the_step_path_to_the_bit(setup, method, exact):
     # 150 steps: two full noise chunks and a partial one; the free arm and the reach (torque).
     for scenario, seeds, n_members in (("free", [1], 300), ("reach", [3, 4, 5], 40)):
         sc, obs, ens, rngs = arm_problem(setup, scenario, n_members, seeds, 1.5)
@@ -49,13 +43,12 @@ def test_whole_run_is_the_step_path_to_the_bit(setup, monkeypatch, method, exact
         single = len(seeds) == 1
         args = (method, sc.transition, n_.H, n_.Q, n_.R, ens[0] if single else ens,
                 obs[0] if single else obs)
-        whole, step, g_whole, g_step = _both(monkeypatch, *args, rngs=rngs,
-                                             keep_ensembles=True, exact_obs_cov=exact)
+        whole, step, g_whole, g_step = _both(*args, rngs=rngs, keep_ensembles=True,
+                                             exact_obs_cov=exact)
         np.testing.assert_array_equal(whole.mean, step.mean)
         np.testing.assert_array_equal(whole.spread, step.spread)
         np.testing.assert_array_equal(whole.ensembles, step.ensembles)
         _same_states(g_whole, g_step)
-        monkeypatch.undo()
 
 
 def test_whole_run_batch_is_threads_independent(setup, monkeypatch):
@@ -75,7 +68,7 @@ def test_whole_run_batch_is_threads_independent(setup, monkeypatch):
 
 @pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
-def test_whole_run_faults_are_the_step_path_s(setup, monkeypatch, method):
+def test_whole_run_faults_are_the_step_path_s(setup, method):
     # A fault at a step of the second noise chunk: the same message (method, step, cause) and
     # the Generators left as the per-step path leaves them.
     sc, obs, ens, rngs = arm_problem(setup, "free", 30, [1, 2, 3], 1.0)
@@ -90,14 +83,12 @@ def test_whole_run_faults_are_the_step_path_s(setup, monkeypatch, method):
     for e, o, Q, R, where in cases:
         messages, states = [], []
         for whole in (True, False):
-            if not whole:
-                monkeypatch.delitem(filters.WHOLE_RUNS, "numba")
             g = rngs()
             with pytest.raises(FilterError) as info:
-                filters.assimilate(method, sc.transition, n_.H, Q, R, e, o, g, backend="numba")
+                filters.assimilate(method, sc.transition, n_.H, Q, R, e, o, g, backend="numba",
+                                   whole_run=whole)
             messages.append(str(info.value))
             states.append([x.bit_generator.state for x in g])
-        monkeypatch.undo()
         assert messages[0] == messages[1]
         assert f"{method}: {where}:" in messages[0]
         assert states[0] == states[1]
@@ -121,8 +112,12 @@ def test_whole_run_declines_what_it_cannot_do_exactly(setup):
                                       [np.random.default_rng(i) for i in range(2)]) is None
     assert whole_run.assimilate_whole(method, lambda x, k: x, n_.H, n_.R, qf, rf, ens, obs,
                                       [np.random.default_rng(i) for i in range(2)]) is None
-    # ... and the per-step path then runs, with the numpy path's numbers
+    # ... and the per-step path then runs, with the numpy path's numbers; whole_run=True says
+    # in one line that there is no whole run
     args = ("enkf", sc.transition, n_.H, n_.Q, full, ens, obs)
+    with pytest.raises(ValueError, match="whole_run=True: backend 'numba' has no whole run"):
+        filters.assimilate(*args, [np.random.default_rng(i) for i in range(2)],
+                           backend="numba", whole_run=True)
     got = filters.assimilate(*args, [np.random.default_rng(i) for i in range(2)],
                              backend="numba")
     ref = filters.assimilate(*args, [np.random.default_rng(i) for i in range(2)])

@@ -1,4 +1,4 @@
-"""The compiled backend (armlib.compiled) against the pure-numpy reference, on the same seeds."""
+"""The backend "numba" (armlib.compiled) against the pure-numpy reference, on the same seeds."""
 
 import numpy as np
 import pytest
@@ -17,8 +17,8 @@ def _close(actual, desired, rtol=RTOL):
     np.testing.assert_allclose(actual, desired, rtol=rtol, atol=rtol * np.abs(desired).max())
 
 
-def assimilate_fast(*args, **kwargs):
-    """A whole run through the compiled path: filters.assimilate(backend="numba")."""
+def assimilate_numba(*args, **kwargs):
+    """A run through the compiled path: filters.assimilate(backend="numba")."""
     return filters.assimilate(*args, backend="numba", **kwargs)
 
 
@@ -117,8 +117,8 @@ def test_fault_messages_match_numpy(m):
         for name in ("analysis_enkf", "analysis_enkf_sr"):
             kwargs = {"step": 7}
             numpy_msg = _message(getattr(filters, name), ens, H, r, z, v * (r.any()), **kwargs)
-            fast_msg = _message(getattr(compiled, name), ens, H, r, z, v * (r.any()), **kwargs)
-            assert fast_msg == numpy_msg
+            numba_msg = _message(getattr(compiled, name), ens, H, r, z, v * (r.any()), **kwargs)
+            assert numba_msg == numpy_msg
     assert "not finite" in _message(compiled.analysis_enkf, bad, H, R, z, v)
     assert "singular" in _message(compiled.analysis_enkf_sr, singular, H, 0.0 * R, z, 0.0 * v)
 
@@ -134,7 +134,7 @@ def test_whole_run_matches_numpy_single(setup, method):
     n_ = setup.noise
     args = (method, sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0])
     ref = filters.assimilate(*args, rngs()[0])
-    got = assimilate_fast(*args, rngs()[0])
+    got = assimilate_numba(*args, rngs()[0])
     _close(got.mean, ref.mean)
     _close(got.spread, ref.spread)
 
@@ -146,11 +146,11 @@ def test_whole_run_matches_numpy_batched_reach(setup, method):
     for exact in (False, True):
         args = (method, sc.transition, n_.H, n_.Q, n_.R, ens, obs)
         ref = filters.assimilate(*args, rngs(), keep_ensembles=True, exact_obs_cov=exact)
-        got = assimilate_fast(*args, rngs(), keep_ensembles=True, exact_obs_cov=exact)
+        got = assimilate_numba(*args, rngs(), keep_ensembles=True, exact_obs_cov=exact)
         _close(got.ensembles, ref.ensembles)
         _close(got.mean, ref.mean)
         _close(got.spread, ref.spread)
-        one = assimilate_fast(method, sc.transition, n_.H, n_.Q, n_.R, ens[1], obs[1],
+        one = assimilate_numba(method, sc.transition, n_.H, n_.Q, n_.R, ens[1], obs[1],
                               rngs()[1], exact_obs_cov=exact)
         np.testing.assert_array_equal(one.mean, got.mean[1])  # batch = the single runs
 
@@ -163,9 +163,9 @@ def test_batch_is_thread_count_independent(setup, monkeypatch):
     outs = []
     for threads in (1, 2, 3):
         monkeypatch.setattr(compiled.threads, "THREADS", threads)
-        outs.append(assimilate_fast("enkf_sr", sc.transition, n_.H, n_.Q, n_.R, ens, obs,
+        outs.append(assimilate_numba("enkf_sr", sc.transition, n_.H, n_.Q, n_.R, ens, obs,
                                     rngs(), keep_ensembles=True).ensembles)
-        outs.append(assimilate_fast("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0],
+        outs.append(assimilate_numba("enkf", sc.transition, n_.H, n_.Q, n_.R, ens[0], obs[0],
                                     rngs()[0], keep_ensembles=True).ensembles)
     for a, b in zip(outs[:2], outs[2:4], strict=True):
         np.testing.assert_array_equal(a, b)
@@ -178,7 +178,7 @@ def test_batch_is_thread_count_independent(setup, monkeypatch):
     big = []
     for threads in (1, 2):
         monkeypatch.setattr(compiled.threads, "THREADS", threads)
-        big.append(assimilate_fast(*args, rngs()[0], keep_ensembles=True).ensembles)
+        big.append(assimilate_numba(*args, rngs()[0], keep_ensembles=True).ensembles)
     np.testing.assert_array_equal(big[0], big[1])
     _close(big[1], filters.assimilate(*args, rngs()[0], keep_ensembles=True).ensembles)
 
@@ -193,7 +193,7 @@ def test_generic_transition_matches_numpy():
     for method in ("enkf", "enkf_sr"):
         args = (method, lambda x, _k: x @ F.T, H, Q, R, ens, obs)
         ref = filters.assimilate(*args, np.random.default_rng(3), keep_ensembles=True)
-        got = assimilate_fast(*args, np.random.default_rng(3), keep_ensembles=True)
+        got = assimilate_numba(*args, np.random.default_rng(3), keep_ensembles=True)
         _close(got.ensembles, ref.ensembles)
 
 
@@ -208,5 +208,5 @@ def test_run_faults_match_numpy(setup, method):
     singular[0] = singular[0, :1]
     for e, Q, R in ((bad, n_.Q, n_.R), (singular, 0.0 * n_.Q, 0.0 * n_.R)):
         args = (method, sc.transition, n_.H, Q, R, e, obs)
-        assert _message(assimilate_fast, *args, rngs()) == _message(filters.assimilate, *args,
+        assert _message(assimilate_numba, *args, rngs()) == _message(filters.assimilate, *args,
                                                                      rngs())

@@ -1,0 +1,298 @@
+"""What every estimator shares: its result, its registry entry, its noise and the step loop.
+
+- ``Assimilation``: a run's result (mean, spread (..., T, n), the ensembles if kept);
+- ``Method`` and ``Registry``: an estimator by name (armlib.methods writes the registry);
+- ``noise_factor``: a factor of a PSD covariance (singular ones cost no draws);
+- ``NoiseStream``: the process and observation noise of every batch member, drawn
+  ``NOISE_CHUNK`` steps at a time in a fixed order (the order armlib.compiled's whole run
+  draws in too, so both give the same numbers);
+- ``NumpyStep``: one assimilation step in numpy (transition + w, checks, analysis, mean and
+  spread), and ``step_loop``, the per-step path that runs a step over T observations.
+
+``armlib.filters.assimilate`` puts these together (with a backend chosen by name).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from armlib.analysis import ANALYSED_NOT_FINITE, FORECAST_NOT_FINITE, Analysis, FilterError
+
+__all__ = [
+    "NOISE_CHUNK",
+    "Assimilation",
+    "Method",
+    "NoiseStream",
+    "NumpyStep",
+    "Problem",
+    "Registry",
+    "Step",
+    "Transition",
+    "as_generators",
+    "checked_problem",
+    "noise_factor",
+    "step_loop",
+]
+
+#: Noise is drawn this many steps at a time (the draws do not depend on it being chunked, only
+#: on its value, which is fixed so that a seed always gives the same numbers).
+NOISE_CHUNK = 64
+
+#: The deterministic model f of eq. 4: ``transition(ensemble (..., N, n), k) -> (..., N, n)``.
+Transition = Callable[[np.ndarray, int], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Assimilation:
+    """What ``assimilate`` returns. Shapes for a batch (...), T analyses, N members, n states.
+
+    mean: (..., T, n) ensemble mean after each analysis;
+    spread: (..., T, n) ensemble standard deviation (ddof=1) after each analysis;
+    ensembles: (..., T, N, n) the analysed ensembles, or None unless ``keep_ensembles``.
+    """
+
+    method: str
+    mean: np.ndarray
+    spread: np.ndarray
+    ensembles: np.ndarray | None = None
+
+
+def noise_factor(cov: np.ndarray) -> np.ndarray:
+    """A factor L (n, r) with L L^T = cov for a symmetric PSD cov (n, n), r = rank (may be 0).
+
+    Zero eigenvalues are dropped, so a singular (or zero) Q costs no random draws.
+    """
+    cov = np.asarray(cov, dtype=float)
+    if cov.ndim != 2 or cov.shape[0] != cov.shape[1]:
+        raise ValueError(f"covariance must be square, got shape {cov.shape}")
+    if not np.allclose(cov, cov.T, rtol=0, atol=1e-12 * max(1.0, np.abs(cov).max())):
+        raise ValueError("covariance must be symmetric")
+    if not np.any(cov):
+        return np.zeros((cov.shape[0], 0))
+    if np.count_nonzero(cov - np.diag(np.diag(cov))) == 0:  # diagonal: exact, no eigh rounding
+        d = np.diag(cov)
+        if np.any(d < 0):
+            raise ValueError("covariance must be positive semidefinite")
+        keep = np.flatnonzero(d > 0)
+        factor = np.zeros((cov.shape[0], keep.size))
+        factor[keep, np.arange(keep.size)] = np.sqrt(d[keep])
+        return factor
+    lam, vec = np.linalg.eigh(cov)
+    tol = 1e-12 * lam.max()
+    if lam.min() < -tol:
+        raise ValueError("covariance must be positive semidefinite")
+    keep = lam > tol
+    return vec[:, keep] * np.sqrt(lam[keep])
+
+
+@dataclass(frozen=True)
+class Method:
+    """An estimator of the registry ``armlib.methods.METHODS``: a method is one entry there.
+
+    name: the key (params files, recordings); label: for tables and figures. An ensemble
+    analysis method gives ``analysis(ensemble, H, R, z, perturbations, *, exact_obs_cov, step)``
+    -> analysed ensemble (..., N, n), run step by step by ``filters.assimilate``, and
+    ``kernel``, the name of the compiled step kernel's analysis ("stochastic" or
+    "square_root"; None: numpy only). Any other estimator gives ``run(transition, H, Q, R,
+    ensemble, observations, rng, **options) -> Assimilation`` (mean, spread (..., T, n)) for a
+    whole run instead; options are assimilate's keyword arguments (keep_ensembles,
+    exact_obs_cov, backend).
+    """
+
+    name: str
+    label: str
+    analysis: Analysis | None = None
+    kernel: str | None = None
+    run: Callable[..., Assimilation] | None = None
+
+    def __post_init__(self) -> None:
+        if (self.analysis is None) == (self.run is None):
+            raise ValueError(f"method {self.name!r}: a Method gives either an analysis or a "
+                             "whole-run function")
+
+
+class Registry(dict[str, Method]):
+    """name -> Method, in the order given: ``Registry([Method(...), ...])``, written once.
+
+    ``tuple(registry)`` are the names, ``name in registry`` works; ``index`` is a name's
+    position. Names must be unique.
+    """
+
+    def __init__(self, methods: Sequence[Method] = ()):
+        super().__init__()
+        for method in methods:
+            if method.name in self:
+                raise ValueError(f"method {method.name!r} is in the registry twice")
+            self[method.name] = method
+
+    def index(self, name: str) -> int:
+        """The position of ``name`` among the methods."""
+        return list(self).index(name)
+
+
+def as_generators(rng: np.random.Generator | Sequence[np.random.Generator],
+                  batch: tuple[int, ...]) -> list[np.random.Generator]:
+    """One Generator per member of the batch shape ``batch`` (a single one for ``()``)."""
+    n = int(np.prod(batch)) if batch else 1
+    if isinstance(rng, np.random.Generator):
+        if n != 1:
+            raise ValueError(f"a batch of {n} ensembles needs a sequence of {n} Generators")
+        return [rng]
+    rngs = list(rng)
+    if len(rngs) != n or not all(isinstance(g, np.random.Generator) for g in rngs):
+        raise ValueError(f"rng must be a Generator or a sequence of {n} numpy Generators")
+    return rngs
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """An assimilation problem checked and in float arrays (``checked_problem``).
+
+    ensemble: (..., N, n) a private copy of the first guess; observations (..., T, m);
+    H (m, n), Q (n, n), R (m, m); rngs: one Generator per batch member; q_factor (n, q),
+    r_factor (m, r): ``noise_factor`` of Q and R.
+    """
+
+    ensemble: np.ndarray
+    observations: np.ndarray
+    H: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    rngs: list[np.random.Generator]
+    q_factor: np.ndarray
+    r_factor: np.ndarray
+
+    @property
+    def batch(self) -> tuple[int, ...]:
+        """The leading batch shape of the ensemble."""
+        return self.ensemble.shape[:-2]
+
+
+def checked_problem(ensemble: np.ndarray, observations: np.ndarray, H: np.ndarray,
+                    Q: np.ndarray, R: np.ndarray,
+                    rng: np.random.Generator | Sequence[np.random.Generator]) -> Problem:
+    """The arguments of an ensemble filter run, checked: shapes as ``Problem``'s. Raises
+    ValueError naming what does not fit."""
+    ensemble = np.array(ensemble, dtype=float)  # a copy: the caller's array is never touched
+    observations = np.asarray(observations, dtype=float)
+    H, Q, R = (np.asarray(a, dtype=float) for a in (H, Q, R))
+    *batch, n_members, n = ensemble.shape
+    batch = tuple(batch)
+    m = H.shape[0]
+    if n_members < 2:
+        raise ValueError(f"an ensemble needs at least 2 members, got {n_members}")
+    if H.shape != (m, n) or Q.shape != (n, n) or R.shape != (m, m):
+        raise ValueError(
+            f"shapes do not fit: ensemble (..., N, {n}), H {H.shape}, Q {Q.shape}, R {R.shape}"
+        )
+    if observations.shape[:-2] != batch or observations.shape[-1] != m:
+        raise ValueError(
+            f"observations must be {batch + ('T', m)}, got {observations.shape}"
+        )
+    rngs = as_generators(rng, batch)
+    return Problem(ensemble, observations, H, Q, R, rngs, noise_factor(Q), noise_factor(R))
+
+
+class NoiseStream:
+    """Process and observation noise for every batch member, drawn NOISE_CHUNK steps at a time.
+
+    ``NoiseStream(rngs, batch, n_members, q_factor, r_factor, steps).at(k)`` -> (w (..., N, n),
+    v (..., N, m)) of step k. Each batch member draws only from its own Generator, in a fixed
+    order (per chunk: its (k, N, q) process normals, then its (k, N, r) observation normals),
+    so a batch gives exactly the numbers of the single runs with the same Generators.
+    """
+
+    def __init__(self, rngs: Sequence[np.random.Generator], batch: tuple[int, ...],
+                 n_members: int, q_factor: np.ndarray, r_factor: np.ndarray, steps: int):
+        self.rngs, self.batch, self.n_members = rngs, batch, n_members
+        self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
+        self.start, self.w, self.v = 0, None, None
+        self._buffers = None
+
+    def _draw(self, start: int) -> None:
+        # The buffers are reused chunk after chunk (a large ensemble's chunk is hundreds of
+        # MB: fresh ones cost more in page faults than the draws). Same draws, same order.
+        k = min(NOISE_CHUNK, self.steps - start)
+        n, m = self.q_factor.shape[0], self.r_factor.shape[0]
+        if self._buffers is None or self._buffers[0].shape[1] != k:
+            self._buffers = (
+                np.empty((len(self.rngs), k, self.n_members, n)),
+                np.empty((len(self.rngs), k, self.n_members, m)),
+                np.empty((k, self.n_members, self.q_factor.shape[1])),
+                np.empty((k, self.n_members, self.r_factor.shape[1])),
+            )
+        w, v, draw_w, draw_v = self._buffers
+        for b, g in enumerate(self.rngs):  # a loop over seeds, never over members
+            np.matmul(g.standard_normal(out=draw_w), self.q_factor.T, out=w[b])
+            np.matmul(g.standard_normal(out=draw_v), self.r_factor.T, out=v[b])
+        self.start = start
+        self.w = w.reshape(self.batch + (k, self.n_members, n))
+        self.v = v.reshape(self.batch + (k, self.n_members, m))
+
+    def at(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """The noise (w (..., N, n), v (..., N, m)) of ``step`` (steps come in order)."""
+        if self.w is None or step >= self.start + self.w.shape[-3]:
+            self._draw(step)
+        i = step - self.start
+        return self.w[..., i, :, :], self.v[..., i, :, :]
+
+
+#: A backend's step: ``step(ensemble (..., N, n), k, w (..., N, n), v (..., N, m), z (..., m))
+#: -> (analysed ensemble, mean (..., n), spread (..., n))``, made by a factory
+#: ``(method, transition, H, R, *, exact_obs_cov) -> step`` (``NumpyStep`` is one).
+Step = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray],
+                tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+class NumpyStep:
+    """One assimilation step in numpy: transition + w, checks, analysis, mean and spread.
+
+    ``step = NumpyStep(method, transition, H, R, exact_obs_cov=...)``, then for each step k
+    ``ensemble, mean, spread = step(ensemble, k, w, v, z)`` with ensemble, w (..., N, n),
+    v (..., N, m), z (..., m); mean and spread (..., n). Raises FilterError. The "numpy"
+    backend's step (armlib.compiled's ``Stepper`` has the same interface).
+    """
+
+    def __init__(self, method: Method, transition: Transition, H: np.ndarray, R: np.ndarray,
+                 *, exact_obs_cov: bool = False):
+        self.method, self.transition, self.H, self.R = method, transition, H, R
+        self.exact_obs_cov = exact_obs_cov
+
+    def __call__(self, ensemble: np.ndarray, k: int, w: np.ndarray, v: np.ndarray,
+                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step k: ensemble (..., N, n) -> (analysed ensemble, mean (..., n), spread (..., n))."""
+        name = self.method.name
+        ensemble = self.transition(ensemble, k) + w                    # eqs. 9 / 23
+        if not np.all(np.isfinite(ensemble)):
+            raise FilterError(name, k, FORECAST_NOT_FINITE)
+        ensemble = self.method.analysis(ensemble, self.H, self.R, z, v,
+                                        exact_obs_cov=self.exact_obs_cov, step=k)
+        if not np.all(np.isfinite(ensemble)):
+            raise FilterError(name, k, ANALYSED_NOT_FINITE)
+        return ensemble, ensemble.mean(axis=-2), ensemble.std(axis=-2, ddof=1)  # eqs. 15 / 34
+
+
+def step_loop(method: Method, step: Step, problem: Problem, *,
+              keep_ensembles: bool = False) -> Assimilation:
+    """The per-step path: ``step`` over the problem's T observations, noise from
+    ``NoiseStream``. Returns an Assimilation (mean, spread (..., T, n); the ensembles
+    (..., T, N, n) if ``keep_ensembles``). Raises FilterError (from the step)."""
+    ensemble, observations = problem.ensemble, problem.observations
+    batch = problem.batch
+    n_members, n = ensemble.shape[-2:]
+    steps = observations.shape[-2]
+    noise = NoiseStream(problem.rngs, batch, n_members, problem.q_factor, problem.r_factor,
+                        steps)
+    mean = np.empty(batch + (steps, n))
+    spread = np.empty(batch + (steps, n))
+    kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None
+    for k in range(steps):
+        w, v = noise.at(k)
+        ensemble, mean[..., k, :], spread[..., k, :] = step(ensemble, k, w, v,
+                                                            observations[..., k, :])
+        if kept is not None:
+            kept[..., k, :, :] = ensemble
+    return Assimilation(method=method.name, mean=mean, spread=spread, ensembles=kept)

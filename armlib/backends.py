@@ -1,0 +1,89 @@
+"""The backends by name: "numpy", always there, and "numba", armlib.compiled, loaded on first use.
+
+A backend is chosen by the ``backend`` argument of ``filters.assimilate``, ``scenario.simulate``
+and ``armlib.experiment``'s runs, never by what happened to be imported: this module resolves
+the name, importing armlib.compiled (and so numba) inside ``compiled`` only when "numba" is
+asked for. Without numba, asking for it is a one-line ImportError that says so; "numpy" needs
+nothing but numpy and scipy. Both backends give the same numbers (to ~1e-15).
+
+What a name gives:
+
+- ``step_factory``: the per-step path's step, ``(method, transition, H, R, *, exact_obs_cov)
+  -> step`` (``assimilation.NumpyStep``; armlib.compiled's fused ``Stepper``);
+- ``whole_run``: the backend's whole-run function, or None if it has none (numpy): all T steps
+  in one call, the per-step path's noise and numbers (armlib.compiled's ``assimilate_whole``,
+  for the arm's transition);
+- ``rk4``: the arm's RK4 over a batch (``arm.rk4_arm``; armlib.compiled's ``rk4_arm``);
+- ``prepare``: compile (or load from the cache) the backend's kernels now.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from types import ModuleType
+
+from armlib.arm import ArmRK4, rk4_arm
+from armlib.assimilation import NumpyStep
+
+__all__ = ["BACKENDS", "check", "compiled", "prepare", "rk4", "step_factory", "whole_run"]
+
+#: The backends' names.
+BACKENDS = ("numpy", "numba")
+#: The packages the "numba" backend needs (a failed import of one of them means: not installed).
+_NUMBA_PACKAGES = ("numba", "llvmlite")
+
+
+def check(backend: str) -> str:
+    """``backend`` if it names a backend, else a one-line ValueError naming the choices."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {', '.join(BACKENDS)}")
+    return backend
+
+
+def compiled() -> ModuleType:
+    """armlib.compiled, imported now if it was not. Raises a one-line ImportError if numba
+    (or its llvmlite) is not installed; any other failure of the import propagates."""
+    try:
+        # a plain import statement: the layer test and the runs' code hash see it
+        from armlib import compiled as module
+    except ImportError as exc:
+        missing = (exc.name or "").split(".")[0]
+        if missing not in _NUMBA_PACKAGES:
+            raise
+        raise ImportError(f'backend="numba" needs the package {missing}, which cannot be '
+                          f'imported ({exc}); install numba, or pass backend="numpy", which '
+                          "works without it") from None
+    return module
+
+
+def step_factory(backend: str) -> Callable[..., Callable]:
+    """The backend's step factory ``(method, transition, H, R, *, exact_obs_cov) -> step``."""
+    if check(backend) == "numpy":
+        return NumpyStep
+    return compiled().Stepper
+
+
+def whole_run(backend: str) -> Callable[..., tuple | None] | None:
+    """The backend's whole-run function, or None for a backend without one ("numpy").
+
+    ``(method, transition, H, R, q_factor, r_factor, ensemble (..., N, n), observations
+    (..., T, m), rngs, *, keep_ensembles, exact_obs_cov) -> (mean, spread, ensembles or None)``
+    shaped as an Assimilation's, or None where it does not apply to the problem.
+    """
+    if check(backend) == "numpy":
+        return None
+    return compiled().assimilate_whole
+
+
+def rk4(backend: str) -> ArmRK4:
+    """The backend's RK4 of the arm, ``(x (..., 4), arm, dt, tau (3, 2) or None) -> (..., 4)``."""
+    if check(backend) == "numpy":
+        return rk4_arm
+    return compiled().rk4_arm
+
+
+def prepare(backend: str) -> None:
+    """Compile (or load from numba's cache) the backend's kernels now, so that no timed region
+    includes it. Nothing to do for "numpy"."""
+    if check(backend) == "numba":
+        compiled().prepare()
