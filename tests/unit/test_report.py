@@ -77,10 +77,10 @@ def test_a_narrow_interval_is_printed_with_enough_decimals_to_show_it():
 
 @pytest.mark.parametrize("key", ["numba", "fast"])  # bench.json's key now, and before
 def test_bench_table_reads_the_numba_path_s_times(key):
-    row = {key: {"min_us": 12.5, "median_us": 13.0}, "numpy": {"min_us": 250.0},
-           "plain_numpy": {"median_us": 90.0}}
+    row = {key: {"min_us": 12.5, "median_us": 13.0},
+           "numpy": {"min_us": 250.0, "median_us": 260.0}, "plain_numpy": {"median_us": 90.0}}
     bench = {"single": {"N": 300, "methods": {"enkf": row}},
-             "batch": {"B": 4, "methods": {"enkf": {key: {"min_us": 7.25}}}}}
+             "batch": {"B": 4, "methods": {"enkf": {key: {"min_us": 7.25, "median_us": 8.0}}}}}
     html = report.bench_table(bench)
     assert "<td>12.5</td>" in html and "<td>250.0</td>" in html and "<td>90.0</td>" in html
     assert "<td>7.2</td>" in html
