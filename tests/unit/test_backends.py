@@ -142,3 +142,25 @@ def test_the_transition_s_rk4_is_an_argument():
     np.testing.assert_allclose(numba_f(x, 0), numpy_f(x, 0), rtol=1e-12, atol=1e-14)
     with pytest.raises(ValueError, match="unknown backend 'cuda'"):
         backends.rk4("cuda")
+
+
+def test_run_and_run_batch_take_the_same_options(setup):
+    import inspect
+
+    from armlib import experiment
+
+    def options(fn):
+        return {name: p.default for name, p in inspect.signature(fn).parameters.items()
+                if p.kind is p.KEYWORD_ONLY}
+
+    assert options(experiment.run) == options(experiment.run_batch) == {
+        "duration": None, "keep_ensembles": False, "backend": "numba", "burn_in_steps": 0}
+    kw = {"duration": 0.2, "keep_ensembles": True, "backend": "numpy", "burn_in_steps": 5}
+    one = experiment.run(setup, "free", "enkf", 10, 4, **kw)
+    batch = experiment.run_batch(setup, "free", "enkf", 10, [3, 4], **kw)
+    assert one.result.ensembles.shape == (20, 10, 4)
+    assert batch.result.ensembles.shape == (2, 20, 10, 4)
+    np.testing.assert_allclose(batch.result.ensembles[1], one.result.ensembles, rtol=1e-13)
+    assert set(one.scores) == set(batch.scores) and "rmse_burn_in" in one.scores
+    np.testing.assert_allclose(batch.scores["rmse_burn_in"][1], one.scores["rmse_burn_in"],
+                               rtol=1e-13)
