@@ -47,7 +47,7 @@ Transition = Callable[[np.ndarray, int], np.ndarray]
 
 @dataclass(frozen=True)
 class Assimilation:
-    """What ``assimilate`` returns. Shapes for a batch (...), T analyses, N members, n states.
+    """What ``filters.assimilate`` returns. Shapes: a batch (...), T analyses, N members, n states.
 
     mean: (..., T, n) ensemble mean after each analysis;
     spread: (..., T, n) ensemble standard deviation (ddof=1) after each analysis;
