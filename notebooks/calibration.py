@@ -19,17 +19,18 @@
 # omega2 of the EnKF at the paper's ensemble size (over every analysis step, like the paper's
 # single number) equals the paper's Table 1, on fixed seeds (a deterministic objective). Then
 # Table 1's cells and the reference estimators are run again under the calibrated set-up, on
-# the Table 1 seeds. Writes `calibration.json` (the fit) and `calibration.npz`
-# (`METHOD-N/free/KEY`, per-seed scores like `mc.npz`).
+# the Table 1 seeds. Writes `calibration.json` (the fit) and `calibration.npz` (per-seed
+# scores like `mc.npz`) through `armlib.pipeline.results` (a `Calibration`).
 
 # %% tags=["parameters"]
 calibration = {"parameters": ["r_sd", "q_sd"], "start": [0.005, 0.001],
                "lower": [0.0002, 0.00001], "upper": [0.25, 0.05], "method": "enkf",
                "ensemble_size": 200, "seeds": [1000, 1001, 1002], "max_evaluations": 10}
 targets = [0.02351, 0.0352]  # the paper's RMSE omega1, omega2 of that cell
-cells = [["enkf", 200], ["enkf_sr", 200]]  # (method, N) run under the calibrated set-up
+cells = [{"method": "enkf", "ensemble_size": 200},  # run under the calibrated set-up
+         {"method": "enkf_sr", "ensemble_size": 200}]
 seeds = [1000, 1001, 1002]                 # their seeds
-references = [["ekf", 300, [1000, 1001]]]  # (method, N, seeds) under the calibrated set-up
+references = [{"method": "ekf", "ensemble_size": 300, "seeds": [1000, 1001]}]  # with their seeds
 burn_in = 1.0              # s
 params_dir = None          # None: the checkout's params/
 output_dir = None          # None: reports/explore/calibration
@@ -44,7 +45,7 @@ import numpy as np
 
 from armlib import calibration as cal
 from armlib import experiment
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, params, results
 
 setup = params.load(params_dir)
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "calibration"
@@ -70,20 +71,20 @@ print(f"model {fit.model} vs targets {fit.targets}: residual {fit.residual} "
 # %%
 calibrated = params.variant(setup, **dict(zip(names, map(float, fit.values), strict=True)))
 burn = int(round(burn_in / calibrated.dt))
-arrays = {}
-for m, n, cell_seeds in [(m, n, seeds) for m, n in cells] + [tuple(r) for r in references]:
-    scores, _ = experiment.monte_carlo(calibrated, "free", m, n, list(cell_seeds),
+done = []
+for c in [c | {"seeds": seeds} for c in cells] + list(references):
+    m, n = c["method"], c["ensemble_size"]
+    scores, _ = experiment.monte_carlo(calibrated, "free", m, n, list(c["seeds"]),
                                        duration=duration, burn_in_steps=burn)
-    for k, v in scores.items():
-        arrays[f"{m}-{n}/free/{k}"] = v
-    arrays[f"{m}-{n}/free/seeds"] = np.array(cell_seeds)
-    print(f"calibrated {m}-{n}: RMSE omega = {scores['rmse'][:, 2:].mean(0)}, after the "
+    done.append(results.Cell(m, n, "free", np.array(c["seeds"]), scores))
+    print(f"calibrated {m}, N = {n}: RMSE omega = {scores['rmse'][:, 2:].mean(0)}, after the "
           f"burn-in {scores['rmse_burn_in'][:, 2:].mean(0)}")
 
 # %%
-artifacts.save_npz(out_dir / "calibration.npz", **arrays)
-artifacts.write_json(out_dir / "calibration.json", {
-    "fit": fit.as_dict(), "calibration": calibration, "fit_seconds": fit_seconds,
-    "setup": params.default_point(calibrated).as_dict(), "inputs_hash": inputs_hash,
-    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+results.write_calibration(out_dir, results.Calibration(fit.as_dict(), calibration,
+                                                       results.Cells(done)),
+                          fit_seconds=fit_seconds,
+                          setup=params.default_point(calibrated).as_dict(),
+                          inputs_hash=inputs_hash, versions=artifacts.package_versions(),
+                          date=artifacts.utc_now())
 print(f"wrote {out_dir}")

@@ -46,12 +46,12 @@ from IPython.display import HTML, display
 
 from armlib import experiment, kinematics
 from armlib.arm import STATE_NAMES
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, params, results
 
 setup = params.load(params_dir)
 params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                  seed=seed, duration=duration)  # one-line errors before anything runs
-name = f"{scenario}-{method}-{ensemble_size}"
+name = params.Run(scenario, method, ensemble_size, seed).name
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"{name}-seed{seed}"
 run_spec = {"scenario": scenario, "method": method, "ensemble_size": ensemble_size,
             "seed": seed, "duration": duration}
@@ -124,8 +124,6 @@ display(HTML("<table><tr><th>state</th><th>RMSE</th><th>accuracy</th><th>RMS spr
 # %%
 # Outputs (the pipeline installs the folder whole, with a manifest of every file).
 out_dir.mkdir(parents=True, exist_ok=True)
-artifacts.save_npz(out_dir / "trajectory.npz", t=out.truth.t, x=out.truth.x, z=out.truth.z,
-                   mean=mean, spread=spread)
 if record:
     from armlib.pipeline import recording
 
@@ -135,13 +133,13 @@ if record:
         recording_id=name,
         max_ensemble_points=setup.options["recording"]["max_ensemble_points"])
 per_state = {k: dict(zip(names, out.scores[k], strict=True)) for k in out.scores}
-artifacts.write_json(out_dir / "metrics.json", {
-    "run": name, "scenario": scenario, "method": method, "ensemble_size": ensemble_size,
-    "seed": seed, "steps": out.scenario.steps, "dt": setup.dt,
-    "duration": out.scenario.steps * setup.dt, **per_state,
-    "filter_seconds": out.filter_seconds, "filter_cpu_seconds": out.filter_cpu_seconds,
-    "params_hash": params_hash,
-    "inputs_hash": inputs_hash, "versions": artifacts.package_versions(),
-    "date": artifacts.utc_now(), "recording": "recording.rrd" if record else None,
-})
+results.write_run(out_dir, results.Run(
+    name, scenario, method, ensemble_size, seed, metrics={
+        "steps": out.scenario.steps, "dt": setup.dt, "duration": out.scenario.steps * setup.dt,
+        **per_state, "filter_seconds": out.filter_seconds,
+        "filter_cpu_seconds": out.filter_cpu_seconds, "params_hash": params_hash,
+        "inputs_hash": inputs_hash, "versions": artifacts.package_versions(),
+        "date": artifacts.utc_now(), "recording": "recording.rrd" if record else None},
+    trajectory={"t": out.truth.t, "x": out.truth.x, "z": out.truth.z, "mean": mean,
+                "spread": spread}))
 print(f"wrote {out_dir}")

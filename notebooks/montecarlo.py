@@ -38,25 +38,23 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, montecarlo, params
+from armlib.pipeline import artifacts, params, results
 
 setup = params.load(params_dir)
-name = f"{method}-{ensemble_size}"
+name = results.cell_name(method, ensemble_size)
 for scenario, seed_list in seeds.items():
     for s in seed_list:
         params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                          seed=s, duration=duration)
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"mc-{name}"
-arrays, steps = {}, {}
+cells, steps = [], {}
 for scenario, seed_list in seeds.items():
     burn = 0 if burn_in is None else int(round(burn_in / setup.dt))
     scores, batch_seconds = experiment.monte_carlo(setup, scenario, method, ensemble_size,
                                                    seed_list, duration=duration,
                                                    burn_in_steps=burn)
-    for k, v in scores.items():
-        arrays[f"{scenario}/{k}"] = v
-    arrays[f"{scenario}/seeds"] = np.array(seed_list)
-    arrays[f"{scenario}/batch_seconds"] = np.array(batch_seconds)
+    cells.append(results.Cell(method, ensemble_size, scenario, np.array(seed_list), scores,
+                              batch_seconds))
     steps[scenario] = setup.scenario(scenario, duration).steps
     print(f"{scenario}: {len(seed_list)} seeds, mean RMSE omega = "
           f"{scores['rmse'][:, 2].mean():.4f}, {scores['rmse'][:, 3].mean():.4f} rad/s")
@@ -64,20 +62,16 @@ for scenario, seed_list in seeds.items():
 # %%
 fig, axes = plt.subplots(1, len(seeds), figsize=(4.5 * len(seeds), 3), squeeze=False,
                          constrained_layout=True)
-for ax, scenario in zip(axes[0], seeds, strict=True):
-    r = arrays[f"{scenario}/rmse"]
+for ax, cell in zip(axes[0], cells, strict=True):
+    r = cell.scores["rmse"]
     ax.hist(r[:, 2], bins=20, alpha=0.6, label="omega1")
     ax.hist(r[:, 3], bins=20, alpha=0.6, label="omega2")
     ax.set_xlabel("RMSE over one run (rad/s)")
-    ax.set_title(f"{scenario}: {method}, N = {ensemble_size}")
+    ax.set_title(f"{cell.scenario}: {method}, N = {ensemble_size}")
     ax.legend()
 plt.show()
 
 # %%
-artifacts.save_npz(out_dir / "mc.npz", **arrays)
-artifacts.write_json(out_dir / "mc.json", {
-    "name": name, "method": method, "ensemble_size": ensemble_size,
-    "scenarios": montecarlo.summary(arrays, steps),
-    "inputs_hash": inputs_hash,
-    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+results.write_monte_carlo(out_dir, cells, steps, inputs_hash=inputs_hash,
+                          versions=artifacts.package_versions(), date=artifacts.utc_now())
 print(f"wrote {out_dir}")

@@ -28,9 +28,9 @@ params_dir = None         # None: the checkout's params/
 project_dir = None        # None: the checkout (git commit and environment.lock for provenance)
 reports_dir = None        # None: the checkout's reports/
 runs_dir = None           # None: REPORTS/runs
-runs = []                 # run names; [] means every folder in runs_dir
+runs = []                 # run folders; [] means every folder in runs_dir
 mc_dir = None             # None: REPORTS/mc
-mc = []                   # Monte Carlo names (METHOD-N); [] means every folder in mc_dir
+mc = []                   # Monte Carlo folders; [] means every folder in mc_dir
 timing_dir = None         # None: REPORTS/timing
 study_dir = None          # None: REPORTS/study
 study = []                # study execution folders; [] means every folder in study_dir
@@ -47,8 +47,8 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from IPython.display import HTML, display
 
-from armlib.pipeline import artifacts, params, report
-from armlib.pipeline import study as studyreport
+from armlib.pipeline import artifacts, claims, figures, params, provenance, results, tables
+from armlib.pipeline.summary import summary, summary_html
 
 setup = params.load(params_dir)
 root = Path(project_dir).resolve() if project_dir else artifacts.PROJECT
@@ -57,42 +57,42 @@ runs_dir = Path(runs_dir) if runs_dir else reports_dir / "runs"
 mc_dir = Path(mc_dir) if mc_dir else reports_dir / "mc"
 timing_dir = Path(timing_dir) if timing_dir else reports_dir / "timing"
 output_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "report"
-names = runs or sorted(p.name for p in Path(runs_dir).iterdir()
-                       if (p / artifacts.MANIFEST).exists())
-data = {n: artifacts.load_run(Path(runs_dir) / n) for n in names}
-scenarios = [s for s in ("free", "reach") if any(m["scenario"] == s for m, _ in data.values())]
-sizes = sorted({m["ensemble_size"] for m, _ in data.values()})
-mcs = report.load_mc(mc_dir, mc, timing_dir)
-table_sizes = sorted(set(setup.raw["runs.yaml"]["table1"]["ensemble_sizes"]["value"]))
-table_methods = setup.raw["runs.yaml"]["table1"]["methods"]["value"]
+data = results.read_runs(runs_dir, runs)
+names = [r.name for r in data]
+scenarios = [s for s in params.SCENARIOS if data.select(scenario=s)]
+sizes = sorted(data.values("ensemble_size"))
+mcs = results.read_cells(mc_dir, mc, timing_dir)
+table1 = setup.raw["runs.yaml"]["table1"]
+table_sizes = sorted(set(table1["ensemble_sizes"]["value"]))
+table_methods = table1["methods"]["value"]
+pairing = claims.pairing(table_methods, table_sizes, setup.paper)  # ours for the paper's
+study_pairing = claims.pairing(setup.study["study"]["methods"],
+                               setup.study["study"]["ensemble_sizes"], setup.paper)
 study_dir = Path(study_dir) if study_dir else reports_dir / "study"
 calibration_dir = Path(calibration_dir) if calibration_dir else reports_dir / "calibration"
-results = studyreport.load_study(study_dir, study)
+points = results.read_studies(study_dir, study)
 has_calibration = (calibration_dir / artifacts.MANIFEST).exists()
-cal_meta, cal_mcs = (studyreport.load_calibration(calibration_dir) if has_calibration
-                     else ({}, {}))
+cal = results.read_calibration(calibration_dir) if has_calibration else None
 refs = setup.study["references"]
-pf_count = max(refs["pf_particles"])
-ref_names = [f"{m}-{refs['ensemble_size']}" for m in refs["methods"]] + [f"pf-{pf_count}"]
+pf_cell = ("pf", max(refs["pf_particles"]))
+ref_cells = [(m, refs["ensemble_size"]) for m in refs["methods"]] + [pf_cell]
 d = params.default_point(setup)
-lines = studyreport.summary({"default": mcs} | ({"calibrated": cal_mcs} if has_calibration
-                                               else {}),
-                            setup.paper, results, cal_meta.get("fit"), pf_count,
-                            sizes=tuple(table_sizes[:2]),
-                            study_sizes=tuple(setup.study["study"]["ensemble_sizes"][-2:]))
-display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs)} Monte Carlo "
-             f"executions: {', '.join(mcs)}; {len(results)} study grid points</p>"))
+lines = summary({"default": mcs} | ({"calibrated": cal.cells} if cal else {}), setup.paper,
+                pairing, points, cal.fit if cal else None, ref_cells, pf_cell,
+                study=study_pairing)
+display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())} Monte Carlo "
+             f"executions: {', '.join(mcs.names())}; {len(points)} study grid points</p>"))
 
 # %% [markdown]
 # ## Summary: what was reproduced, and what was not
 #
-# Computed from the results below (`armlib.pipeline.study.summary`): the *default* set-up is
+# Computed from the results below (`armlib.pipeline.summary`): the *default* set-up is
 # `params/`'s, the *calibrated* one has the noise levels fitted so that our EnKF at 200 members
 # matches the paper's RMSE; the scanned set-up is the study's grid. A verdict is *supported*
 # when the whole 95 % interval of the paired mean difference lies on the paper's side of zero.
 
 # %%
-display(HTML(studyreport.summary_html(lines)))
+display(HTML(summary_html(lines)))
 
 # %% [markdown]
 # ## Table 1 reproduced: the `free` scenario (the paper's eq. 2, $\tau = 0$)
@@ -106,14 +106,14 @@ display(HTML(studyreport.summary_html(lines)))
 # $100\,(1 - \mathrm{RMSE} / \mathrm{RMS}(\omega_{\text{true}}))$.
 
 # %%
-display(HTML(report.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes,
-                              references=ref_names, pf=f"pf-{pf_count}")))
-display(HTML(report.execution_text(execution, setup)))
+display(HTML(tables.mc_table1(mcs, setup.paper, "free", table_methods, table_sizes,
+                              references=ref_cells, pf=pf_cell)))
+display(HTML(provenance.execution_text(execution, setup)))
 display(HTML(f"<p>The reference estimators run on the same machinery and the same seeds (their "
              f"first {refs['seeds']}; the particle filter's first {refs['pf_seeds']}). Ensemble "
              f"size means nothing to EKF, UKF and the no-filter baseline: their first guess is "
              f"drawn from {refs['ensemble_size']} members. The particle filter uses "
-             f"{pf_count} particles, the largest count of its convergence study below. The "
+             f"{pf_cell[1]} particles, the largest count of its convergence study below. The "
              f"burn-in window starts after {setup.study['study']['burn_in']:g} s.</p>"))
 
 # %% [markdown]
@@ -131,17 +131,17 @@ display(HTML(f"<p>The reference estimators run on the same machinery and the sam
 # the same code vary by, so read those rows by their relative size (last column).
 
 # %%
-table, verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper)
+table, verdicts = tables.claims_table(mcs, "free", pairing, setup.paper)
 display(HTML(table))
-table, burn_verdicts = report.claims(mcs, "free", tuple(table_sizes[:2]), setup.paper,
-                                     score="rmse_burn_in", window=" after the burn-in")
+table, burn_verdicts = tables.claims_table(mcs, "free", pairing, setup.paper,
+                                           score="rmse_burn_in", window=" after the burn-in")
 display(HTML(table))
 
 # %% [markdown]
 # ### Where more members stop helping: the ensemble-size sweep
 
 # %%
-report.sweep_figure(mcs, "free", setup.paper, references=ref_names)
+figures.sweep_figure(mcs, "free", setup.paper, references=ref_cells)
 plt.show()
 
 # %% [markdown]
@@ -152,9 +152,8 @@ plt.show()
 # particle count, over every step and after the burn-in.
 
 # %%
-pf_fig, pf_table, _ = studyreport.pf_convergence(mcs)
-display(HTML(pf_table))
-if pf_fig is not None:
+display(HTML(tables.pf_table(mcs, pf_cell[0])))
+if figures.pf_figure(mcs, pf_cell[0]) is not None:
     plt.show()
 
 # %% [markdown]
@@ -170,16 +169,15 @@ if pf_fig is not None:
 # set-up, on the same seeds.
 
 # %%
-if has_calibration:
-    display(HTML(studyreport.fit_table(cal_meta)))
-    display(HTML(report.mc_table1(cal_mcs, setup.paper, "free", table_methods, table_sizes,
-                                  references=ref_names, pf=f"pf-{pf_count}",
+if cal is not None:
+    display(HTML(tables.fit_table(cal)))
+    display(HTML(tables.mc_table1(cal.cells, setup.paper, "free", table_methods, table_sizes,
+                                  references=ref_cells, pf=pf_cell,
                                   title="Table 1 under the calibrated set-up")))
-    cal_table, cal_verdicts = report.claims(cal_mcs, "free", tuple(table_sizes[:2]),
-                                            setup.paper)
+    cal_table, cal_verdicts = tables.claims_table(cal.cells, "free", pairing, setup.paper)
     display(HTML(cal_table))
-    display(HTML(report.claims(cal_mcs, "free", tuple(table_sizes[:2]), setup.paper,
-                               score="rmse_burn_in", window=" after the burn-in")[0]))
+    display(HTML(tables.claims_table(cal.cells, "free", pairing, setup.paper,
+                                     score="rmse_burn_in", window=" after the burn-in")[0]))
 else:
     cal_verdicts = []
     display(HTML("<p>No calibration yet.</p>"))
@@ -195,21 +193,19 @@ else:
 # a + in the cells whose 95 % interval contains it.
 
 # %%
-study_sizes = tuple(setup.study["study"]["ensemble_sizes"][-2:])
 study_maps = [("r_sd", "q_sd", {"guess_omega_sd": d.guess_omega_sd, "dt": d.dt}),
               ("r_sd", "guess_omega_sd", {"q_sd": d.q_sd, "dt": d.dt})]
 for x, y, fixed in study_maps:
-    for window in studyreport.WINDOWS:
-        fig = studyreport.rmse_maps(results, x, y, fixed, window, size=study_sizes[0],
-                                    paper=setup.paper)
+    for window in claims.WINDOWS:
+        fig = figures.rmse_maps(points, x, y, fixed, window, study_pairing.ours[0],
+                                study_pairing.methods, paper=setup.paper)
         if fig is not None:
             plt.show()
-        fig = studyreport.claim_maps(results, x, y, fixed, window, setup.paper, study_sizes)
+        fig = figures.claim_maps(points, x, y, fixed, window, setup.paper, study_pairing)
         if fig is not None:
             plt.show()
-display(HTML(studyreport.dt_table(results, {"r_sd": d.r_sd, "q_sd": d.q_sd,
-                                            "guess_omega_sd": d.guess_omega_sd},
-                                  setup.paper, study_sizes)))
+display(HTML(tables.dt_table(points, {"r_sd": d.r_sd, "q_sd": d.q_sd,
+                                      "guess_omega_sd": d.guess_omega_sd}, study_pairing)))
 
 # %% [markdown]
 # ### Does the ensemble know how wrong it is? Spread against error
@@ -220,7 +216,7 @@ display(HTML(studyreport.dt_table(results, {"r_sd": d.r_sd, "q_sd": d.q_sd,
 # underconfident.
 
 # %%
-report.consistency_figure(mcs, "free")
+figures.consistency_figure(mcs, "free")
 plt.show()
 
 # %% [markdown]
@@ -231,16 +227,16 @@ plt.show()
 # paper's table.
 
 # %%
-display(HTML(report.table1(data, setup.paper, "free")))
+display(HTML(tables.table1(data, setup.paper, "free")))
 
 # %% [markdown]
 # ## Figures 2 and 3 reproduced: truth, EnKF and EnKF-SR at 300 members (as in the paper)
 
 # %%
 big = max(sizes)
-report.velocity_figures(data, "free", big)
+figures.velocity_figures(data, "free", big)
 plt.show()
-report.hand_path_figure(data, setup.arm, "free", big)
+figures.hand_path_figure(data, setup.arm, "free", big)
 plt.show()
 
 # %% [markdown]
@@ -253,17 +249,17 @@ plt.show()
 
 # %%
 if "reach" in scenarios:
-    display(HTML(report.mc_table1(mcs, setup.paper, "reach", table_methods, table_sizes)))
-    table, reach_verdicts = report.claims(mcs, "reach", tuple(table_sizes[:2]))
+    display(HTML(tables.mc_table1(mcs, setup.paper, "reach", table_methods, table_sizes)))
+    table, reach_verdicts = tables.claims_table(mcs, "reach", pairing)
     display(HTML(table))
-    report.sweep_figure(mcs, "reach")
+    figures.sweep_figure(mcs, "reach")
     plt.show()
-    report.consistency_figure(mcs, "reach")
+    figures.consistency_figure(mcs, "reach")
     plt.show()
-    display(HTML(report.table1(data, setup.paper, "reach")))
-    report.velocity_figures(data, "reach", big)
+    display(HTML(tables.table1(data, setup.paper, "reach")))
+    figures.velocity_figures(data, "reach", big)
     plt.show()
-    report.hand_path_figure(data, setup.arm, "reach", big)
+    figures.hand_path_figure(data, setup.arm, "reach", big)
     plt.show()
 
 # %% [markdown]
@@ -273,7 +269,7 @@ if "reach" in scenarios:
 # every number below marked *assumed* is ours, with the reason.
 
 # %%
-display(HTML(report.setup_table(setup)))
+display(HTML(provenance.setup_table(setup)))
 
 # %% [markdown]
 # ## Errata: where the paper's equations are wrong, and what we do instead
@@ -301,7 +297,7 @@ display(HTML(report.setup_table(setup)))
 
 # %%
 free = setup.scenario_args["free"]
-report.energy_figure(setup.arm, [*free["theta0"], *free["omega0"]], setup.dt, 3.0)
+figures.energy_figure(setup.arm, [*free["theta0"], *free["omega0"]], setup.dt, 3.0)
 plt.show()
 
 # %% [markdown]
@@ -314,7 +310,7 @@ plt.show()
 # %%
 bench_file = Path(reports_dir) / "bench.json"
 if bench_file.exists():
-    display(HTML(report.bench_table(json.loads(bench_file.read_text()))))
+    display(HTML(tables.bench_table(json.loads(bench_file.read_text()))))
 else:
     display(HTML("<p>No benchmark yet: run <code>make bench</code>, then "
                  "<code>make report</code>.</p>"))
@@ -325,11 +321,18 @@ else:
 # Each run's executed notebook and Rerun recording; open a recording with `make view RUN=<run>`.
 
 # %%
-display(HTML(report.links_table(data, rel="runs", mc=list(mcs))))
+display(HTML(provenance.links_table(data, rel="runs", mc=mcs.names())))
 date = artifacts.utc_now()
-display(HTML(report.provenance_table(root, data, artifacts.package_versions(), date)))
+display(HTML(provenance.provenance_table(root, data, artifacts.package_versions(), date)))
+
+
+def rows(outcomes: list[claims.Outcome]) -> list[dict]:
+    return [o.as_dict() for o in outcomes]
+
+
 artifacts.write_json(Path(output_dir) / "report.json", {
-    "inputs_hash": inputs_hash, "date": date, "runs": names, "mc": list(mcs),
-    "verdicts": {"free": verdicts, **({"reach": reach_verdicts} if "reach" in scenarios else {})},
-    "burn_in_verdicts": burn_verdicts, "calibrated_verdicts": cal_verdicts,
-    "summary": lines, "study_points": len(results)})
+    "inputs_hash": inputs_hash, "date": date, "runs": names, "mc": mcs.names(),
+    "verdicts": {"free": rows(verdicts),
+                 **({"reach": rows(reach_verdicts)} if "reach" in scenarios else {})},
+    "burn_in_verdicts": rows(burn_verdicts), "calibrated_verdicts": rows(cal_verdicts),
+    "summary": lines, "study_points": len(points)})

@@ -18,8 +18,8 @@
 # velocities' process noise sd per step, the velocities' first-guess spread, the time step),
 # derived from `params/` by `params.variant`. At each point, a Monte Carlo of every method and
 # ensemble size of `params/study.yaml` on the `free` scenario, on the same seeds (common random
-# numbers), scored over every analysis step and after the burn-in. Writes `study.npz`
-# (`POINT/METHOD-N/rmse` and `.../rmse_burn_in`, (S, 4) per seed) and `study.json`.
+# numbers), scored over every analysis step and after the burn-in (RMSE, (S, 4) per seed).
+# Writes `study.npz` and `study.json` through `armlib.pipeline.results` (a `Study`).
 
 # %% tags=["parameters"]
 points = [{"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0, "dt": 0.01}]
@@ -39,34 +39,34 @@ from pathlib import Path
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, params, results
 
 setup = params.load(params_dir)
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "study"
-arrays, rows = {}, []
+done = []
 for values in points:
     point = params.Point(**values)
     setup_p = params.variant(setup, **values)
     steps = setup_p.scenario("free", duration).steps
     burn = int(round(burn_in / point.dt))
     start = time.process_time()
+    cells = []
     for m in methods:
         for n in ensemble_sizes:
             scores, _ = experiment.monte_carlo(setup_p, "free", m, n, seeds, duration=duration,
                                                burn_in_steps=burn)
-            for key in ("rmse", "rmse_burn_in"):
-                arrays[f"{point.name}/{m}-{n}/{key}"] = scores[key]
-    rows.append(point.as_dict() | {"name": point.name, "steps": steps, "burn_in_steps": burn,
-                                   "cpu_seconds": time.process_time() - start})
-    print(f"{point.name}: {steps} steps, {rows[-1]['cpu_seconds']:.1f} CPU s; EnKF N = "
-          f"{ensemble_sizes[-1]} RMSE omega = "
-          f"{arrays[f'{point.name}/{methods[0]}-{ensemble_sizes[-1]}/rmse'][:, 2:].mean(0)}")
+            cells.append(results.Cell(m, n, "free", np.array(seeds),
+                                      {key: scores[key] for key in ("rmse", "rmse_burn_in")}))
+    done.append(results.StudyPoint(point, results.Cells(cells), steps, burn,
+                                   time.process_time() - start))
+    last = done[-1].cells.get(method=methods[0], ensemble_size=ensemble_sizes[-1])
+    print(f"{point.name}: {steps} steps, {done[-1].cpu_seconds:.1f} CPU s; "
+          f"{methods[0]} N = {ensemble_sizes[-1]} RMSE omega = "
+          f"{last.scores['rmse'][:, 2:].mean(0)}")
 
 # %%
-arrays["seeds"] = np.array(seeds)
-artifacts.save_npz(out_dir / "study.npz", **arrays)
-artifacts.write_json(out_dir / "study.json", {
-    "points": rows, "methods": methods, "ensemble_sizes": ensemble_sizes, "seeds": seeds,
-    "burn_in": burn_in, "inputs_hash": inputs_hash,
-    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+results.write_study(out_dir, results.Study(results.Records(done), tuple(methods),
+                                           tuple(ensemble_sizes), np.array(seeds), burn_in),
+                    inputs_hash=inputs_hash, versions=artifacts.package_versions(),
+                    date=artifacts.utc_now())
 print(f"wrote {out_dir}")

@@ -37,7 +37,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, params, results
 
 setup = params.load(params_dir)
 out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "timing"
@@ -53,23 +53,25 @@ for scenario in scenarios:
                 continue
             runs = [experiment.run(setup, scenario, c["method"], c["ensemble_size"],
                                    seed_list[i], duration=duration) for _ in range(best_of)]
-            entry = found.setdefault(f"{scenario}/{c['method']}-{c['ensemble_size']}",
+            entry = found.setdefault((scenario, c["method"], c["ensemble_size"]),
                                      {"seeds": [], "seconds": [], "wall_seconds": []})
             entry["seeds"].append(seed_list[i])
             entry["seconds"].append(min(o.filter_cpu_seconds for o in runs))
             entry["wall_seconds"].append(min(o.filter_seconds for o in runs))
-arrays = {f"{key}/{k}": np.array(v) for key, e in found.items() for k, v in e.items()}
-for key, e in found.items():
-    print(f"{key}: median {np.median(e['seconds']):.4f} s CPU over {len(e['seconds'])} seeds")
+timing = results.Timing(results.Records(
+    results.TimedCell(*key, **{k: np.array(v) for k, v in e.items()})
+    for key, e in found.items()), best_of)
+for t in timing.cells:
+    print(f"{t.scenario}, {t.method}, N = {t.ensemble_size}: median {np.median(t.seconds):.4f} s "
+          f"CPU over {len(t.seconds)} seeds")
 
 # %%
 fig, axes = plt.subplots(1, len(scenarios), figsize=(5 * len(scenarios), 3.2),
                          squeeze=False, constrained_layout=True)
 for ax, scenario in zip(axes[0], scenarios, strict=True):
     for method in sorted({c["method"] for c in cells}):
-        pts = sorted((c["ensemble_size"], np.median(found[f"{scenario}/{method}-"
-                                                          f"{c['ensemble_size']}"]["seconds"]))
-                     for c in cells if c["method"] == method and scenario in c["seeds"])
+        pts = sorted((t.ensemble_size, np.median(t.seconds))
+                     for t in timing.cells.select(scenario=scenario, method=method))
         ax.loglog(*zip(*pts, strict=True), "o-", ms=3, label=method)
     ax.set_xlabel("ensemble size N")
     ax.set_ylabel("filter CPU time per run (s)")
@@ -78,9 +80,6 @@ for ax, scenario in zip(axes[0], scenarios, strict=True):
 plt.show()
 
 # %%
-artifacts.save_npz(out_dir / "timing.npz", **arrays)
-artifacts.write_json(out_dir / "timing.json", {
-    "best_of": best_of, "cells": len(cells), "inputs_hash": inputs_hash,
-    "median_cpu_seconds": {k: float(np.median(e["seconds"])) for k, e in found.items()},
-    "versions": artifacts.package_versions(), "date": artifacts.utc_now()})
+results.write_timing(out_dir, timing, cells=len(cells), inputs_hash=inputs_hash,
+                     versions=artifacts.package_versions(), date=artifacts.utc_now())
 print(f"wrote {out_dir}")

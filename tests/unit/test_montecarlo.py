@@ -4,26 +4,20 @@ all seeds, bit for bit (each seed's numbers depend on that seed alone)."""
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, montecarlo
+from armlib.pipeline import artifacts, montecarlo, results
 
 SEEDS = [1000, 1001, 1002, 1003, 1004]
 
 
-def _write(folder, setup, seeds):
-    arrays = {}
+def _write(folder, setup, seeds) -> results.Cells:
+    cells = []
     for scenario in ("free", "reach"):
         scores, seconds = experiment.monte_carlo(setup, scenario, "enkf_sr", 20, seeds,
-                                                 duration=0.3)
-        arrays |= {f"{scenario}/{k}": v for k, v in scores.items()}
-        arrays[f"{scenario}/seeds"] = np.array(seeds)
-        arrays[f"{scenario}/batch_seconds"] = np.array(seconds)
-    steps = {"free": 30, "reach": 30}
-    artifacts.save_npz(folder / "mc.npz", **arrays)
-    artifacts.write_json(folder / "mc.json", {"name": "enkf_sr-20", "method": "enkf_sr",
-                                              "ensemble_size": 20, "inputs_hash": "x",
-                                              "scenarios": montecarlo.summary(arrays, steps)})
+                                                 duration=0.3, burn_in_steps=5)
+        cells.append(results.Cell("enkf_sr", 20, scenario, np.array(seeds), scores, seconds))
+    results.write_monte_carlo(folder, cells, {"free": 30, "reach": 30}, inputs_hash="x")
     artifacts.write_manifest(folder, "x")
-    return arrays
+    return results.Cells(cells)
 
 
 def test_five_blocks_equal_one(setup, tmp_path):
@@ -35,10 +29,16 @@ def test_five_blocks_equal_one(setup, tmp_path):
     merged.mkdir()
     montecarlo.merge_blocks(blocks, merged, "y")
     assert artifacts.check_manifest(merged, "y") is None
-    with np.load(merged / "mc.npz") as data:
-        assert sorted(data.files) == sorted(whole)
-        for key in data.files:
-            if not key.endswith("seconds"):
-                assert data[key].tobytes() == whole[key].tobytes(), key
-    summary = artifacts.verified(merged, "mc.json").read_text()
-    assert '"blocks": 5' in summary and '"seeds": 5' in summary
+    cells, meta = results.read_monte_carlo(merged)
+    assert [(c.method, c.ensemble_size, c.scenario) for c in cells] == [
+        ("enkf_sr", 20, "free"), ("enkf_sr", 20, "reach")]
+    for c in cells:
+        one = whole.get(scenario=c.scenario)
+        assert c.seeds.tobytes() == one.seeds.tobytes()
+        assert list(c.scores) == list(one.scores) and "rmse_burn_in" in c.scores
+        for key in c.scores:
+            assert c.scores[key].tobytes() == one.scores[key].tobytes(), key
+    with np.load(merged / "mc.npz") as merged_npz, np.load(tmp_path / "whole" / "mc.npz") as w:
+        assert merged_npz.files == w.files  # the same file, key for key
+    assert meta["blocks"] == 5 and meta["scenarios"]["free"]["seeds"] == 5
+    assert meta["name"] == "enkf_sr-20" and meta["inputs_hash"] == "y"

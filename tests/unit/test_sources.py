@@ -42,7 +42,7 @@ def test_a_filter_edit_reruns_the_runs_and_the_report(package):
     assert all(a != b for a, b in zip(after, before, strict=True))
 
 
-@pytest.mark.parametrize("edited", ["pipeline/htmlexport.py", "pipeline/report.py",
+@pytest.mark.parametrize("edited", ["pipeline/htmlexport.py", "pipeline/tables.py",
                                     "pipeline/templates/offline/index.html.j2"])
 def test_a_report_edit_reruns_only_the_report(package, edited):
     run, mc, report = _hashes(package)

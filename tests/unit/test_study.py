@@ -2,6 +2,7 @@
 """The study's statistics and the report's summary from synthetic results with planted
 differences; study.yaml's grid and validation."""
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -9,8 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-from armlib.pipeline import params
-from armlib.pipeline import study as st
+from armlib.pipeline import claims, figures, params, tables
+from armlib.pipeline.results import Cell, Cells, Records, StudyPoint, paper_cells
+from armlib.pipeline.summary import summary
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = {"table1": {"enkf-200": {"rmse_omega1": 0.02351, "rmse_omega2": 0.0352, "time": 4.372},
@@ -18,41 +20,47 @@ PAPER = {"table1": {"enkf-200": {"rmse_omega1": 0.02351, "rmse_omega2": 0.0352, 
                     "enkf-300": {"rmse_omega1": 0.02247, "rmse_omega2": 0.03309, "time": 6.845},
                     "enkf_sr-300": {"rmse_omega1": 0.0195, "rmse_omega2": 0.02883,
                                     "time": 7.213}}}
+PAIRING = claims.pairing(["enkf", "enkf_sr"], [200, 300], PAPER)
 
 
-def _cells(like_paper: bool, seeds: int = 40, scale: float = 1.0):
+def _cells(like_paper: bool, seeds: int = 40, scale: float = 1.0) -> list[Cell]:
     """Per-seed RMSE (S, 4) per cell: the paper's means (and its SR advantage) or 0.037 flat."""
     rng = np.random.default_rng(1)
     common = 1e-3 * rng.standard_normal((seeds, 4))  # the seed's difficulty, shared: paired
-    out = {}
-    for name, cell in PAPER["table1"].items():
-        mean = np.array([0.01, 0.01, cell["rmse_omega1"], cell["rmse_omega2"]]) * scale
+    out = []
+    for pc in paper_cells(PAPER):
+        mean = np.array([0.01, 0.01, pc.rmse_omega1, pc.rmse_omega2]) * scale
         if not like_paper:
             mean = np.array([0.01, 0.01, 0.037, 0.037])
         r = mean + common + 1e-5 * rng.standard_normal((seeds, 4))
-        out[name] = {"rmse": r, "rmse_burn_in": r / 6, "seeds": np.arange(seeds)}
+        out.append(Cell(pc.method, pc.ensemble_size, "free", np.arange(seeds),
+                        {"rmse": r, "rmse_burn_in": r / 6}))
     return out
 
 
-def _mc(cells):
-    return {n: ({}, {f"free/{k}": v for k, v in c.items()}) for n, c in cells.items()}
+def _with(cells: list[Cell], *more: Cell) -> Cells:
+    return Cells([*cells, *more])
 
 
-def _study(like_paper_at: str | None):
-    out = {}
+def _scaled(cell: Cell, factor: float, method: str, size: int) -> Cell:
+    return Cell(method, size, "free", cell.seeds, {k: v * factor for k, v in cell.scores.items()})
+
+
+def _study(like_paper_at: str | None) -> Records:
+    out = []
     for r in (0.001, 0.005):
         for q in (0.0001, 0.001):
-            name = f"r{r:g}-q{q:g}-g1-dt0.01"
-            out[name] = {"point": {"r_sd": r, "q_sd": q, "guess_omega_sd": 1.0, "dt": 0.01},
-                         "cells": _cells(name == like_paper_at), "seeds": np.arange(40)}
-    return out
+            point = params.Point(r, q, 1.0, 0.01)
+            out.append(StudyPoint(point, Cells(_cells(point.name == like_paper_at)), 100, 20,
+                                  1.0))
+    return Records(out)
 
 
 def test_summary_says_reproduced_when_the_paper_is_planted():
     fit = {"names": ["r_sd", "q_sd"], "values": [0.002, 0.003], "sd": [1e-4, 2e-4],
            "residual": [0.001, -0.002]}
-    lines = st.summary({"default": _mc(_cells(False)), "calibrated": _mc(_cells(True))},
-                       PAPER, _study("r0.005-q0.001-g1-dt0.01"), fit)
+    lines = summary({"default": Cells(_cells(False)), "calibrated": Cells(_cells(True))},
+                    PAPER, PAIRING, _study("r0.005-q0.001-g1-dt0.01"), fit)
     text = "\n".join(lines)
     assert "RMSE magnitude, default set-up: not reproduced" in text
     assert "RMSE magnitude, calibrated set-up (r_sd = 0.002 ± 0.0001, q_sd = 0.003 ± 0.0002" \
@@ -65,43 +73,67 @@ def test_summary_says_reproduced_when_the_paper_is_planted():
     assert "The set-up r0.005-q0.001-g1-dt0.01 (all steps) reproduces all eight" in text
 
 
+def test_summary_follows_our_sizes_standing_for_the_papers():
+    # the tiny pipeline's 20 and 30 members stand for the paper's 200 and 300
+    small = Cells(dataclasses.replace(c, ensemble_size=c.ensemble_size // 10)
+                  for c in _cells(True))
+    lines = summary({"default": small}, PAPER, claims.pairing(["enkf", "enkf_sr"], [20, 30],
+                                                               PAPER))
+    assert lines[0].startswith("RMSE magnitude, default set-up: reproduced — EnKF N = 20 gives")
+    assert lines[2].startswith("30 members lower than 20, default set-up: reproduced")
+
+
 def test_summary_names_the_closest_miss_when_nothing_reproduces():
-    lines = st.summary({"default": _mc(_cells(False))}, PAPER, _study(None))
+    lines = summary({"default": Cells(_cells(False))}, PAPER, PAIRING, _study(None))
     last = lines[-1]
     assert last.startswith("No set-up in the scanned range reproduces all eight RMSE values")
     assert "EnKF-SR's advantage holds at no point" in last
     assert "supported in all four comparisons at 0 of 8 point-windows" in lines[-2]
     # scaled paper numbers: the advantage holds, the magnitude misses by the planted 30 %
-    results = _study(None)
-    results["r0.001-q0.0001-g1-dt0.01"]["cells"] = _cells(True, scale=1.3)
-    best = st.best_match(results, PAPER)
+    points = list(_study(None))
+    points[0] = dataclasses.replace(points[0], cells=Cells(_cells(True, scale=1.3)))
+    best = claims.best_match(Records(points), PAPER, PAIRING)
     assert best["best_with_sr_advantage"]["point"] == "r0.001-q0.0001-g1-dt0.01"
     assert best["best_with_sr_advantage"]["deviation"] == pytest.approx(0.3, abs=0.01)
     assert not best["reproduced"]
-    assert "misses by 30 %" in st.summary({}, PAPER, results)[-1]
+    assert "misses by 30 %" in summary({}, PAPER, PAIRING, Records(points))[-1]
 
 
 def test_summary_reference_ratios():
     cells = _cells(False)
-    cells["pf-3000"] = {k: v if k == "seeds" else v / 2 for k, v in cells["enkf-200"].items()}
-    cells["ekf-300"] = cells["enkf-200"]
-    line = [s for s in st.summary({"default": _mc(cells)}, PAPER, pf_count=3000)
-            if s.startswith("Reference")][0]
+    enkf = cells[0]
+    refs = [("ekf", 300), ("pf", 3000)]
+    half = _with(cells, _scaled(enkf, 0.5, "pf", 3000), _scaled(enkf, 1.0, "ekf", 300))
+    line = [s for s in summary({"default": half}, PAPER, PAIRING, references=refs,
+                               pf=("pf", 3000)) if s.startswith("Reference")][0]
     assert "PF with 3000 particles" in line and "EnKF 200 2.00 / 2.00, after the burn-in 2.00 / 2.00" in line
     assert "has not converged" not in line
-    cells["pf-3000"] = {k: v if k == "seeds" else v * 3 for k, v in cells["enkf-200"].items()}
-    line = [s for s in st.summary({"default": _mc(cells)}, PAPER, pf_count=3000)
-            if s.startswith("Reference")][0]
+    worse = _with(cells, _scaled(enkf, 3.0, "pf", 3000), _scaled(enkf, 1.0, "ekf", 300))
+    line = [s for s in summary({"default": worse}, PAPER, PAIRING, references=refs,
+                               pf=("pf", 3000)) if s.startswith("Reference")][0]
     assert "The particle filter has not converged here: its RMSE is 3.0 times the EKF's" in line
 
 
-def test_claim_maps_and_rmse_maps_draw():
-    results = _study("r0.005-q0.001-g1-dt0.01")
+def test_the_pf_ratio_refuses_other_seeds():
+    cells = _cells(False)
+    pf = dataclasses.replace(_scaled(cells[0], 0.5, "pf", 3000), seeds=cells[0].seeds + 7)
+    with pytest.raises(claims.SeedMismatch, match="not the first of the cell's"):
+        claims.pf_ratio(cells[0], pf)
+
+
+def test_claim_maps_rmse_maps_and_dt_table_draw():
+    points = _study("r0.005-q0.001-g1-dt0.01")
     fixed = {"guess_omega_sd": 1.0, "dt": 0.01}
-    fig = st.claim_maps(results, "r_sd", "q_sd", fixed, "all steps", PAPER)
+    fig = figures.claim_maps(points, "r_sd", "q_sd", fixed, "all steps", PAPER, PAIRING)
     assert len(fig.axes) == 16  # 8 maps and their colour bars
-    assert st.rmse_maps(results, "r_sd", "q_sd", fixed, "after the burn-in") is not None
-    assert st.rmse_maps(results, "r_sd", "q_sd", {"dt": 0.5}, "all steps") is None
+    assert figures.rmse_maps(points, "r_sd", "q_sd", fixed, "after the burn-in", 200,
+                             PAIRING.methods) is not None
+    assert figures.rmse_maps(points, "r_sd", "q_sd", {"dt": 0.5}, "all steps", 200,
+                             PAIRING.methods) is None
+    html = tables.dt_table(points, {"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0},
+                           PAIRING)
+    assert "EnKF 200 RMSE ω1 / ω2" in html and "EnKF-SR − EnKF, N = 300 (×1e-3; ω1 / ω2)" in html
+    assert html.count("supported") == 2 * 4 * 2  # both windows, four claims, both states
 
 
 def test_study_points_maps_and_full():
