@@ -163,5 +163,5 @@ def test_the_library_imports_only_its_packages():
 
 def test_the_map_check_would_catch_an_upward_import(monkeypatch):
     layers, _ = _map()
-    assert _layer_of("armlib.pipeline.report", layers) < _layer_of("armlib.filters", layers)
+    assert _layer_of("armlib.pipeline.tables", layers) < _layer_of("armlib.filters", layers)
     assert _layer_of("armlib.arm", layers) == len(layers) - 1
