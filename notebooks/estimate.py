@@ -133,7 +133,7 @@ if record:
         recording_id=name,
         max_ensemble_points=setup.options["recording"]["max_ensemble_points"])
 per_state = {k: dict(zip(names, out.scores[k], strict=True)) for k in out.scores}
-results.write_run(out_dir, results.Run(
+results.write_run(out_dir, results.SingleRun(
     name, scenario, method, ensemble_size, seed, metrics={
         "steps": out.scenario.steps, "dt": setup.dt, "duration": out.scenario.steps * setup.dt,
         **per_state, "filter_seconds": out.filter_seconds,

@@ -18,7 +18,7 @@ from armlib.arm import Arm, kinetic_energy, omega_dot, omega_dot_as_printed, rk4
 from armlib.methods import ENSEMBLE_METHODS
 from armlib.metrics import mean_interval
 from armlib.pipeline import claims as cl
-from armlib.pipeline.results import METHOD_LABELS, Cells, Records, Run, paper_cells
+from armlib.pipeline.results import METHOD_LABELS, Cells, Records, SingleRun, paper_cells
 from armlib.pipeline.tables import map_grid
 
 __all__ = ["AXES", "claim_maps", "consistency_figure", "energy_figure", "hand_path_figure",
@@ -30,7 +30,7 @@ AXES = {"r_sd": "measurement noise sd of the angles (rad)",
         "guess_omega_sd": "first-guess spread of the velocities (rad/s)", "dt": "dt (s)"}
 
 
-def _method_runs(runs: Records[Run], scenario: str, ensemble_size: int
+def _method_runs(runs: Records[SingleRun], scenario: str, ensemble_size: int
                  ) -> Iterator[tuple[int, str, Mapping[str, np.ndarray], bool]]:
     """(colour index, method, trajectory arrays, is-first) for each method that has this run."""
     found = [(k, r) for k, m in enumerate(METHOD_LABELS)
@@ -39,7 +39,7 @@ def _method_runs(runs: Records[Run], scenario: str, ensemble_size: int
         yield k, r.method, r.trajectory, j == 0
 
 
-def velocity_figures(runs: Records[Run], scenario: str, ensemble_size: int) -> plt.Figure:
+def velocity_figures(runs: Records[SingleRun], scenario: str, ensemble_size: int) -> plt.Figure:
     """Truth, EnKF and EnKF-SR estimates of omega1 and omega2 (the paper's Figures 2 and 3)."""
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True, constrained_layout=True)
     for k, method, a, first in _method_runs(runs, scenario, ensemble_size):
@@ -61,7 +61,7 @@ def velocity_figures(runs: Records[Run], scenario: str, ensemble_size: int) -> p
     return fig
 
 
-def hand_path_figure(runs: Records[Run], arm: Arm, scenario: str,
+def hand_path_figure(runs: Records[SingleRun], arm: Arm, scenario: str,
                      ensemble_size: int) -> plt.Figure:
     """Hand path in x-y: truth and each method's estimate, and the arm at t = 0."""
     fig, ax = plt.subplots(figsize=(5.5, 5), constrained_layout=True)

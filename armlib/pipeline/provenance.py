@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from armlib.pipeline.params import Setup
-from armlib.pipeline.results import Records, Run
+from armlib.pipeline.results import Records, SingleRun
 from armlib.pipeline.tables import Raw, html_table
 
 __all__ = ["execution_text", "git_commit", "links_table", "provenance_table", "setup_table",
@@ -79,7 +79,7 @@ def git_commit(root: str | Path) -> str:
     return commit + (" + uncommitted changes" if dirty else "")
 
 
-def provenance_table(root: Path, runs: Records[Run], versions: Mapping[str, str],
+def provenance_table(root: Path, runs: Records[SingleRun], versions: Mapping[str, str],
                      date: str) -> str:
     """Git commit, lock hash, date, package versions, and each run's parameter hash."""
     rows = [["git commit", git_commit(root)],
@@ -91,7 +91,7 @@ def provenance_table(root: Path, runs: Records[Run], versions: Mapping[str, str]
     return html_table(["what", "value"], rows)
 
 
-def links_table(runs: Records[Run], rel: str = "runs", mc: Sequence[str] = ()) -> str:
+def links_table(runs: Records[SingleRun], rel: str = "runs", mc: Sequence[str] = ()) -> str:
     """Links to each run's executed notebook and recording, and how to view it; with ``mc``
     (Monte Carlo folder names), also to the Monte Carlo and timing notebooks (mc/, timing/)."""
     rows = []

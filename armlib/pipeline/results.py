@@ -1,6 +1,6 @@
 """The results schema: what the executions produce, as typed records, and their files.
 
-A single run (``Run``), a Monte Carlo cell (``Cell``: one method, ensemble size and scenario
+A single run (``SingleRun``), a Monte Carlo cell (``Cell``: one method, ensemble size and scenario
 over many seeds), the timing (``Timing`` of ``TimedCell``), a study point (``StudyPoint``: its
 set-up values and its cells) and the calibration (``Calibration``: the fit and its cells).
 Method, ensemble size, scenario and set-up are fields; ``Records`` selects by them
@@ -28,7 +28,7 @@ from armlib.methods import METHODS
 from armlib.pipeline import artifacts
 from armlib.pipeline.params import Point
 
-__all__ = ["METHOD_LABELS", "Calibration", "Cell", "Cells", "PaperCell", "Records", "Run",
+__all__ = ["METHOD_LABELS", "Calibration", "Cell", "Cells", "PaperCell", "Records", "SingleRun",
            "Study", "StudyPoint", "TimedCell", "Timing", "cell_name", "merge_cells",
            "paper_cells", "read_calibration", "read_cells", "read_monte_carlo", "read_run",
            "read_runs", "read_studies", "read_study", "read_timing", "write_calibration",
@@ -122,7 +122,7 @@ class Cells(Records[Cell]):
 
 
 @dataclass(frozen=True, eq=False)
-class Run:
+class SingleRun:
     """A single run: metrics.json's values and trajectory.npz's arrays (t (T+1,), x (T+1, 4),
     z (T+1, 2), mean and spread (T, 4)); name: its folder, e.g. 'free-enkf_sr-300'."""
 
@@ -229,7 +229,7 @@ def paper_cells(paper: Mapping[str, Any]) -> Records[PaperCell]:
 
 
 # ----------------------------------------------------------------------------- single runs
-def write_run(folder: str | Path, run: Run) -> None:
+def write_run(folder: str | Path, run: SingleRun) -> None:
     """Write trajectory.npz and metrics.json (the record's fields with its metrics)."""
     folder = Path(folder)
     artifacts.save_npz(folder / "trajectory.npz", **run.trajectory)
@@ -238,14 +238,14 @@ def write_run(folder: str | Path, run: Run) -> None:
         "ensemble_size": run.ensemble_size, "seed": run.seed})
 
 
-def read_run(folder: str | Path) -> Run:
+def read_run(folder: str | Path) -> SingleRun:
     """A finished run, checked against its manifest (raises artifacts.Corrupt)."""
     metrics, arrays = artifacts.load_run(folder)
-    return Run(Path(folder).name, metrics["scenario"], metrics["method"],
+    return SingleRun(Path(folder).name, metrics["scenario"], metrics["method"],
                int(metrics["ensemble_size"]), int(metrics["seed"]), metrics, arrays)
 
 
-def read_runs(runs_dir: str | Path, names: Sequence[str] = ()) -> Records[Run]:
+def read_runs(runs_dir: str | Path, names: Sequence[str] = ()) -> Records[SingleRun]:
     """The finished runs ``names`` of ``runs_dir`` (all with a manifest if empty)."""
     runs_dir = Path(runs_dir)
     if not names:

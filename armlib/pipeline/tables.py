@@ -19,7 +19,7 @@ from armlib.pipeline.results import (
     Calibration,
     Cells,
     Records,
-    Run,
+    SingleRun,
     paper_cells,
 )
 
@@ -46,7 +46,7 @@ def _order(method: str) -> int:
     return list(METHOD_LABELS).index(method) if method in METHOD_LABELS else 99
 
 
-def table1(runs: Records[Run], paper: Mapping[str, Any], scenario: str) -> str:
+def table1(runs: Records[SingleRun], paper: Mapping[str, Any], scenario: str) -> str:
     """Table 1 (RMSE of omega1 and omega2, filter time) of one scenario's single runs beside
     the paper's."""
     chosen = sorted(runs.select(scenario=scenario),

@@ -30,7 +30,7 @@ def _finish(folder):
 
 def test_a_run_round_trips(tmp_path):
     traj = {"t": np.arange(3.0), "x": RNG.random((3, 4)), "mean": RNG.random((2, 4))}
-    run = results.Run("free-enkf-20", "free", "enkf", 20, 1, {"rmse": {"omega1": 0.1}}, traj)
+    run = results.SingleRun("free-enkf-20", "free", "enkf", 20, 1, {"rmse": {"omega1": 0.1}}, traj)
     results.write_run(tmp_path / run.name, run)
     back = results.read_runs(_finish(tmp_path / run.name).parent)[0]
     assert (back.name, back.scenario, back.method, back.ensemble_size, back.seed) == (
