@@ -183,7 +183,7 @@ def test_the_map_puts_the_dispatcher_above_the_backends_above_the_core():
     assert [_layer_of(m, layers) for m in order] == sorted(_layer_of(m, layers) for m in order)
     assert _layer_of("armlib.filters", layers) == _layer_of("armlib.scenario", layers)
     assert _layer_of("armlib.compiled.stepper", layers) == _layer_of("armlib.compiled", layers)
-    assert _layer_of("armlib.pipeline.report", layers) < _layer_of("armlib.filters", layers)
+    assert _layer_of("armlib.pipeline.tables", layers) < _layer_of("armlib.filters", layers)
     assert _layer_of("armlib.arm", layers) == len(layers) - 1
 
 
@@ -201,6 +201,6 @@ def test_the_checks_catch_an_upward_import_a_circle_and_a_foreign_package():
     assert any({"armlib.analysis", "armlib.filters"} <= set(c) for c in _circles(bad))
     # numba outside armlib.compiled, and a package of no list
     imports = {"armlib.filters": {"numba", "numpy"}, "armlib.arm": {"matplotlib.pyplot"},
-               "armlib.compiled.jit": {"numba.extending"}, "armlib.pipeline.report": {"rerun"}}
+               "armlib.compiled.jit": {"numba.extending"}, "armlib.pipeline.tables": {"rerun"}}
     assert _foreign(imports, allowed) == ["armlib.arm imports matplotlib.pyplot",
                                           "armlib.filters imports numba"]
