@@ -131,7 +131,7 @@ if record:
         out_dir / "recording.rrd", t=t, truth=x, estimate=mean, spread=spread, observations=z,
         arm=setup.arm, ensembles=out.result.ensembles, application_id="armlib",
         recording_id=name,
-        max_ensemble_points=setup.options["recording"]["max_ensemble_points"])
+        max_ensemble_points=setup.recording.max_ensemble_points)
 per_state = {k: dict(zip(names, out.scores[k], strict=True)) for k in out.scores}
 results.write_run(out_dir, results.SingleRun(
     name, scenario, method, ensemble_size, seed, metrics={

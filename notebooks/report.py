@@ -62,20 +62,19 @@ names = [r.name for r in data]
 scenarios = [s for s in params.SCENARIOS if data.select(scenario=s)]
 sizes = sorted(data.values("ensemble_size"))
 mcs = results.read_cells(mc_dir, mc, timing_dir)
-table1 = setup.raw["runs.yaml"]["table1"]
-table_sizes = sorted(set(table1["ensemble_sizes"]["value"]))
-table_methods = table1["methods"]["value"]
+table_sizes = sorted(setup.table1.ensemble_sizes)
+table_methods = list(setup.table1.methods)
 pairing = claims.pairing(table_methods, table_sizes, setup.paper)  # ours for the paper's
-study_pairing = claims.pairing(setup.study["study"]["methods"],
-                               setup.study["study"]["ensemble_sizes"], setup.paper)
+study_pairing = claims.pairing(setup.study_grid.methods,
+                               setup.study_grid.ensemble_sizes, setup.paper)
 study_dir = Path(study_dir) if study_dir else reports_dir / "study"
 calibration_dir = Path(calibration_dir) if calibration_dir else reports_dir / "calibration"
 points = results.read_studies(study_dir, study)
 has_calibration = (calibration_dir / artifacts.MANIFEST).exists()
 cal = results.read_calibration(calibration_dir) if has_calibration else None
-refs = setup.study["references"]
-pf_cell = ("pf", max(refs["pf_particles"]))
-ref_cells = [(m, refs["ensemble_size"]) for m in refs["methods"]] + [pf_cell]
+refs = setup.references
+pf_cell = ("pf", max(refs.pf_particles))
+ref_cells = [(m, refs.ensemble_size) for m in refs.methods] + [pf_cell]
 d = params.default_point(setup)
 lines = summary({"default": mcs} | ({"calibrated": cal.cells} if cal else {}), setup.paper,
                 pairing, points, cal.fit if cal else None, ref_cells, pf_cell,
@@ -110,11 +109,11 @@ display(HTML(tables.mc_table1(mcs, setup.paper, "free", table_methods, table_siz
                               references=ref_cells, pf=pf_cell)))
 display(HTML(provenance.execution_text(execution, setup)))
 display(HTML(f"<p>The reference estimators run on the same machinery and the same seeds (their "
-             f"first {refs['seeds']}; the particle filter's first {refs['pf_seeds']}). Ensemble "
+             f"first {refs.seeds}; the particle filter's first {refs.pf_seeds}). Ensemble "
              f"size means nothing to EKF, UKF and the no-filter baseline: their first guess is "
-             f"drawn from {refs['ensemble_size']} members. The particle filter uses "
+             f"drawn from {refs.ensemble_size} members. The particle filter uses "
              f"{pf_cell[1]} particles, the largest count of its convergence study below. The "
-             f"burn-in window starts after {setup.study['study']['burn_in']:g} s.</p>"))
+             f"burn-in window starts after {setup.study_grid.burn_in:g} s.</p>"))
 
 # %% [markdown]
 # ### The paper's claims, tested on paired differences

@@ -49,7 +49,8 @@ from armlib.scenario import Noise, Scenario, make_free, make_reach
 __all__ = ["DEFAULT_FOLDER", "MAX_STEPS", "SCENARIOS", "SECTIONS", "CalibrationOptions",
            "FilterOptions", "Limits", "MonteCarlo", "MonteCarloOptions", "ParamsError", "Point",
            "RecordingOptions", "References", "Run", "Setup", "StudyGrid", "Sweep", "Table1",
-           "check_duration", "check_run", "default_point", "load", "study_points", "variant"]
+           "check_duration", "check_run", "default_point", "load", "section_values", "study_points",
+           "variant"]
 
 
 @dataclass(frozen=True)
@@ -211,8 +212,9 @@ def _section(cls: type, values: dict[str, Any]) -> Any:
     return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
 
 
-def _plain(section: Any) -> dict[str, Any]:
-    """A section as the mapping of its keys to plain values (tuples as lists)."""
+def section_values(section: Any) -> dict[str, Any]:
+    """A typed section as the mapping of its keys to plain values (tuples as lists), e.g. for
+    a notebook's parameters."""
     return {f.name: list(v) if isinstance(v := getattr(section, f.name), tuple) else v
             for f in dataclasses.fields(section)}
 
@@ -227,8 +229,7 @@ class Setup:
     ``table1``, ``filter``, ``recording``, ``monte_carlo_options``, ``sweep``, ``limits``;
     study.yaml: ``study_grid``, ``calibration``, ``references``; paper.yaml: ``paper`` (as
     read). The executions they make: ``runs`` (the single runs) and ``monte_carlo``.
-    ``options`` and ``study`` are the older mapping views of the same sections (to be
-    replaced by the typed fields); ``raw`` is every file as read.
+    ``raw`` is every file as read (the set-up table shows its values as written).
     """
 
     folder: Path
@@ -254,21 +255,6 @@ class Setup:
     #: file -> the validated values with their units, as hashed by ``inputs_hash``
     values: dict[str, Any] = field(default_factory=dict, repr=False)
     _built: dict[tuple[str, float], Scenario] = field(default_factory=dict, repr=False)
-
-    @property
-    def options(self) -> dict[str, Any]:
-        """runs.yaml's sections but table1 as mappings (key -> value, lists as lists): the
-        older view of ``filter``, ``recording``, ``monte_carlo_options``, ``sweep``,
-        ``limits``."""
-        return {name: _plain(getattr(self, attr))
-                for name, (attr, _) in SECTIONS["runs.yaml"].items() if name != "table1"}
-
-    @property
-    def study(self) -> dict[str, Any]:
-        """study.yaml's sections as mappings (key -> value, lists as lists): the older view of
-        ``study_grid``, ``calibration``, ``references``."""
-        return {name: _plain(getattr(self, attr))
-                for name, (attr, _) in SECTIONS["study.yaml"].items()}
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario:
         """Scenario ``name`` ('free' or 'reach'), optionally with a shorter horizon (s).

@@ -84,8 +84,8 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             {"scenario": run.scenario, "method": run.method,
              "ensemble_size": run.ensemble_size, "seed": run.seed},
             f"runs/{run.name}", parts=(*model, "runs.yaml:recording"))
-    burn_in = setup.study["study"]["burn_in"]
-    block = setup.options["monte_carlo"]["block_seeds"]
+    burn_in = setup.study_grid.burn_in
+    block = setup.monte_carlo_options.block_seeds
     for mc in (*setup.monte_carlo, *reference_cells(setup)):
         n_blocks = max(-(-len(seeds) // block) for _, seeds in mc.seeds)
         parts = []
@@ -102,13 +102,13 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
             digest = hashlib.sha256(" ".join(j.inputs_hash for j in parts).encode())
             out.append(Job(f"mc-{mc.name}", None, {}, digest.hexdigest()[:16], f"mc/{mc.name}",
                            blocks=tuple(j.folder for j in parts)))
-    st = setup.study["study"]
-    first = setup.options["monte_carlo"]["first_seed"]
+    st = setup.study_grid
+    first = setup.monte_carlo_options.first_seed
     for group, points in study_groups(setup).items():
         add(f"study-{group}", NOTEBOOKS / "study.py",
-            {"points": [p.as_dict() for p in points], "methods": st["methods"],
-             "ensemble_sizes": st["ensemble_sizes"],
-             "seeds": list(range(first, first + st["seeds"])), "burn_in": burn_in},
+            {"points": [p.as_dict() for p in points], "methods": list(st.methods),
+             "ensemble_sizes": list(st.ensemble_sizes),
+             "seeds": list(range(first, first + st.seeds)), "burn_in": burn_in},
             f"study/{group}")
     cells = [{"method": mc.method, "ensemble_size": mc.ensemble_size,
               "seeds": {sc: list(seeds[:mc.timing_repeats]) for sc, seeds in mc.seeds}}
@@ -123,11 +123,11 @@ def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:
     """The reference estimators' Monte Carlo cells on the free scenario (study.yaml's
     references): ekf, ukf, baseline at one N over the Table 1 seeds, and the particle filter
     at each count of its convergence over its first seeds. Not timed."""
-    ref = setup.study["references"]
-    first = setup.options["monte_carlo"]["first_seed"]
+    ref = setup.references
+    first = setup.monte_carlo_options.first_seed
     taken = {mc.name for mc in setup.monte_carlo}
-    cells = [(m, ref["ensemble_size"], ref["seeds"]) for m in ref["methods"]]
-    cells += [("pf", n, ref["pf_seeds"]) for n in ref["pf_particles"]]
+    cells = [(m, ref.ensemble_size, ref.seeds) for m in ref.methods]
+    cells += [("pf", n, ref.pf_seeds) for n in ref.pf_particles]
     return [params.MonteCarlo(m, n, (("free", tuple(range(first, first + k))),), 2)
             for m, n, k in cells if f"{m}-{n}" not in taken]
 
@@ -145,21 +145,21 @@ def calibration_parameters(setup: params.Setup) -> dict[str, Any]:
     """The calibration execution's parameters: the fit (study.yaml's calibration, its seeds
     the first of the Table 1 seeds), its targets (the paper's Table 1 cell), and the cells
     run under the calibrated set-up (Table 1's methods and sizes, the references)."""
-    cal = dict(setup.study["calibration"])
-    first = setup.options["monte_carlo"]["first_seed"]
+    cal = params.section_values(setup.calibration)
+    first = setup.monte_carlo_options.first_seed
     cell = setup.paper["table1"][cal.pop("targets")]
     cal["seeds"] = list(range(first, first + cal["seeds"]))
-    t1, ref = setup.raw["runs.yaml"]["table1"], setup.study["references"]
-    n_seeds = setup.options["monte_carlo"]["seeds"]
-    refs = [{"method": m, "ensemble_size": ref["ensemble_size"],
-             "seeds": list(range(first, first + ref["seeds"]))} for m in ref["methods"]]
-    refs.append({"method": "pf", "ensemble_size": max(ref["pf_particles"]),
-                 "seeds": list(range(first, first + ref["pf_seeds"]))})
+    t1, ref = setup.table1, setup.references
+    n_seeds = setup.monte_carlo_options.seeds
+    refs = [{"method": m, "ensemble_size": ref.ensemble_size,
+             "seeds": list(range(first, first + ref.seeds))} for m in ref.methods]
+    refs.append({"method": "pf", "ensemble_size": max(ref.pf_particles),
+                 "seeds": list(range(first, first + ref.pf_seeds))})
     return {"calibration": cal, "targets": [cell["rmse_omega1"], cell["rmse_omega2"]],
-            "cells": [{"method": m, "ensemble_size": n} for n in t1["ensemble_sizes"]["value"]
-                      for m in t1["methods"]["value"]],
+            "cells": [{"method": m, "ensemble_size": n} for n in t1.ensemble_sizes
+                      for m in t1.methods],
             "seeds": list(range(first, first + n_seeds)), "references": refs,
-            "burn_in": setup.study["study"]["burn_in"]}
+            "burn_in": setup.study_grid.burn_in}
 
 
 def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,

@@ -47,7 +47,7 @@ def setup_table(setup: Setup) -> str:
 
 def execution_text(execution: Mapping[str, Any], setup: Setup) -> str:
     """How this build ran its executions and timed the filter, from what the pipeline did."""
-    mc = setup.options["monte_carlo"]
+    mc = setup.monte_carlo_options
     side = execution.get("side_by_side")
     where = execution.get("where")
     if side is None:
@@ -55,8 +55,8 @@ def execution_text(execution: Mapping[str, Any], setup: Setup) -> str:
     else:
         ran = (f"The single runs and the Monte Carlo executions ran {where}; the timing "
                "execution ran after them, alone, going seed by seed through every cell.")
-    return (f"<p>{html.escape(ran)} Each timed seed's filter was run {mc['timing_best_of']} "
-            f"times and the fastest kept; {mc['timing_repeats']} seeds are timed per Table 1 "
+    return (f"<p>{html.escape(ran)} Each timed seed's filter was run {mc.timing_best_of} "
+            f"times and the fastest kept; {mc.timing_repeats} seeds are timed per Table 1 "
             "cell. The times are CPU seconds of the filter alone, after its compiled kernels "
             "were loaded (no compilation is ever timed).</p>")
 

@@ -367,9 +367,8 @@ def test_typed_sections_are_the_files_sections(folder, setup):
                 assert not isinstance(typed, list | dict)  # frozen all the way down
             with pytest.raises(dataclasses.FrozenInstanceError):
                 setattr(section, next(iter(values[file][name])), None)
-    # the older mapping views are the validated values, as before
-    assert setup.options == {k: v for k, v in values["runs.yaml"].items() if k != "table1"}
-    assert setup.study == values["study.yaml"]
+    # one typed way to a value: the older mapping views are gone
+    assert not hasattr(setup, "options") and not hasattr(setup, "study")
     assert setup.table1.ensemble_sizes == (200, 300) and setup.monte_carlo_options.first_seed == 1000
     assert setup.limits.memory == 8.0 and setup.filter.sr_obs_cov == "sampled"
 
