@@ -21,6 +21,9 @@ endif
 PYVER := $(shell $(PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
 PY := $(VENV)/bin/python
 ENV_STAMP := $(VENV)/.installed-$(PYVER)
+# Step 4 (the numba kernels) has its own stamp: if it fails, the next make repeats it alone
+# instead of rebuilding the environment.
+KERNELS_STAMP := $(VENV)/.kernels-$(PYVER)
 # pip prints a line for every find-links folder it skips on this machine; hide only those.
 QUIET := grep -v 'is ignored: it is neither a file nor a directory' || true
 # pip's line per package (Collecting or Processing it, or Ignoring it for another Python),
@@ -29,14 +32,22 @@ PACKAGES = $(shell grep -c '^[A-Za-z0-9_.-]*==' environment.lock)
 COUNT := awk -v total=$(PACKAGES) '/^(Collecting|Processing|Ignoring) /{n++; if (n % 20 == 0 || n == total) \
 	{printf "[env]   %d of %d packages\n", n, total; fflush()}} /^ERROR|^error/{print; fflush()}'
 RUN ?=
+# make report KEEP_GOING=1: after a failure every independent execution still runs.
+# make report EXECUTION_TIMEOUT=S: each execution's deadline in seconds (default: from the last
+# build's time of that execution; see python -m armlib.pipeline --help).
+KEEP_GOING ?=
+EXECUTION_TIMEOUT ?=
 UV_VERSION := 0.13.14
 
 .PHONY: report test test-fast lint lock lab view view-web clean bench env check
 
-env: $(ENV_STAMP)
+env: $(KERNELS_STAMP)
 
 $(ENV_STAMP): environment.lock pyproject.toml
 	@test -n "$(PYTHON)" || { echo "error: no supported Python found (need one of $(SUPPORTED): python3.11, python3.12 or python3.13 on PATH, or PYTHON=/path/to/python)"; exit 2; }
+	@out=$$($(PYTHON) -c '' 2>&1) || { why=$$(printf '%s\n' "$$out" | grep -m1 . || true); \
+	    have=$$(printf '%s\n' "$$out" | awk '/exists in these Python versions/ {getline; print $$1; exit}'); \
+	    echo "error: PYTHON=$(PYTHON) does not run ($${why:-no output}); choose a Python 3.11-3.13 that runs, e.g. PYENV_VERSION=$${have:-3.13.0} or PYTHON=/path/to/python3.13"; exit 2; }
 	@$(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(0 if v in "$(SUPPORTED)".split() else "error: $(PYTHON) is Python " + v + "; supported: $(SUPPORTED) (set PYTHON=...)")'
 	@echo "[env] building $(VENV) with $$($(PYTHON) -c 'import sys; print(sys.executable, sys.version.split()[0])')"
 	@rm -rf $(VENV)
@@ -49,38 +60,44 @@ $(ENV_STAMP): environment.lock pyproject.toml
 	@echo "[env] 3/4 registering the Jupyter kernel 'Python (armlib)'"
 	@$(PY) tools/install_kernel.py >/dev/null
 	@$(VENV)/bin/rerun analytics disable >/dev/null 2>&1 || true
+	@touch $@
+
+# The kernels are compiled on a problem built in tools/warm_kernels.py, never on params/: bad
+# parameters cannot fail the environment's build (make report reports them in one line).
+$(KERNELS_STAMP): $(ENV_STAMP)
 	@echo "[env] 4/4 compiling the numba kernels once (cached for every later run; up to a minute)"
 	@$(PY) tools/warm_kernels.py
 	@touch $@
 	@echo "[env] ready: $(VENV)"
 
-report: $(ENV_STAMP)
-	@$(PY) -m armlib.pipeline report $(if $(SCHEDULER),--scheduler $(SCHEDULER),)
+report: $(KERNELS_STAMP)
+	@$(PY) -m armlib.pipeline report $(if $(SCHEDULER),--scheduler $(SCHEDULER),) \
+	    $(if $(KEEP_GOING),--keep-going,) $(if $(EXECUTION_TIMEOUT),--execution-timeout $(EXECUTION_TIMEOUT),)
 
-check: $(ENV_STAMP)
+check: $(KERNELS_STAMP)
 	@$(PY) -m armlib.pipeline check
 
-test: $(ENV_STAMP) lint
+test: $(KERNELS_STAMP) lint
 	@$(PY) -m pytest -q
 
 # The unit tests alone (seconds to a minute): the edit-run loop.
-test-fast: $(ENV_STAMP)
+test-fast: $(KERNELS_STAMP)
 	@$(PY) -m pytest -q tests/unit
 
-lint: $(ENV_STAMP)
+lint: $(KERNELS_STAMP)
 	@$(VENV)/bin/ruff check armlib tests tools notebooks bench
 
-bench: $(ENV_STAMP)
+bench: $(KERNELS_STAMP)
 	@$(PY) bench/bench.py $(if $(DAPPER),--dapper-path $(DAPPER),)
 	@$(PY) bench/cluster.py
 
-lab: $(ENV_STAMP)
+lab: $(KERNELS_STAMP)
 	@$(PY) tools/lab.py
 
-view: $(ENV_STAMP)
+view: $(KERNELS_STAMP)
 	@$(PY) tools/view.py native "$(RUN)"
 
-view-web: $(ENV_STAMP)
+view-web: $(KERNELS_STAMP)
 	@$(PY) tools/view.py web "$(RUN)"
 
 # Re-resolve the direct dependencies of pyproject.toml into environment.lock (needs PyPI): one

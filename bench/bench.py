@@ -59,14 +59,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from armlib import compiled, filters  # noqa: E402
-from armlib.arm import rk4_arm  # noqa: E402
-from armlib.experiment import generators  # noqa: E402
-from armlib.pipeline import params  # noqa: E402
-from armlib.scenario import first_guess, simulate  # noqa: E402
+from armlib import compiled, filters
+from armlib.arm import rk4_arm
+from armlib.experiment import generators
+from armlib.pipeline import atomic, params
+from armlib.pipeline.paths import ROOT
+from armlib.scenario import first_guess, simulate
 
 # The ensemble filters (those with a compiled kernel); the reference estimators (pf, ekf, ...)
 # have their own whole-run functions and no fast path to measure.
@@ -613,19 +611,6 @@ def verdicts(out):
     return lines
 
 
-def write_atomically(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "scaling": [(100, 1000), (1000, 1000), (10_000, 640), (100_000, 320)],
         "growth_from": 1000, "growth_to": 100_000,
@@ -679,7 +664,7 @@ def main(argv=None) -> int:
     print()
     for v in out["targets"]:
         print(f"{'PASS' if v['pass'] else 'FAIL'}  {v['target']}: {v['detail']}")
-    write_atomically(a.out, out)
+    atomic.write_bytes(a.out, (json.dumps(out, indent=2) + "\n").encode())
     print(f"\nwrote {a.out.relative_to(ROOT) if a.out.is_relative_to(ROOT) else a.out} "
           f"({out['seconds']:.1f} s)")
     return 0

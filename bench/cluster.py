@@ -24,10 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from armlib.pipeline import params  # noqa: E402
+from armlib.pipeline import atomic, params
+from armlib.pipeline.paths import ROOT
 
 BIN = Path(sys.executable).parent
 TARGET_OVERHEAD_S = 0.5
@@ -96,8 +94,7 @@ def main() -> int:
     verdict = "PASS" if median <= TARGET_OVERHEAD_S else "FAIL"
     print(f"{verdict}  Dask overhead per task beyond the notebook's own time: median "
           f"{median:.3f} s (target <= {TARGET_OVERHEAD_S} s; max {max(overheads):.3f} s)")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    atomic.write_bytes(args.out, (json.dumps(result, indent=2) + "\n").encode())
     return 0
 
 

@@ -13,13 +13,14 @@ import shutil
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SCRATCH = ROOT / "reports" / "explore" / "notebooks"
+from armlib.pipeline.paths import EXPLORE, NOTEBOOKS, ROOT
+
+SCRATCH = EXPLORE / "notebooks"
 
 
 def main() -> int:
     SCRATCH.mkdir(parents=True, exist_ok=True)
-    for source in sorted((ROOT / "notebooks").glob("*.py")):
+    for source in sorted(NOTEBOOKS.glob("*.py")):
         if not (SCRATCH / source.name).exists():
             shutil.copy2(source, SCRATCH / source.name)
     print(f"[lab] serving {SCRATCH.relative_to(ROOT)} (copies of notebooks/; the sources are "

@@ -15,9 +15,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from armlib.pipeline.paths import REPORTS
+
 #: The reports folder (ARMLIB_REPORTS overrides it, as the pipeline's --out does).
-RUNS = Path(os.environ.get("ARMLIB_REPORTS") or ROOT / "reports") / "runs"
+RUNS = Path(os.environ.get("ARMLIB_REPORTS") or REPORTS) / "runs"
 RERUN = Path(sys.executable).parent / "rerun"
 WEB_PORT, DATA_PORT = 9090, 9876
 

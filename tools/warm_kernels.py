@@ -2,18 +2,54 @@
 
 Every later process (a notebook's kernel, the tests, the bench) loads them from the cache in a
 fraction of a second instead of compiling them inside its first run, so no run's timing ever
-includes compilation. A short run of each method through each scenario reaches every kernel.
+includes compilation. A short run of each method through each scenario (free: tau = 0; reach:
+a driven torque), single and batched, reaches every kernel.
+
+The problem is built here in code, never read from params/: the environment does not depend
+on the user's parameters, and a mistake in them is reported by `make report` (in one line, from
+their validation) instead of failing, and repeating, the environment's build. The kernels are
+compiled for argument types, not values, so these numbers serve every set-up.
 """
 
 import time
+from dataclasses import dataclass, field
+from typing import Any
 
 from armlib import experiment
-from armlib.pipeline import params
+from armlib.arm import Arm
+from armlib.scenario import Noise, Scenario, make_free, make_reach
 
-start = time.perf_counter()
-setup = params.load()
-for scenario in ("free", "reach"):
-    for method in ("enkf", "enkf_sr"):
-        experiment.run(setup, scenario, method, 20, 0, duration=0.05)
-        experiment.run_batch(setup, scenario, method, 20, [0, 1], duration=0.05)
-print(f"[env]   kernels ready in {time.perf_counter() - start:.1f} s")
+#: A two-link arm and a time step like the shipped params/ (any would do: see above).
+ARM = Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)
+THETA0 = (0.7853981633974483, 1.5707963267948966)
+DT = 0.01
+
+
+@dataclass
+class WarmUpSetup:
+    """The ``experiment.Setup`` of the warm-up: armlib's default noise, both scenarios."""
+
+    noise: Noise = field(default_factory=Noise)
+    options: dict[str, Any] = field(default_factory=lambda: {"filter": {"sr_obs_cov": "sampled"}})
+
+    def scenario(self, name: str, duration: float | None = None) -> Scenario:
+        """'free' (tau = 0) or 'reach' (one out-and-back reach), ``duration`` s (default 0.05)."""
+        horizon = 0.05 if duration is None else duration
+        if name == "free":
+            return make_free(ARM, THETA0, (1.0, -1.0), DT, horizon)
+        return make_reach(ARM, THETA0, [[0.15, 0.0]], 0.7, 0.3, DT, horizon)
+
+
+def main() -> None:
+    """Run each method through each scenario once alone and once batched."""
+    start = time.perf_counter()
+    setup = WarmUpSetup()
+    for scenario in ("free", "reach"):
+        for method in ("enkf", "enkf_sr"):
+            experiment.run(setup, scenario, method, 20, 0)
+            experiment.run_batch(setup, scenario, method, 20, [0, 1])
+    print(f"[env]   kernels ready in {time.perf_counter() - start:.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import platform
+import shutil
 import tempfile
 from importlib import metadata
 from pathlib import Path
@@ -20,34 +21,21 @@ from typing import Any
 
 import numpy as np
 
+from armlib.pipeline import atomic, paths
+
 __all__ = ["EXPLORE", "MANIFEST", "PACKAGES", "PROJECT", "REPORTS", "Corrupt", "check_manifest",
            "install", "load_run", "make_readable", "package_versions", "save_npz", "utc_now",
            "verified", "write_json", "write_manifest"]
 
 MANIFEST = "manifest.json"
-#: The checkout, its reports folder, and where notebooks run by hand put their outputs.
-PROJECT = Path(__file__).resolve().parents[2]
-REPORTS = PROJECT / "reports"
-EXPLORE = REPORTS / "explore"
+#: The checkout, its reports folder, and where notebooks run by hand put their outputs (the
+#: names the notebooks use; see ``paths``).
+PROJECT = paths.ROOT
+REPORTS = paths.REPORTS
+EXPLORE = paths.EXPLORE
 
 PACKAGES = ("armlib", "numpy", "scipy", "numba", "matplotlib", "papermill", "nbconvert",
             "rerun-sdk", "pyyaml")
-
-
-def _atomic(path: Path, write) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are for every user
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _plain(x: Any) -> Any:
@@ -65,12 +53,12 @@ def _plain(x: Any) -> Any:
 def write_json(path: str | Path, data: dict[str, Any]) -> None:
     """Write ``data`` (numpy values allowed) as indented, key-sorted JSON, atomically."""
     text = json.dumps(_plain(data), indent=2, sort_keys=True, allow_nan=False) + "\n"
-    _atomic(Path(path), lambda f: f.write(text.encode()))
+    atomic.write_bytes(path, text.encode())
 
 
 def save_npz(path: str | Path, **arrays: np.ndarray) -> None:
     """Save arrays to a compressed .npz, atomically."""
-    _atomic(Path(path), lambda f: np.savez_compressed(f, **arrays))
+    atomic.write_with(path, lambda f: np.savez_compressed(f, **arrays))
 
 
 def package_versions() -> dict[str, str]:
@@ -112,9 +100,8 @@ def install(tmp: Path, final: Path) -> None:
         old = Path(tempfile.mkdtemp(prefix=f"old-{final.name}-", dir=tmp.parent))
         os.replace(final, old / final.name)
     os.replace(tmp, final)
+    atomic.fsync_folder(final.parent)
     if old is not None:
-        import shutil
-
         shutil.rmtree(old, ignore_errors=True)
 
 

@@ -1,6 +1,7 @@
 """The report pipeline: params -> papermill-executed notebooks -> recordings -> report.html.
 
     python -m armlib.pipeline report [--params DIR] [--out DIR] [--jobs N] [--duration S]
+                                     [--keep-going] [--execution-timeout S]
 
 Every run of ``params/runs.yaml`` is one papermill execution of ``notebooks/estimate.py`` (a
 jupytext percent-format notebook) into ``OUT/runs/NAME/`` (the executed ``estimate.ipynb``,
@@ -15,6 +16,13 @@ Each execution writes into a fresh temporary folder under ``OUT/.tmp`` and is mo
 only when complete, so a failed or interrupted run leaves every earlier result intact. One
 pipeline at a time may work on ``OUT`` (a lock); Ctrl-C or SIGTERM stop the running kernels,
 remove the temporary folders and leave the finished executions for the next build.
+
+Each execution has a deadline (``--execution-timeout S``; by default ten times its time in the
+last build, at least three minutes, or 30 minutes if it has none): past it its kernel is
+killed, the build says ``error: run NAME exceeded S s`` and keeps its notebook under
+``OUT/failed/NAME/``. After a failure nothing new starts, unless ``--keep-going``: then every
+execution that does not depend on the failed one still runs (a Monte Carlo merge depends on
+its blocks, the report on everything), and the end lists every failure.
 """
 
 from __future__ import annotations
@@ -36,16 +44,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armlib.pipeline import artifacts, montecarlo, params
-from armlib.pipeline.executors import DaskExecutor, LocalExecutor
+from armlib.pipeline import artifacts, montecarlo, params, paths
+from armlib.pipeline.executors import DaskExecutor, ExecutionTimedOut, LocalExecutor, kill_tree
 from armlib.pipeline.lock import LockHeld, ReportsLock
 from armlib.pipeline.sources import code_hash
 
-ROOT = Path(__file__).resolve().parents[2]
-NOTEBOOKS = ROOT / "notebooks"
-TEMPLATES = Path(__file__).resolve().parent / "templates"
+ROOT = paths.ROOT
+NOTEBOOKS = paths.NOTEBOOKS
+TEMPLATES = paths.TEMPLATES
 
-__all__ = ["Job", "jobs", "main", "run_pipeline"]
+__all__ = ["Job", "execution_timeout", "jobs", "main", "run_pipeline"]
+
+#: The deadline of an execution the last build did not time (a first build). The longest
+#: execution of the shipped params/ (the calibration) takes about 2 minutes on 2 cores; 30
+#: minutes leaves room for a slow or busy machine and for larger params/, and still ends a
+#: build whose kernel hangs the same afternoon.
+FIRST_BUILD_TIMEOUT = 1800.0
+#: With a time from the last build: this many times it, but never less than the floor (a
+#: short execution's time varies with the machine's load far more than a long one's).
+TIMEOUT_FACTOR = 10.0
+TIMEOUT_FLOOR = 180.0
 
 
 _LOG_LOCK = threading.Lock()
@@ -238,10 +256,24 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
     return Job("report", notebook, parameters, digest, "report")
 
 
+def execution_timeout(previous: float | None, override: float | None = None) -> float:
+    """The deadline (s) of an execution that took ``previous`` seconds in the last build (None:
+    not timed): ``override`` if given, else TIMEOUT_FACTOR times ``previous`` but at least
+    TIMEOUT_FLOOR, else FIRST_BUILD_TIMEOUT. Whole seconds."""
+    if override is not None:
+        return float(override)
+    if previous is None:
+        return FIRST_BUILD_TIMEOUT
+    return float(round(max(TIMEOUT_FLOOR, TIMEOUT_FACTOR * previous)))
+
+
 class RunFailed(RuntimeError):
     """A notebook execution failed: names the run and its output notebook."""
 
     def __init__(self, name: str, notebook: Path, err: BaseException):
+        if isinstance(err, ExecutionTimedOut):  # one line: the notebook is kept as usual
+            super().__init__(f"run {name} exceeded {err.seconds:g} s (its notebook: {notebook})")
+            return
         first = str(err).strip().splitlines()
         last = [ln for ln in first if ln.strip()][-1] if first else type(err).__name__
         super().__init__(f"run {name} failed: {last}\n  see {notebook}")
@@ -268,26 +300,21 @@ class _State:
 
 
 def _kill_children() -> None:
-    """SIGKILL this process's child processes (the notebooks' kernels sit in their own
-    sessions, so a Ctrl-C at the terminal does not reach them)."""
-    me = str(os.getpid())
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[1] == me:
-            try:
-                os.kill(int(stat.parent.name), signal.SIGKILL)
-            except OSError:
-                pass
+    """SIGKILL this process's child processes and their descendants (psutil): the notebooks'
+    kernels sit in their own sessions, so a Ctrl-C at the terminal does not reach them, and a
+    kernel still starting is not yet known to the executor."""
+    import psutil
+
+    for child in psutil.Process().children():
+        kill_tree(child.pid)
 
 
 def _execute(job: Job, out: Path, state: _State, executor, extra: dict[str, Any] | None = None,
-             finish=None) -> float:
+             finish=None, timeout: float | None = None) -> float:
     """Execute ``job`` into a fresh temporary folder, write its manifest, install it at
-    ``out / job.folder``. ``finish(tmp)`` runs on the finished folder before the manifest.
-    Returns the seconds it took."""
+    ``out / job.folder``. ``finish(tmp)`` runs on the finished folder before the manifest;
+    past ``timeout`` seconds the execution is stopped (RunFailed). Returns the seconds it
+    took."""
     import jupytext  # imported here: `python -m armlib.pipeline` with nothing to do stays fast
 
     tmp_root = out / ".tmp"
@@ -302,14 +329,14 @@ def _execute(job: Job, out: Path, state: _State, executor, extra: dict[str, Any]
                 montecarlo.merge_blocks([out / b for b in job.blocks], tmp, job.inputs_hash)
             else:
                 executor.execute(jupytext.read(job.notebook), tmp / job.executed_name,
-                                 parameters, NOTEBOOKS)
+                                 parameters, NOTEBOOKS, name=job.name, timeout=timeout)
             if finish is not None:
                 finish(tmp)
             artifacts.write_manifest(tmp, job.inputs_hash)
         except BaseException as err:
             if state.signal is not None:
                 raise _Interrupted(job.name) from err
-            failed = out / "failed" / job.name
+            failed = out / paths.FAILED / job.name
             shutil.rmtree(failed, ignore_errors=True)
             failed.parent.mkdir(parents=True, exist_ok=True)
             if tmp.exists():
@@ -321,7 +348,7 @@ def _execute(job: Job, out: Path, state: _State, executor, extra: dict[str, Any]
         artifacts.install(tmp, out / job.folder)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    shutil.rmtree(out / "failed" / job.name, ignore_errors=True)
+    shutil.rmtree(out / paths.FAILED / job.name, ignore_errors=True)
     return time.perf_counter() - start
 
 
@@ -370,11 +397,15 @@ def _previous_timings(out: Path) -> dict[str, float]:
 
 
 def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float | None = None,
-                 scheduler: str | None = None) -> int:
+                 scheduler: str | None = None, *, keep_going: bool = False,
+                 timeout: float | None = None) -> int:
     """Execute what is missing or stale, then the report. Returns a process exit code.
 
     scheduler: the address of a Dask scheduler; every notebook execution then runs there as a
     task (the report is still built here). None: everything runs on this machine.
+    keep_going: after a failure, still run every execution that does not depend on it (else
+    nothing new starts). timeout: every execution's deadline in seconds (None: from the last
+    build's times, see ``execution_timeout``).
     """
     total = time.perf_counter()
     params_dir = Path(params_dir).resolve()  # papermill changes the working folder meanwhile
@@ -408,7 +439,7 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float |
                 return 2
         else:
             state.executor = LocalExecutor(n_jobs)
-        return _build(setup, out, duration, state, total)
+        return _build(setup, out, duration, state, total, keep_going, timeout)
     except OSError as err:
         _error(f"{getattr(err, 'filename', None) or out}: {err.strerror or err}")
         return 1
@@ -422,9 +453,10 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float |
 
 
 def _build(setup: params.Setup, out: Path, duration: float | None, state: _State,
-           total: float) -> int:
+           total: float, keep_going: bool = False, timeout: float | None = None) -> int:
     executor = state.executor
     n_jobs = executor.slots
+    previous = _previous_timings(out)
     run_jobs = jobs(setup, duration)
     todo = []
     for job in run_jobs:
@@ -435,25 +467,35 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
             _log(f"{job.name}: {problem}; executing it again")
         todo.append(job)
     up_to_date = len(run_jobs) - len(todo)
-    progress = _Progress(todo, _previous_timings(out), n_jobs)
+    progress = _Progress(todo, previous, n_jobs)
     if todo:
         _log(f"{len(todo)} of {len(run_jobs)} executions to run ({up_to_date} up to date), "
              f"{executor.describe()}, the timing alone{progress.estimate()}")
     else:
         _log(f"{len(run_jobs)} of {len(run_jobs)} executions up to date")
     failures: list[str] = []
+    failed: set[str] = set()  # the folders of the failed executions
     timings: dict[str, float] = {}
 
     def one(job: Job) -> None:
-        if failures or state.signal is not None:  # start nothing new after a failure or stop
+        # start nothing new after a stop, nor after a failure unless told to keep going
+        if state.signal is not None or (failures and not keep_going):
+            return
+        broken = [b for b in job.blocks if b in failed]
+        if broken:  # a merge needs every one of its blocks
+            failed.add(job.folder)
+            progress.finish(job, None)
+            failures.append(f"run {job.name} not run: its block {broken[0]} failed")
             return
         progress.start(job)
         try:
-            seconds = _execute(job, out, state, executor)
+            seconds = _execute(job, out, state, executor,
+                               timeout=execution_timeout(previous.get(job.folder), timeout))
         except _Interrupted:
             return
         except RunFailed as err:
             failures.append(str(err))
+            failed.add(job.folder)
             progress.finish(job, None)
             return
         timings[job.folder] = seconds
@@ -482,7 +524,11 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
     if failures:
         for f in failures:
             _error(f)
-        _log("report not rebuilt: earlier results are unchanged")
+        if keep_going:
+            _log(f"{len(failures)} of {len(todo)} executions failed, the other "
+                 f"{len(timings)} finished; report not rebuilt: earlier results are unchanged")
+        else:
+            _log("report not rebuilt: earlier results are unchanged")
         return 1
     rep = report_job(setup, run_jobs, out, {"side_by_side": n_jobs,
                                             "where": executor.describe()})
@@ -492,7 +538,8 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
     else:
         _log("report: executing report.py")
         try:
-            seconds = _build_report(rep, out, state)
+            seconds = _build_report(rep, out, state,
+                                    execution_timeout(previous.get("report"), timeout))
         except _Interrupted:
             _log(f"interrupted; {len(run_jobs)} of {len(run_jobs)} executions finished, the "
                  "report will be built next time")
@@ -512,15 +559,16 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
     return 0
 
 
-def _build_report(job: Job, out: Path, state: _State) -> float:
-    """Execute the report notebook, export it to HTML, and install both atomically."""
+def _build_report(job: Job, out: Path, state: _State, timeout: float | None = None) -> float:
+    """Execute the report notebook, export it to HTML, and install both atomically (stopped
+    past ``timeout`` seconds)."""
     from armlib.pipeline.htmlexport import export_html
 
     def export(folder: Path) -> None:
         export_html(folder / job.executed_name, folder / "report.html")
 
     start = time.perf_counter()
-    _execute(job, out, state, LocalExecutor(1), finish=export)
+    _execute(job, out, state, LocalExecutor(1), finish=export, timeout=timeout)
     html = out / job.folder / "report.html"
     tmp = Path(tempfile.mkdtemp(prefix="report-html-", dir=out))
     try:
@@ -548,6 +596,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scheduler", default=os.environ.get("ARMLIB_SCHEDULER") or None,
                     help="run the executions on the Dask cluster at this address "
                          "(e.g. tcp://HOST:8786; env ARMLIB_SCHEDULER)")
+    ap.add_argument("--keep-going", action="store_true",
+                    help="after a failure, still run every execution that does not depend on "
+                         "it; the end lists every failure (the report is not rebuilt)")
+    ap.add_argument("--execution-timeout", type=_seconds, default=None, metavar="S",
+                    help="stop an execution after S seconds (default: ten times its time in "
+                         f"the last build, at least {TIMEOUT_FLOOR:g} s; "
+                         f"{FIRST_BUILD_TIMEOUT:g} s without one)")
     args = ap.parse_args(argv)
     if args.command == "check":
         try:
@@ -557,7 +612,19 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print(f"{args.params}: ok")
         return 0
-    return run_pipeline(args.params, args.out, args.jobs, args.duration, args.scheduler)
+    return run_pipeline(args.params, args.out, args.jobs, args.duration, args.scheduler,
+                        keep_going=args.keep_going, timeout=args.execution_timeout)
+
+
+def _seconds(text: str) -> float:
+    """``--execution-timeout``'s value: a positive number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
 
 
 if __name__ == "__main__":

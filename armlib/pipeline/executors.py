@@ -8,48 +8,152 @@ finished folder's files as bytes: the workers need the same environment (armlib 
 kernel installed), not a shared file system. A notebook that fails on a worker comes back as a
 result, not as an exception (so Dask does not retry a deterministic failure); a worker that dies
 makes Dask run the task again elsewhere.
+
+Locally each execution has its own kernel, started by a kernel manager made for it: the
+executor knows which kernel (process id) runs which execution, marks it (its environment's
+``ARMLIB_EXECUTION`` is the execution's name), and can stop one execution (its deadline) or all
+of them (Ctrl-C, SIGTERM) by killing the kernel and its descendants (psutil). A killed kernel
+makes papermill raise at once (nbclient polls the kernel's process); a stopped (SIGSTOP) one
+still dies from SIGKILL.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DaskExecutor", "LocalExecutor", "NotebookFailed", "execute_remotely"]
+import psutil
+
+__all__ = ["DaskExecutor", "ExecutionTimedOut", "LocalExecutor", "NotebookFailed",
+           "execute_remotely", "kill_tree"]
 
 KERNEL = "armlib"
+#: The environment variable that names a local kernel's execution.
+EXECUTION_VARIABLE = "ARMLIB_EXECUTION"
 
 
 class NotebookFailed(RuntimeError):
     """A notebook raised: the message is papermill's (its last line names the error)."""
 
 
-def _papermill(notebook: Any, output: Path, parameters: dict[str, Any], cwd: Path) -> None:
+class ExecutionTimedOut(RuntimeError):
+    """An execution ran past its deadline and was stopped (its kernel killed)."""
+
+    def __init__(self, seconds: float):
+        super().__init__(f"exceeded {seconds:.0f} s")
+        self.seconds = seconds
+
+
+def _papermill(notebook: Any, output: Path, parameters: dict[str, Any], cwd: Path,
+               **engine: Any) -> None:
     import papermill
 
     papermill.execute_notebook(notebook, str(output), parameters=parameters, kernel_name=KERNEL,
-                               cwd=str(cwd), progress_bar=False, log_output=False)
+                               cwd=str(cwd), progress_bar=False, log_output=False, **engine)
+
+
+def kill_tree(pid: int) -> None:
+    """SIGKILL process ``pid`` and every descendant of it (children first listed, so none is
+    orphaned unseen); processes already gone are skipped."""
+    try:
+        root = psutil.Process(pid)
+        procs = [root, *root.children(recursive=True)]
+    except psutil.Error:
+        return
+    for proc in procs:
+        try:
+            proc.send_signal(signal.SIGKILL)
+        except psutil.Error:
+            pass
 
 
 class LocalExecutor:
-    """Executions in this process, ``slots`` at a time."""
+    """Executions in this process, ``slots`` at a time, each in its own kernel."""
 
     def __init__(self, slots: int):
         self.slots = max(1, slots)
         self.overheads: list[float] = []
+        self._lock = threading.Lock()
+        self._kernels: dict[str, int] = {}  # execution name -> its kernel's process id
+        self._stopped: set[str] = set()     # executions to stop (their kernels killed)
+        self._cancelled = False
 
     def describe(self) -> str:
         return f"{self.slots} side by side"
 
+    def _kernel_manager(self, name: str) -> type:
+        """A kernel manager class whose kernels are execution ``name``'s: marked in their
+        environment and registered here when started (killed at once if already stopped)."""
+        from jupyter_client.manager import AsyncKernelManager
+
+        executor = self
+
+        class ExecutionKernelManager(AsyncKernelManager):
+            async def start_kernel(self, **kw: Any) -> None:
+                kw["env"] = {**(kw.get("env") or os.environ), EXECUTION_VARIABLE: name}
+                await AsyncKernelManager.start_kernel(self, **kw)
+                executor._started(name, self.provisioner.pid)
+
+        return ExecutionKernelManager
+
+    def _started(self, name: str, pid: int) -> None:
+        with self._lock:
+            self._kernels[name] = pid
+            kill = name in self._stopped or self._cancelled
+        if kill:
+            kill_tree(pid)
+
+    def stop(self, name: str) -> None:
+        """Stop execution ``name``: kill its kernel (now, or as soon as it has started)."""
+        with self._lock:
+            self._stopped.add(name)
+            pid = self._kernels.get(name)
+        if pid is not None:
+            kill_tree(pid)
+
+    def kernels(self) -> dict[str, int]:
+        """The running executions' kernels: name -> process id."""
+        with self._lock:
+            return dict(self._kernels)
+
     def execute(self, notebook: Any, output: Path, parameters: dict[str, Any],
-                cwd: Path) -> None:
-        """Run ``notebook`` (a NotebookNode) into ``output`` (its folder gets the outputs)."""
-        _papermill(notebook, output, parameters, cwd)
+                cwd: Path, *, name: str = "notebook", timeout: float | None = None) -> None:
+        """Run ``notebook`` (a NotebookNode) into ``output`` (its folder gets the outputs) as
+        execution ``name``. Past ``timeout`` seconds its kernel is killed and
+        ExecutionTimedOut raised (the output notebook is written up to the cell that ran)."""
+        timer = None
+        if timeout is not None:
+            timer = threading.Timer(timeout, self.stop, (name,))
+            timer.daemon = True
+            timer.start()
+        try:
+            _papermill(notebook, output, parameters, cwd,
+                       kernel_manager_class=self._kernel_manager(name))
+        except BaseException as err:
+            with self._lock:
+                timed_out = name in self._stopped and not self._cancelled
+            if timed_out and timeout is not None:
+                raise ExecutionTimedOut(timeout) from err
+            raise
+        finally:
+            if timer is not None:
+                timer.cancel()
+            with self._lock:
+                self._kernels.pop(name, None)
+                self._stopped.discard(name)
 
     def cancel(self) -> None:
-        """Nothing to cancel: the driver stops the local kernels itself."""
+        """Kill every running execution's kernel (and any that starts from now on)."""
+        with self._lock:
+            self._cancelled = True
+            pids = list(self._kernels.values())
+        for pid in pids:
+            kill_tree(pid)
 
     def close(self) -> None:
         pass
@@ -103,8 +207,11 @@ class DaskExecutor:
                f"{self.slots} threads)"
 
     def execute(self, notebook: Any, output: Path, parameters: dict[str, Any],
-                cwd: Path) -> None:
+                cwd: Path, *, name: str = "notebook", timeout: float | None = None) -> None:
+        """Run ``notebook`` as a task; past ``timeout`` seconds the task is cancelled and
+        ExecutionTimedOut raised."""
         import nbformat
+        from distributed import TimeoutError as DaskTimeout
 
         parameters = {k: v for k, v in parameters.items()
                       if k not in ("params_dir", "output_dir")}
@@ -114,7 +221,10 @@ class DaskExecutor:
         self.futures.add(future)
         start = time.perf_counter()
         try:
-            result = future.result()
+            result = future.result(timeout=timeout)
+        except (TimeoutError, DaskTimeout) as err:
+            self.client.cancel([future], force=True)
+            raise ExecutionTimedOut(timeout or 0.0) from err
         finally:
             self.futures.discard(future)
         self.overheads.append(time.perf_counter() - start - result["seconds"])

@@ -41,7 +41,9 @@ from html.parser import HTMLParser
 from pathlib import Path
 from typing import Literal
 
-TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
+from armlib.pipeline import paths
+
+TEMPLATE_DIR = paths.TEMPLATES
 TEMPLATE_NAME = "offline"
 
 MathMode = Literal["stix", "local", "none"]

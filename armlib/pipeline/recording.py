@@ -37,9 +37,10 @@ top, the two state-space scatters and the arm below, the angle errors and residu
 bottom; tab "states" holds the arm beside the plain state plots.
 
 Writing: the recording is encoded by rerun's in-memory sink and the bytes are then written
-by plain Python (free-space check, temporary file, fsync, rename). So a full disk, a missing or
-read-only directory or an I/O error raises an ``OSError`` naming the path at once; rerun's
-file sink instead logs "No space left on device" and then blocks forever in ``disconnect``.
+by ``atomic.write_bytes`` (free-space check, temporary file, fsync, rename, folder fsync). So a
+full disk, a missing or read-only directory or an I/O error raises an ``OSError`` naming the
+path at once; rerun's file sink instead logs "No space left on device" and then blocks
+forever in ``disconnect``.
 The blueprint is sent as both default and active: in the memory stream the recording comes
 before it, and the web viewer, given a default only, had already laid out its own views.
 
@@ -72,9 +73,7 @@ written. If the process is killed outright (SIGKILL, power loss before the renam
 
 from __future__ import annotations
 
-import errno
 import os
-import shutil
 import subprocess
 import sys
 import uuid
@@ -87,6 +86,7 @@ import rerun.blueprint as rrb
 
 from armlib.arm import STATE_NAMES, Arm
 from armlib.kinematics import forward
+from armlib.pipeline import atomic
 
 __all__ = [
     "ARM_ENTITIES",
@@ -488,27 +488,6 @@ def default_blueprint(
     )
 
 
-def _temp_path(path: Path) -> Path:
-    """Create (exclusively) and return an empty temporary file next to ``path``."""
-    while True:
-        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # honours the umask
-        except FileExistsError:
-            continue
-        os.close(fd)
-        return tmp
-
-
-def _fsync(path: Path, *, directory: bool = False) -> None:
-    """Flush ``path`` (a file or, with directory=True, a directory entry) to disk."""
-    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def write_recording(
     path: str | os.PathLike[str],
     *,
@@ -558,7 +537,7 @@ def write_recording(
         application_id, recording_id, blueprint, t_arr, truth_arr, estimate_arr, spread_arr,
         obs_arr, arm, ens_arr, max_ensemble_points,
     )
-    _write_atomically(Path(path), data)
+    atomic.write_bytes(path, data, what="recording", make_folder=False)
 
 
 def _encode(
@@ -596,54 +575,6 @@ def _encode(
         return memory.drain_as_bytes()  # a complete stream: header ... footer
     finally:
         rec.disconnect()
-
-
-def _write_atomically(target: Path, data: bytes) -> None:
-    """Write ``data`` to ``target`` through a temporary file in the same directory.
-
-    Checks the free space first, then writes, fsyncs and renames. Every failure (no space left,
-    unwritable or missing directory, I/O error) is an ``OSError`` naming ``target``, raised at
-    once; the temporary file is removed and an existing ``target`` is left untouched.
-    """
-    directory = target.parent
-    try:
-        free = shutil.disk_usage(directory).free
-    except OSError as exc:
-        raise OSError(exc.errno, _reason(exc), str(target)) from exc
-    if free < len(data):
-        raise OSError(
-            errno.ENOSPC,
-            f"cannot write recording: {os.strerror(errno.ENOSPC)}"
-            f" ({len(data)} bytes needed, {free} free)",
-            str(target),
-        )
-    try:
-        tmp = _temp_path(target)
-    except OSError as exc:
-        raise OSError(exc.errno, _reason(exc), str(target)) from exc
-    try:
-        _write_file(tmp, data)
-        os.replace(tmp, target)
-        _fsync(directory, directory=True)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OSError(exc.errno, _reason(exc), str(target)) from exc
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _reason(exc: OSError) -> str:
-    """The one-line message of a write failure."""
-    return f"cannot write recording: {exc.strerror or exc}"
-
-
-def _write_file(path: Path, data: bytes) -> None:
-    """Write ``data`` to the existing file ``path`` and fsync it (the write point of the file)."""
-    with open(path, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def _rerun_cli() -> str:

@@ -1,9 +1,13 @@
-"""What an execution runs: the armlib modules a notebook imports, transitively, and their hash.
+"""What an execution runs: the armlib modules a notebook imports, transitively, the
+environment under them, and their hash.
 
 A run is executed again when the code it executes changes, and only then: the inputs hash of a
-notebook covers the notebook's own text and every ``armlib`` module reachable from its imports
-(found by reading the sources with ``ast``, lazy imports inside functions included). So an edit
-of the HTML exporter or of the report's tables changes the report's hash and no run's.
+notebook covers the notebook's own text, every ``armlib`` module reachable from its imports
+(found by reading the sources with ``ast``, lazy imports inside functions included) and the
+environment that computes its numbers: ``environment.lock``, every package pinned with its
+hashes, from which ``make env`` builds ``.venv`` (a changed lock rebuilds ``.venv``, and so
+every execution runs again under the new packages). So an edit of the HTML exporter or of the
+report's tables changes the report's hash and no run's, and an edit of the README none.
 """
 
 from __future__ import annotations
@@ -14,10 +18,15 @@ import hashlib
 from collections.abc import Iterable
 from pathlib import Path
 
-__all__ = ["PACKAGE", "code_hash", "imported_modules", "module_closure"]
+from armlib.pipeline import paths
+
+__all__ = ["LOCK", "PACKAGE", "code_hash", "environment_hash", "imported_modules",
+           "module_closure"]
 
 #: The armlib package folder (the checkout's, for an editable install).
-PACKAGE = Path(__file__).resolve().parents[1]
+PACKAGE = paths.PACKAGE
+#: The environment's lock file (the checkout's).
+LOCK = paths.ENVIRONMENT_LOCK
 
 
 def _module_file(name: str, package: Path) -> Path | None:
@@ -71,12 +80,26 @@ def module_closure(sources: Iterable[str], package: Path = PACKAGE) -> list[Path
     return sorted(_module_file(n, package) for n in seen)
 
 
+def environment_hash(lock: Path | None = None) -> str:
+    """SHA-256 (hex) of the environment lock ``lock`` (None: the checkout's ``LOCK``): the
+    packages, versions and wheel hashes ``.venv`` is built from. Raises OSError (naming the
+    file) if it cannot be read."""
+    path = LOCK if lock is None else Path(lock)
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError as err:
+        raise OSError(err.errno, f"cannot read the environment lock: {err.strerror or err}",
+                      str(path)) from err
+
+
 def code_hash(notebook_text: str, *, modules: Iterable[str] = (), data: Iterable[Path] = (),
-              package: Path = PACKAGE) -> str:
+              package: Path = PACKAGE, lock: Path | None = None) -> str:
     """SHA-256 (hex) of a notebook's text, the armlib code it imports (plus ``modules``, names
-    of modules the driver runs for it) and the files under the ``data`` folders."""
+    of modules the driver runs for it), the files under the ``data`` folders and the
+    environment (``environment_hash(lock)``; None: the checkout's lock)."""
     extra = "\n".join(f"import {m}" for m in modules)
     h = hashlib.sha256(notebook_text.encode())
+    h.update(f"environment {environment_hash(lock)}\n".encode())
     files = module_closure([notebook_text, extra], package)
     for folder in data:
         files += sorted(p for p in Path(folder).rglob("*") if p.is_file())

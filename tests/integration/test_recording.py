@@ -4,6 +4,7 @@ and that disk errors (full, read-only, missing) raise at once instead of hanging
 from __future__ import annotations
 
 import errno
+import io
 import os
 import shutil
 import subprocess
@@ -20,7 +21,7 @@ rr = pytest.importorskip("rerun")
 
 from armlib.arm import Arm  # noqa: E402
 from armlib.kinematics import forward  # noqa: E402
-from armlib.pipeline import recording  # noqa: E402
+from armlib.pipeline import atomic, recording  # noqa: E402
 
 T, N = 50, 7
 ARM = Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)
@@ -246,6 +247,13 @@ def test_same_inputs_same_content(rrd: Path, tmp_path: Path, run: dict[str, np.n
         recording.compare(rrd, different)
 
 
+def _bytes_of(write: Callable[[io.BytesIO], object]) -> bytes:
+    """What the atomic writer's ``write`` callback writes."""
+    buf = io.BytesIO()
+    write(buf)
+    return buf.getvalue()
+
+
 def test_failure_mid_write_leaves_old_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run: dict[str, np.ndarray]
 ) -> None:
@@ -253,12 +261,13 @@ def test_failure_mid_write_leaves_old_file(
     path.write_bytes(b"previous contents")
     seen: list[str] = []
 
-    def half_then_boom(tmp: Path, data: bytes) -> None:
+    def half_then_boom(tmp: Path, write: Callable[[io.BytesIO], object]) -> None:
+        data = _bytes_of(write)
         tmp.write_bytes(data[: len(data) // 2])
         seen.extend(p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp"))
         raise OSError("disk on fire")
 
-    monkeypatch.setattr(recording, "_write_file", half_then_boom)
+    monkeypatch.setattr(atomic, "_fill", half_then_boom)
     with pytest.raises(OSError, match="disk on fire"):
         recording.write_recording(path, arm=ARM, **run)
     assert len(seen) == 1 and seen[0].startswith(".run.rrd.")  # the temp file did exist
@@ -314,11 +323,11 @@ def test_injected_enospc_raises_at_once(
 ) -> None:
     path = tmp_path / "run.rrd"
 
-    def full(tmp: Path, data: bytes) -> None:
-        tmp.write_bytes(data[:100])  # some bytes made it, then the disk was full
+    def full(tmp: Path, write: Callable[[io.BytesIO], object]) -> None:
+        tmp.write_bytes(_bytes_of(write)[:100])  # some bytes made it, then the disk was full
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(recording, "_write_file", full)
+    monkeypatch.setattr(atomic, "_fill", full)
     exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
     _assert_enospc(exc, path)
     assert list(tmp_path.iterdir()) == []

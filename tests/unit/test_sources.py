@@ -1,6 +1,9 @@
-"""The inputs hash of an execution covers the code it runs, and nothing else: a library edit
-reruns the runs; an edit of the HTML exporter or of the report's tables reruns only the report."""
+"""The inputs hash of an execution covers the code it runs and the environment under it, and
+nothing else: a library edit reruns the runs; an edit of the HTML exporter or of the report's
+tables reruns only the report; a changed environment.lock reruns everything; a README edit
+nothing."""
 
+import hashlib
 import shutil
 from pathlib import Path
 
@@ -15,15 +18,21 @@ REPORT_MODULES = ("armlib.pipeline.htmlexport",)  # what the driver runs for the
 
 @pytest.fixture
 def package(tmp_path):
+    """A copy of the checkout's package, with its environment.lock and README beside it."""
+    for name in ("environment.lock", "README.md"):
+        shutil.copy2(ROOT / name, tmp_path / name)
     return Path(shutil.copytree(ROOT / "armlib", tmp_path / "armlib",
                                 ignore=shutil.ignore_patterns("__pycache__")))
 
 
 def _hashes(package):
-    run = sources.code_hash((NOTEBOOKS / "estimate.py").read_text(), package=package)
-    mc = sources.code_hash((NOTEBOOKS / "montecarlo.py").read_text(), package=package)
+    lock = package.parent / "environment.lock"
+    run = sources.code_hash((NOTEBOOKS / "estimate.py").read_text(), package=package, lock=lock)
+    mc = sources.code_hash((NOTEBOOKS / "montecarlo.py").read_text(), package=package,
+                           lock=lock)
     report = sources.code_hash((NOTEBOOKS / "report.py").read_text(), modules=REPORT_MODULES,
-                               data=[package / "pipeline" / "templates"], package=package)
+                               data=[package / "pipeline" / "templates"], package=package,
+                               lock=lock)
     return run, mc, report
 
 
@@ -58,6 +67,40 @@ def test_a_recording_edit_reruns_the_single_runs_only(package):
     _edit(package / "pipeline" / "recording.py")
     new_run, new_mc, _ = _hashes(package)
     assert new_run != run and new_mc == mc
+
+
+def test_a_changed_environment_lock_reruns_everything(package):
+    before = _hashes(package)
+    lock = package.parent / "environment.lock"
+    lock.write_text(lock.read_text().replace("numpy==", "numpy===", 1))
+    after = _hashes(package)
+    assert all(a != b for a, b in zip(after, before, strict=True))
+
+
+def test_a_readme_edit_reruns_nothing(package):
+    before = _hashes(package)
+    _edit(package.parent / "README.md")
+    assert _hashes(package) == before
+
+
+def test_the_default_lock_is_the_checkouts(monkeypatch, tmp_path):
+    text = (NOTEBOOKS / "estimate.py").read_text()
+    assert sources.LOCK == ROOT / "environment.lock"
+    assert sources.code_hash(text) == sources.code_hash(text, lock=ROOT / "environment.lock")
+    assert sources.environment_hash() == hashlib.sha256(
+        (ROOT / "environment.lock").read_bytes()).hexdigest()
+    other = tmp_path / "environment.lock"
+    other.write_text("numpy==0\n")
+    monkeypatch.setattr(sources, "LOCK", other)
+    assert sources.environment_hash() == hashlib.sha256(b"numpy==0\n").hexdigest()
+
+
+def test_a_missing_lock_is_one_line_naming_it(tmp_path):
+    with pytest.raises(OSError) as err:
+        sources.environment_hash(tmp_path / "environment.lock")
+    message = str(err.value)
+    assert "\n" not in message and str(tmp_path / "environment.lock") in message
+    assert "cannot read the environment lock" in message
 
 
 def test_imports_inside_functions_count():

@@ -1,0 +1,155 @@
+"""Deadlines and --keep-going: a kernel that stops answering (SIGSTOP) ends its execution in one
+line at its deadline while the executions beside it finish; a killed kernel with --keep-going
+leaves every other execution finished and the failure listed, and the next build runs only the
+failed one; a changed environment.lock makes every finished execution stale."""
+
+import re
+import signal
+import subprocess
+import threading
+import time
+
+import psutil
+import pytest
+from helpers import DURATION, pipeline, tiny_params
+
+from armlib.pipeline import artifacts, driver, params, sources
+from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
+
+TIMEOUT = 40  # s: --execution-timeout of the SIGSTOP build (a tiny execution takes a few)
+
+
+def _kernel_of(name: str, within: float = 240.0) -> psutil.Process:
+    """The kernel of execution ``name`` among this test's descendants (its environment names
+    the execution), waiting for it to start."""
+    end = time.monotonic() + within
+    while time.monotonic() < end:
+        for proc in psutil.Process().children(recursive=True):
+            try:
+                if proc.environ().get(EXECUTION_VARIABLE) == name and \
+                        "ipykernel_launcher" in " ".join(proc.cmdline()):
+                    return proc
+            except psutil.Error:
+                pass
+        time.sleep(0.05)
+    pytest.fail(f"no kernel of {name} started within {within} s")
+
+
+def _our_kernels() -> list[psutil.Process]:
+    found = []
+    for proc in psutil.Process().children(recursive=True):
+        try:
+            if EXECUTION_VARIABLE in proc.environ() and proc.status() != psutil.STATUS_ZOMBIE:
+                found.append(proc)
+        except psutil.Error:
+            pass
+    return found
+
+
+class _Build(threading.Thread):
+    """The pipeline in a thread, so that the test can act on its kernels meanwhile."""
+
+    def __init__(self, *args: object):
+        super().__init__(daemon=True)
+        self.args, self.proc = args, None
+
+    def run(self) -> None:
+        self.proc = pipeline(*self.args, check=False)
+
+
+def _tiny(tmp_path):
+    folder = tiny_params(tmp_path / "params")
+    todo = driver.jobs(params.load(folder, duration=DURATION), DURATION)
+    # the first single run starts at once, beside the calibration (the first of all)
+    victim = next(j for j in todo if j.folder.startswith("runs/"))
+    return folder, todo, victim
+
+
+def test_the_deadline_follows_the_last_build():
+    assert driver.execution_timeout(None) == driver.FIRST_BUILD_TIMEOUT == 1800
+    assert driver.execution_timeout(2.5) == driver.TIMEOUT_FLOOR == 180
+    assert driver.execution_timeout(100.04) == 1000
+    assert driver.execution_timeout(100.0, override=7.5) == 7.5
+
+
+def test_a_stopped_process_and_its_children_die_from_kill_tree():
+    proc = subprocess.Popen(["sh", "-c", "sleep 300 & sleep 300; wait"])
+    time.sleep(0.3)
+    child = psutil.Process(proc.pid).children()[0]
+    proc.send_signal(signal.SIGSTOP)
+    kill_tree(proc.pid)
+    assert proc.wait(timeout=10) == -signal.SIGKILL
+    child.wait(timeout=10)
+    assert not child.is_running()
+    kill_tree(proc.pid)  # gone already: nothing to do, no error
+
+
+def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(tmp_path):
+    folder, todo, victim = _tiny(tmp_path)
+    out = tmp_path / "reports"
+    build = _Build(folder, out, "--execution-timeout", str(TIMEOUT))
+    build.start()
+    kernel = _kernel_of(victim.name)
+    kernel.send_signal(signal.SIGSTOP)
+    stopped = time.monotonic()
+    build.join(TIMEOUT + 120)
+    assert not build.is_alive(), "the build did not end after the deadline"
+    assert time.monotonic() - stopped < TIMEOUT + 60
+    proc = build.proc
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    notebook = out / "failed" / victim.name / "estimate.ipynb"
+    assert errors == [f"error: run {victim.name} exceeded {TIMEOUT} s (its notebook: "
+                      f"{notebook})"], proc.stderr
+    assert notebook.is_file()
+    assert not kernel.is_running() or kernel.status() == psutil.STATUS_ZOMBIE
+    assert _our_kernels() == []
+    # every other execution that started finished and was installed; nothing new started
+    started = re.findall(r"\[pipeline\] (\S+): executing", proc.stdout)
+    assert set(started[:2]) == {todo[0].name, victim.name} and len(started) < len(todo)
+    for job in todo:
+        if job.name in started and job is not victim:
+            assert artifacts.check_manifest(out / job.folder, job.inputs_hash) is None, job.name
+    assert not (out / "report.html").exists()
+
+
+def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_failed(
+        tmp_path, monkeypatch):
+    folder, todo, victim = _tiny(tmp_path)
+    out = tmp_path / "reports"
+    build = _Build(folder, out, "--keep-going")
+    build.start()
+    _kernel_of(victim.name).send_signal(signal.SIGKILL)
+    build.join(600)
+    proc = build.proc
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert re.search(rf"^error: run {victim.name} failed: .*\n  see "
+                     rf"{re.escape(str(out / 'failed' / victim.name))}/estimate.ipynb$",
+                     proc.stderr, re.M), proc.stderr
+    assert proc.stderr.count("error: ") == 1
+    assert f"1 of {len(todo)} executions failed, the other {len(todo) - 1} finished" in \
+        proc.stdout
+    for job in todo:
+        problem = artifacts.check_manifest(out / job.folder, job.inputs_hash)
+        assert problem == ("missing" if job is victim else None), (job.name, problem)
+    assert not (out / "report.html").exists()
+    assert _our_kernels() == []
+
+    # the environment is in every execution's inputs hash: another lock, all stale
+    lock = tmp_path / "environment.lock"
+    lock.write_text(sources.LOCK.read_text().replace("numpy==", "numpy===", 1))
+    monkeypatch.setattr(sources, "LOCK", lock)
+    driver.notebook_hash.cache_clear()
+    try:
+        again = driver.jobs(params.load(folder, duration=DURATION), DURATION)
+        assert [j.name for j in again] == [j.name for j in todo]
+        assert all(artifacts.check_manifest(out / j.folder, j.inputs_hash) == "stale"
+                   for j in again if j.name != victim.name)
+    finally:
+        monkeypatch.undo()
+        driver.notebook_hash.cache_clear()
+
+    resumed = pipeline(folder, out)
+    assert f"1 of {len(todo)} executions to run ({len(todo) - 1} up to date)" in resumed.stdout
+    assert (out / "report.html").is_file()
+    assert not (out / "failed" / victim.name).exists()
