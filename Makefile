@@ -39,16 +39,20 @@ KEEP_GOING ?=
 EXECUTION_TIMEOUT ?=
 UV_VERSION := 0.13.14
 
-.PHONY: report test test-fast lint lock lab view view-web clean bench env check
+.PHONY: report test test-fast lint lock lab view view-web clean bench env check python-check
 
 env: $(KERNELS_STAMP)
 
-$(ENV_STAMP): environment.lock pyproject.toml
+# The interpreter must exist, run and be a supported version: checked before anything is built
+# (an order-only prerequisite: it never makes the environment stale).
+python-check:
 	@test -n "$(PYTHON)" || { echo "error: no supported Python found (need one of $(SUPPORTED): python3.11, python3.12 or python3.13 on PATH, or PYTHON=/path/to/python)"; exit 2; }
 	@out=$$($(PYTHON) -c '' 2>&1) || { why=$$(printf '%s\n' "$$out" | grep -m1 . || true); \
 	    have=$$(printf '%s\n' "$$out" | awk '/exists in these Python versions/ {getline; print $$1; exit}'); \
 	    echo "error: PYTHON=$(PYTHON) does not run ($${why:-no output}); choose a Python 3.11-3.13 that runs, e.g. PYENV_VERSION=$${have:-3.13.0} or PYTHON=/path/to/python3.13"; exit 2; }
 	@$(PYTHON) -c 'import sys; v = "%d.%d" % sys.version_info[:2]; sys.exit(0 if v in "$(SUPPORTED)".split() else "error: $(PYTHON) is Python " + v + "; supported: $(SUPPORTED) (set PYTHON=...)")'
+
+$(ENV_STAMP): environment.lock pyproject.toml | python-check
 	@echo "[env] building $(VENV) with $$($(PYTHON) -c 'import sys; print(sys.executable, sys.version.split()[0])')"
 	@rm -rf $(VENV)
 	@$(PYTHON) -m venv $(VENV)
