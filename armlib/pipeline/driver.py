@@ -522,6 +522,7 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
              "run next time")
         return 128 + state.signal
     if failures:
+        _save_timings(out, timings, total, executor)  # the finished ones' times still count
         for f in failures:
             _error(f)
         if keep_going:
@@ -549,14 +550,21 @@ def _build(setup: params.Setup, out: Path, duration: float | None, state: _State
             return 1
         timings["report"] = seconds
         _log(f"report: done in {seconds:.1f} s")
-    elapsed = time.perf_counter() - total
-    if timings:  # where the time went: for the next build's estimates and bench/bench.py
-        artifacts.write_json(out / "timings.json", {
-            "executions": _previous_timings(out) | timings, "total_seconds": elapsed,
-            "jobs": n_jobs, "executed": sorted(timings), "where": executor.describe(),
-            "task_overhead_seconds": executor.overheads})
+    elapsed = _save_timings(out, timings, total, executor)
     _log(f"finished in {elapsed:.1f} s; the report: {out / 'report.html'}")
     return 0
+
+
+def _save_timings(out: Path, timings: dict[str, float], total: float, executor) -> float:
+    """Record where the time went (for the next build's estimates and deadlines, and for
+    bench/bench.py) if anything was executed; returns the build's seconds so far."""
+    elapsed = time.perf_counter() - total
+    if timings:
+        artifacts.write_json(out / "timings.json", {
+            "executions": _previous_timings(out) | timings, "total_seconds": elapsed,
+            "jobs": executor.slots, "executed": sorted(timings), "where": executor.describe(),
+            "task_overhead_seconds": executor.overheads})
+    return elapsed
 
 
 def _build_report(job: Job, out: Path, state: _State, timeout: float | None = None) -> float:

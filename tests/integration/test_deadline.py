@@ -3,6 +3,7 @@ line at its deadline while the executions beside it finish; a killed kernel with
 leaves every other execution finished and the failure listed, and the next build runs only the
 failed one; a changed environment.lock makes every finished execution stale."""
 
+import json
 import re
 import signal
 import subprocess
@@ -134,6 +135,8 @@ def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_faile
         assert problem == ("missing" if job is victim else None), (job.name, problem)
     assert not (out / "report.html").exists()
     assert _our_kernels() == []
+    timed = json.loads((out / "timings.json").read_text())["executions"]  # for the next build
+    assert sorted(timed) == sorted(j.folder for j in todo if j is not victim)
 
     # the environment is in every execution's inputs hash: another lock, all stale
     lock = tmp_path / "environment.lock"
