@@ -337,7 +337,7 @@ def test_too_little_free_space_checked_before_writing(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, run: dict[str, np.ndarray]
 ) -> None:
     path = tmp_path / "run.rrd"
-    monkeypatch.setattr(recording.shutil, "disk_usage",
+    monkeypatch.setattr(atomic.shutil, "disk_usage",
                         lambda _: shutil._ntuple_diskusage(10**6, 10**6 - 1000, 1000))
     exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
     _assert_enospc(exc, path)
@@ -392,7 +392,7 @@ def test_full_tmpfs_raises_at_once_and_leaves_nothing(
     _assert_enospc(exc, path)
     assert list(disk.iterdir()) == []
     # ... and with the check fooled, the real write hits the full disk and still raises at once.
-    monkeypatch.setattr(recording.shutil, "disk_usage",
+    monkeypatch.setattr(atomic.shutil, "disk_usage",
                         lambda _: shutil._ntuple_diskusage(2**40, 0, 2**40))
     exc = _within(10.0, lambda: recording.write_recording(path, arm=ARM, **run))
     _assert_enospc(exc, path)
