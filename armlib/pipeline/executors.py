@@ -211,7 +211,6 @@ class DaskExecutor:
         """Run ``notebook`` as a task; past ``timeout`` seconds the task is cancelled and
         ExecutionTimedOut raised."""
         import nbformat
-        from distributed import TimeoutError as DaskTimeout
 
         parameters = {k: v for k, v in parameters.items()
                       if k not in ("params_dir", "output_dir")}
@@ -222,7 +221,7 @@ class DaskExecutor:
         start = time.perf_counter()
         try:
             result = future.result(timeout=timeout)
-        except (TimeoutError, DaskTimeout) as err:
+        except TimeoutError as err:  # distributed's TimeoutError is the builtin one
             self.client.cancel([future], force=True)
             raise ExecutionTimedOut(timeout or 0.0) from err
         finally:
