@@ -45,10 +45,10 @@ import numpy as np
 
 from armlib import calibration as cal
 from armlib import experiment
-from armlib.pipeline import artifacts, params, results
+from armlib.pipeline import artifacts, params, paths, results
 
 setup = params.load(params_dir)
-out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "calibration"
+out_dir = Path(output_dir) if output_dir else paths.EXPLORE / "calibration"
 names = calibration["parameters"]
 
 

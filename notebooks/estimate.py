@@ -46,13 +46,13 @@ from IPython.display import HTML, display
 
 from armlib import experiment, kinematics
 from armlib.arm import STATE_NAMES
-from armlib.pipeline import artifacts, params, results
+from armlib.pipeline import artifacts, params, paths, results
 
 setup = params.load(params_dir)
 params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                  seed=seed, duration=duration)  # one-line errors before anything runs
 name = params.Run(scenario, method, ensemble_size, seed).name
-out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"{name}-seed{seed}"
+out_dir = Path(output_dir) if output_dir else paths.EXPLORE / f"{name}-seed{seed}"
 run_spec = {"scenario": scenario, "method": method, "ensemble_size": ensemble_size,
             "seed": seed, "duration": duration}
 params_hash = setup.inputs_hash("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter",

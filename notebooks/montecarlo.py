@@ -38,7 +38,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, params, results
+from armlib.pipeline import artifacts, params, paths, results
 
 setup = params.load(params_dir)
 name = results.cell_name(method, ensemble_size)
@@ -46,7 +46,7 @@ for scenario, seed_list in seeds.items():
     for s in seed_list:
         params.check_run(setup, scenario=scenario, method=method, ensemble_size=ensemble_size,
                          seed=s, duration=duration)
-out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / f"mc-{name}"
+out_dir = Path(output_dir) if output_dir else paths.EXPLORE / f"mc-{name}"
 cells, steps = [], {}
 for scenario, seed_list in seeds.items():
     burn = 0 if burn_in is None else int(round(burn_in / setup.dt))

@@ -47,16 +47,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from IPython.display import HTML, display
 
-from armlib.pipeline import artifacts, claims, figures, params, provenance, results, tables
+from armlib.pipeline import artifacts, claims, figures, params, paths, provenance, results, tables
 from armlib.pipeline.summary import summary, summary_html
 
 setup = params.load(params_dir)
-root = Path(project_dir).resolve() if project_dir else artifacts.PROJECT
-reports_dir = Path(reports_dir) if reports_dir else artifacts.REPORTS
+root = Path(project_dir).resolve() if project_dir else paths.ROOT
+reports_dir = Path(reports_dir) if reports_dir else paths.REPORTS
 runs_dir = Path(runs_dir) if runs_dir else reports_dir / "runs"
 mc_dir = Path(mc_dir) if mc_dir else reports_dir / "mc"
 timing_dir = Path(timing_dir) if timing_dir else reports_dir / "timing"
-output_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "report"
+output_dir = Path(output_dir) if output_dir else paths.EXPLORE / "report"
 data = results.read_runs(runs_dir, runs)
 names = [r.name for r in data]
 scenarios = [s for s in params.SCENARIOS if data.select(scenario=s)]

@@ -39,10 +39,10 @@ from pathlib import Path
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, params, results
+from armlib.pipeline import artifacts, params, paths, results
 
 setup = params.load(params_dir)
-out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "study"
+out_dir = Path(output_dir) if output_dir else paths.EXPLORE / "study"
 done = []
 for values in points:
     point = params.Point(**values)

@@ -37,10 +37,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from armlib import experiment
-from armlib.pipeline import artifacts, params, results
+from armlib.pipeline import artifacts, params, paths, results
 
 setup = params.load(params_dir)
-out_dir = Path(output_dir) if output_dir else artifacts.EXPLORE / "timing"
+out_dir = Path(output_dir) if output_dir else paths.EXPLORE / "timing"
 out_dir.mkdir(parents=True, exist_ok=True)
 found = {}
 scenarios = sorted({sc for c in cells for sc in c["seeds"]})

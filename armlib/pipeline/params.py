@@ -27,6 +27,7 @@ import numpy as np
 from armlib.arm import Arm
 from armlib.kinematics import UnreachableError
 from armlib.methods import METHODS
+from armlib.pipeline import paths
 from armlib.pipeline.grid import Point, default_point, study_points, variant
 from armlib.pipeline.memory import check_plan, check_single_run
 from armlib.pipeline.schema import (
@@ -290,7 +291,7 @@ class Setup:
 
 
 #: The checkout's params folder: ``load()`` finds it from any working directory.
-DEFAULT_FOLDER = Path(__file__).resolve().parents[2] / "params"
+DEFAULT_FOLDER = paths.PARAMS
 
 
 def load(folder: str | Path | None = None, *, duration: float | None = None) -> Setup:

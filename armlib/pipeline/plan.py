@@ -14,12 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armlib.pipeline import artifacts, params
+from armlib.pipeline import artifacts, params, paths
 from armlib.pipeline.sources import code_hash
 
-ROOT = Path(__file__).resolve().parents[2]
-NOTEBOOKS = ROOT / "notebooks"
-TEMPLATES = Path(__file__).resolve().parent / "templates"
+ROOT, NOTEBOOKS, TEMPLATES = paths.ROOT, paths.NOTEBOOKS, paths.TEMPLATES
 
 __all__ = ["NOTEBOOKS", "ROOT", "TEMPLATES", "Job", "calibration_parameters", "jobs",
            "notebook_hash", "reference_cells", "report_job", "study_groups"]
@@ -187,7 +185,7 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
         extra=[
             [j.inputs_hash for j in run_jobs],
             notebook_hash(notebook, ("armlib.pipeline.htmlexport",), (TEMPLATES,)),
-            _file_hash(ROOT / "environment.lock"),
+            _file_hash(paths.ENVIRONMENT_LOCK),
             _file_hash(bench) if bench.is_file() else None,
             execution,
             list(setup.table),  # the set-up table shows every source text
