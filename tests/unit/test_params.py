@@ -319,14 +319,15 @@ def test_memory_answer_is_the_same_whatever_the_machine_says(folder, tmp_path, m
 
 
 def test_check_never_asks_the_machine_for_its_memory(tmp_path):
-    """`python -m armlib.pipeline check` (make check) opens no /proc/meminfo and calls no
-    sysconf: an audit hook fails the process if it tries."""
+    """`python -m armlib.pipeline check` (make check) opens no /proc/meminfo and asks sysconf
+    for no page count (physical or available memory): the process fails if it tries."""
     hook = ("import os, runpy, sys\n"
             "def hook(event, args):\n"
             "    if event == 'open' and 'meminfo' in str(args[0]):\n"
             "        os._exit(7)\n"
             "sys.addaudithook(hook)\n"
-            "os.sysconf = lambda name: os._exit(8)\n"
+            "real = os.sysconf\n"
+            "os.sysconf = lambda name: os._exit(8) if 'PAGES' in str(name) else real(name)\n"
             "sys.argv = ['armlib.pipeline', 'check']\n"
             "runpy.run_module('armlib.pipeline', run_name='__main__')\n")
     proc = subprocess.run([sys.executable, "-c", hook], capture_output=True, text=True,
