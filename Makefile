@@ -60,12 +60,16 @@ report: $(ENV_STAMP)
 check: $(ENV_STAMP)
 	@$(PY) -m armlib.pipeline check
 
-test: $(ENV_STAMP) lint
-	@$(PY) -m pytest -q
+# Two pytest-xdist workers: the tests of the session's pipeline build one after the other on one
+# (one xdist group, see tests/conftest.py), every other test on the other meanwhile.
+XDIST := -n 2 --dist loadgroup
 
-# The unit tests alone (seconds to a minute): the edit-run loop.
+test: $(ENV_STAMP) lint
+	@$(PY) -m pytest -q $(XDIST)
+
+# The unit tests alone (seconds): the edit-run loop.
 test-fast: $(ENV_STAMP)
-	@$(PY) -m pytest -q tests/unit
+	@$(PY) -m pytest -q $(XDIST) tests/unit
 
 lint: $(ENV_STAMP)
 	@$(VENV)/bin/ruff check armlib tests tools notebooks bench

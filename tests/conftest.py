@@ -33,3 +33,13 @@ def built(tmp_path_factory):
     out = base / "reports"
     proc = pipeline(params_dir, out)
     return params_dir, out, proc
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under `pytest -n 2 --dist loadgroup` (make test) every test of the session's build runs
+    on one worker: the build is made once, its tests one after the other (each pipeline they
+    start runs 2 executions side by side already), while the other worker takes the rest."""
+    for item in items:
+        if "built" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.xdist_group("build"))

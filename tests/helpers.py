@@ -1,5 +1,6 @@
 """Shared helpers of the tests: tiny params, running the real pipeline, an arm problem."""
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +29,16 @@ def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):
     if check and proc.returncode != 0:
         raise AssertionError(f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return proc
+
+
+def copy_build(built: tuple, folder: Path) -> tuple[Path, Path]:
+    """A copy of the session's build ``built`` (its params and reports folders) under
+    ``folder``, for a test that damages or changes it: (params, reports). The copy is up to
+    date as it is (the inputs hashes do not depend on where the params folder lies)."""
+    params_dir, out, _ = built
+    shutil.copytree(params_dir, folder / "params")
+    shutil.copytree(out, folder / "reports", symlinks=True)
+    return folder / "params", folder / "reports"
 
 
 def arm_problem(setup, scenario: str, n_members: int, seeds: list[int], duration: float):

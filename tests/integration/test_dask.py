@@ -1,6 +1,7 @@
 """The pipeline on a real Dask cluster: a scheduler and two workers started with the dask CLI on
-127.0.0.1, the tiny pipeline sent through them with its Monte Carlo split into seed blocks, one
-worker killed mid-run; the numbers equal the local build's (apart from timings)."""
+127.0.0.1, the tiny pipeline's runs and Monte Carlo sent through them with the Monte Carlo split
+into seed blocks, one worker killed mid-run; the numbers equal the session's local build's bit
+for bit (apart from timings): a second build gives the same numbers as the first."""
 
 import json
 import os
@@ -16,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import DURATION, ROOT
+from helpers import DURATION, ROOT, copy_build
+
+from armlib.pipeline import recording
 
 BIN = Path(sys.executable).parent
 TIMINGS = {"filter_seconds", "filter_cpu_seconds", "date", "versions"}
@@ -66,12 +69,18 @@ def _blocks(params_dir: Path, seeds: int) -> None:
     (params_dir / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
 
 
-def test_pipeline_on_a_dask_cluster_with_a_killed_worker(built, cluster, tmp_path):
+def test_a_second_build_on_a_dask_cluster_with_a_killed_worker_gives_the_same_numbers(
+        built, cluster, tmp_path):
+    # The second build of the session's params: its single runs and its Monte Carlo (split into
+    # seed blocks) executed again from nothing, on the cluster, without the last build's times
+    # (so in another order); the study, the calibration and the timing are carried over.
     local_params, local, _ = built
     address, workers = cluster
-    params_dir = Path(shutil.copytree(local_params, tmp_path / "params"))
+    params_dir, out = copy_build(built, tmp_path)
     _blocks(params_dir, 2)  # 5 seeds per cell: blocks of 2, 2 and 1, merged in seed order
-    out = tmp_path / "reports"
+    for stale in ("runs", "mc", "timings.json"):
+        path = out / stale
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
     proc = subprocess.Popen(
         [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
          "--out", str(out), "--duration", str(DURATION), "--scheduler", address],
@@ -86,18 +95,30 @@ def test_pipeline_on_a_dask_cluster_with_a_killed_worker(built, cluster, tmp_pat
     assert proc.wait() == 0, "".join(lines)
     text = "".join(lines)
     assert killed and "on the Dask cluster" in text and "merging 3 blocks" in text
+    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", text))
+    assert {"free-enkf-20", "mc-enkf-20-part3of3", "report"} <= executed
+    assert (out / "report.html").is_file()
     for folder in sorted((local / "runs").iterdir()):
+        other = out / "runs" / folder.name
         a = json.loads((folder / "metrics.json").read_text())
-        b = json.loads((out / "runs" / folder.name / "metrics.json").read_text())
+        b = json.loads((other / "metrics.json").read_text())
         assert {k: v for k, v in a.items() if k not in TIMINGS} == \
             {k: v for k, v in b.items() if k not in TIMINGS}, folder.name
+        with np.load(folder / "trajectory.npz") as x, np.load(other / "trajectory.npz") as y:
+            assert sorted(x.files) == sorted(y.files)
+            for k in x.files:
+                assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
+        recording.compare(folder / "recording.rrd", other / "recording.rrd")
     for folder in sorted((local / "mc").iterdir()):
         with np.load(folder / "mc.npz") as x, np.load(out / "mc" / folder.name / "mc.npz") as y:
             assert sorted(x.files) == sorted(y.files)
             for k in x.files:
                 if not k.endswith("seconds"):
                     assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
-    assert (out / "report.html").is_file()
+    a = json.loads((local / "report" / "report.json").read_text())["verdicts"]
+    b = json.loads((out / "report" / "report.json").read_text())["verdicts"]
+    assert [row for row in a["free"] if "longer" not in row["claim"]] == \
+        [row for row in b["free"] if "longer" not in row["claim"]]
 
 
 def test_an_unreachable_scheduler_is_one_line(built, tmp_path):

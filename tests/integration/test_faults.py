@@ -1,27 +1,21 @@
-"""Faults: an interrupted or failed run leaves earlier results intact; same seed, same numbers."""
+"""Faults: a killed, interrupted (Ctrl-C, SIGTERM) or failed build leaves earlier results
+intact, ends in one line, and the next build redoes only the rest.
+
+The three interruptions are carried by one copy of the session's build, one after the other:
+each checks what it leaves, and the build after the last one checks the resumption of all.
+"""
 
 import json
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import yaml
-from helpers import DURATION, ROOT, pipeline
-
-from armlib.pipeline import recording
-
-
-def _copy(built, tmp_path):
-    params_dir, out, _ = built
-    shutil.copytree(params_dir, tmp_path / "params")
-    shutil.copytree(out, tmp_path / "reports", symlinks=True)
-    return tmp_path / "params", tmp_path / "reports"
+from helpers import DURATION, ROOT, copy_build, pipeline
 
 
 def _set(params_dir, file, keys, value):
@@ -38,24 +32,86 @@ def _snapshot(out):
             if p.is_file() and ".tmp" not in p.parts and "failed" not in p.parts}
 
 
-def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(built, tmp_path):
-    params_dir, out = _copy(built, tmp_path)
-    before = _snapshot(out)
-    _set(params_dir, "runs.yaml", ["table1", "seed"], 2)  # the 8 single runs are now stale
-    proc = subprocess.Popen(
+def _kernels(mark: str) -> set[int]:
+    """The kernels started by a pipeline whose environment carries ``mark``."""
+    found = set()
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            if b"ipykernel_launcher" in (proc / "cmdline").read_bytes() and \
+                    f"ARMLIB_TEST_MARK={mark}".encode() in (proc / "environ").read_bytes():
+                found.add(int(proc.name))
+        except OSError:
+            pass
+    return found
+
+
+def _start(params_dir: Path, out: Path, mark: str, **kwargs) -> subprocess.Popen:
+    return subprocess.Popen(
         [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
          "--out", str(out), "--duration", str(DURATION)],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
-        start_new_session=True)
+        text=True, cwd=ROOT, start_new_session=True,
+        env=os.environ | {"ARMLIB_TEST_MARK": mark}, **kwargs)
+
+
+def _kill_after_the_first_execution(params_dir: Path, out: Path) -> str:
+    """Start a build, SIGKILL its process group once an execution has finished (the pipeline,
+    its kernels, mid-way through the others). Returns the name of that execution."""
+    proc = _start(params_dir, out, f"{os.getpid()}-kill", stdout=subprocess.PIPE,
+                  stderr=subprocess.STDOUT)
     finished, deadline = None, time.monotonic() + 300
     for line in proc.stdout:
         if found := re.search(r"\[pipeline\] \[\d+/\d+\] (\S+): done in ", line):
             finished = found.group(1)
             break
         assert time.monotonic() < deadline
-    os.killpg(proc.pid, signal.SIGKILL)  # the pipeline, its kernels, mid-way through the others
+    os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert finished is not None
+    # its kernels (in sessions of their own) see their parent gone and end too
+    deadline = time.monotonic() + 30
+    while _kernels(f"{os.getpid()}-kill"):
+        assert time.monotonic() < deadline, "kernels outlived their killed pipeline"
+        time.sleep(0.5)
+    return finished
+
+
+def _interrupt(params_dir: Path, out: Path, signum: int) -> int:
+    """Start a build, send ``signum`` to its process group once an execution has finished
+    (as a terminal's Ctrl-C does), and check the one line it ends with. Returns how many
+    executions were finished."""
+    mark = f"{os.getpid()}-{signum}"
+    proc = _start(params_dir, out, mark, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    for line in proc.stdout:
+        if re.search(r"\] \S+: done in ", line):
+            break
+    time.sleep(1.0)  # the next executions are running now
+    os.killpg(proc.pid, signum)
+    rest, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signum, (rest, err)
+    assert "Traceback" not in rest + err and err.strip() == "", err
+    last = rest.strip().splitlines()[-1]
+    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 22 executions finished, the rest "
+                         r"will run next time", last)
+    assert found, last
+    assert not (out / ".tmp").exists()
+    time.sleep(1.0)
+    assert _kernels(mark) == set()  # the running kernels were stopped
+    return int(found.group(1))
+
+
+def _run_seeds(out: Path) -> dict[str, int]:
+    return {f.name: json.loads((f / "metrics.json").read_text())["seed"]
+            for f in (out / "runs").iterdir()}
+
+
+def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one_resumes(
+        built, tmp_path):
+    params_dir, out = copy_build(built, tmp_path)
+    before = _snapshot(out)
+    _set(params_dir, "runs.yaml", ["table1", "seed"], 2)  # the 8 single runs are now stale
+
+    # 1. SIGKILL: no handler runs, yet nothing is half-written
+    finished = _kill_after_the_first_execution(params_dir, out)
     after = _snapshot(out)
     assert after[rel := out.relative_to(out) / "report.html"] == before[rel]
     # every run folder is either exactly as before or a complete new run (seed 2), never half
@@ -69,17 +125,25 @@ def test_killed_run_leaves_earlier_results_and_next_report_redoes_only_the_rest(
         else:
             assert seed == 1 and all(after[p] == before[p] for p in after
                                      if p.parts[:2] == ("runs", folder.name))
-    # the next report executes only what is missing: not the runs that had finished
-    rerun = pipeline(params_dir, out)
-    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", rerun.stdout))
-    runs = {f.name for f in (out / "runs").iterdir()}
-    assert executed & runs == runs - changed
-    seeds = {json.loads((f / "metrics.json").read_text())["seed"] for f in (out / "runs").iterdir()}
-    assert seeds == {2}
+
+    # 2. Ctrl-C (exit 130), then SIGTERM (exit 143), each resuming the one before
+    first = _interrupt(params_dir, out, signal.SIGINT)
+    second = _interrupt(params_dir, out, signal.SIGTERM)
+    assert second > first > 22 - 8  # each finished at least one more single run
+    done = {name for name, seed in _run_seeds(out).items() if seed == 2}
+    assert changed <= done and len(done) == second - (22 - 8)
+
+    # 3. the next build executes only what is missing: not the runs that had finished
+    again = pipeline(params_dir, out)
+    assert f"{22 - second} of 22 executions to run ({second} up to date)" in again.stdout
+    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", again.stdout))
+    runs = set(_run_seeds(out))
+    assert executed & runs == runs - done
+    assert set(_run_seeds(out).values()) == {2}
 
 
 def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
-    params_dir, out = _copy(built, tmp_path)
+    params_dir, out = copy_build(built, tmp_path)
     before = _snapshot(out)
     _set(params_dir, "noise.yaml", ["guess_sigma"], [0.05, 0.05, 1e200, 1e200])  # overflows
     proc = pipeline(params_dir, out, "--jobs", "1", check=False)
@@ -93,33 +157,3 @@ def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
     assert notebook.startswith(f"{out / 'failed' / first}/") and notebook.endswith(".ipynb")
     assert "FilterError" in Path(notebook).read_text()
     assert _snapshot(out) == before                 # every earlier result exactly as it was
-
-
-def _without(d, keys):
-    return {k: v for k, v in d.items() if k not in keys}
-
-
-def test_two_clean_builds_give_the_same_numbers(built, tmp_path):
-    params_dir, first, _ = built
-    second = tmp_path / "reports"
-    pipeline(params_dir, second)
-    for folder in sorted((first / "runs").iterdir()):
-        a = json.loads((folder / "metrics.json").read_text())
-        b = json.loads((second / "runs" / folder.name / "metrics.json").read_text())
-        timings = {"filter_seconds", "filter_cpu_seconds", "date"}
-        assert _without(a, timings) == _without(b, timings)
-        with np.load(folder / "trajectory.npz") as x, \
-                np.load(second / "runs" / folder.name / "trajectory.npz") as y:
-            for k in x.files:
-                assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
-        recording.compare(folder / "recording.rrd", second / "runs" / folder.name /
-                          "recording.rrd")
-    for folder in sorted((first / "mc").iterdir()):
-        with np.load(folder / "mc.npz") as x, np.load(second / "mc" / folder.name / "mc.npz") as y:
-            for k in x.files:
-                if not k.endswith("seconds"):
-                    assert x[k].tobytes() == y[k].tobytes(), (folder.name, k)
-    a = json.loads((first / "report" / "report.json").read_text())["verdicts"]
-    b = json.loads((second / "report" / "report.json").read_text())["verdicts"]
-    strip = [{k: v for k, v in row.items()} for row in a["free"] if "longer" not in row["claim"]]
-    assert strip == [row for row in b["free"] if "longer" not in row["claim"]]

@@ -1,20 +1,15 @@
-"""Hardening of the pipeline: one pipeline per reports folder, Ctrl-C and SIGTERM end in one
-line and resume, an unwritable reports folder is one line, and a finished execution is trusted
-only while it matches its manifest."""
+"""Hardening of the pipeline: one pipeline per reports folder, an unwritable reports folder or a
+full disk is one line, and a finished execution is trusted only while it matches its manifest.
+(Ctrl-C and SIGTERM: test_faults.py.)"""
 
 import os
 import re
-import shutil
-import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
-from helpers import DURATION, ROOT, pipeline
+from helpers import copy_build, pipeline
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -22,34 +17,8 @@ from armlib.pipeline import artifacts
 from armlib.pipeline.lock import ReportsLock
 
 
-def _copy(built, tmp_path):
-    params_dir, out, _ = built
-    shutil.copytree(params_dir, tmp_path / "params")
-    shutil.copytree(out, tmp_path / "reports", symlinks=True)
-    return tmp_path / "params", tmp_path / "reports"
-
-
-def _stale_singles(params_dir: Path) -> None:
-    data = yaml.safe_load((params_dir / "runs.yaml").read_text())
-    data["table1"]["seed"]["value"] = 7  # the 8 single runs are stale now
-    (params_dir / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-
-
-def _kernels(mark: str) -> set[int]:
-    """The kernels started by a pipeline whose environment carries ``mark``."""
-    found = set()
-    for proc in Path("/proc").glob("[0-9]*"):
-        try:
-            if b"ipykernel_launcher" in (proc / "cmdline").read_bytes() and \
-                    f"ARMLIB_TEST_MARK={mark}".encode() in (proc / "environ").read_bytes():
-                found.add(int(proc.name))
-        except OSError:
-            pass
-    return found
-
-
 def test_a_second_pipeline_stops_at_once_naming_the_holder(built, tmp_path):
-    params_dir, out = _copy(built, tmp_path)
+    params_dir, out = copy_build(built, tmp_path)
     lock = ReportsLock(out)
     lock.acquire()
     try:
@@ -68,44 +37,6 @@ def test_a_second_pipeline_stops_at_once_naming_the_holder(built, tmp_path):
     (out / ".lock").write_text("pid 999999, since 2026-01-01T00:00:00+00:00\n")
     proc = pipeline(params_dir, out)
     assert "up to date" in proc.stdout
-
-
-def _interrupt(params_dir: Path, out: Path, signum: int) -> int:
-    """Start a build, send ``signum`` to its process group once an execution has finished
-    (as a terminal's Ctrl-C does), and check the one line it ends with. Returns how many
-    executions were finished."""
-    mark = f"{os.getpid()}-{signum}"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
-         "--out", str(out), "--duration", str(DURATION)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-        start_new_session=True, env=os.environ | {"ARMLIB_TEST_MARK": mark})
-    for line in proc.stdout:
-        if re.search(r"\] \S+: done in ", line):
-            break
-    time.sleep(1.0)  # the next executions are running now
-    os.killpg(proc.pid, signum)
-    rest, err = proc.communicate(timeout=60)
-    assert proc.returncode == 128 + signum, (rest, err)
-    assert "Traceback" not in rest + err and err.strip() == "", err
-    last = rest.strip().splitlines()[-1]
-    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 22 executions finished, the rest "
-                         r"will run next time", last)
-    assert found, last
-    assert not (out / ".tmp").exists()
-    time.sleep(1.0)
-    assert _kernels(mark) == set()  # the running kernels were stopped
-    return int(found.group(1))
-
-
-def test_ctrl_c_and_sigterm_end_in_one_line_and_the_next_build_resumes(built, tmp_path):
-    params_dir, out = _copy(built, tmp_path)
-    _stale_singles(params_dir)
-    first = _interrupt(params_dir, out, signal.SIGINT)           # exit 130
-    second = _interrupt(params_dir, out, signal.SIGTERM)         # exit 143, resuming
-    assert second > first
-    again = pipeline(params_dir, out)
-    assert f"{22 - second} of 22 executions to run ({second} up to date)" in again.stdout
 
 
 def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):
@@ -129,7 +60,7 @@ DAMAGES = {  # run -> (file, what is done to it, what the pipeline says)
 
 
 def test_damaged_runs_and_a_corrupt_manifest_are_executed_again_and_say_so(built, tmp_path):
-    params_dir, out = _copy(built, tmp_path)
+    params_dir, out = copy_build(built, tmp_path)
     for name, (file, damage, _) in DAMAGES.items():
         damage(out / "runs" / name / file)
     (out / "mc" / "enkf-20" / artifacts.MANIFEST).write_bytes(b"\xff\x00 not json")
