@@ -37,9 +37,14 @@ def built(tmp_path_factory):
 
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Under `pytest -n 2 --dist loadgroup` (make test) every test of the session's build runs
-    on one worker: the build is made once, its tests one after the other (each pipeline they
-    start runs 2 executions side by side already), while the other worker takes the rest."""
+    """The xdist groups of `pytest -n 2 --dist loadgroup` (make test). Every test of the
+    session's build runs on one worker: the build is made once and its tests run one after the
+    other (each pipeline they start runs 2 executions side by side already), while the other
+    worker takes the rest. Each other integration module stays on one worker too (its
+    module-scoped fixture made once, its tests in their order); the unit tests go wherever a
+    worker is free."""
     for item in items:
         if "built" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.xdist_group("build"))
+        elif item.path.parent.name == "integration":
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))

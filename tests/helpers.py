@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from armlib.experiment import generators
 from armlib.pipeline import params
@@ -19,6 +20,25 @@ STEPS = 100
 def tiny_params(folder: Path) -> Path:
     """A copy of params/ with a few dozen members and a handful of seeds."""
     return params.write_quick_copy(ROOT / "params", folder)
+
+
+def smallest_params(folder: Path) -> Path:
+    """``tiny_params`` cut further where a test needs a build to start but not its size: two
+    seeds per cell and the fewest evaluations of the calibration (the first execution of a
+    fresh build)."""
+    tiny_params(folder)
+    for file, values in (("runs.yaml", (("monte_carlo", "seeds", 2),
+                                        ("sweep", "seeds", 2))),
+                         ("study.yaml", (("study", "seeds", 2),
+                                         ("calibration", "seeds", 2),
+                                         ("calibration", "max_evaluations", 3),
+                                         ("references", "seeds", 2),
+                                         ("references", "pf_seeds", 2)))):
+        data = yaml.safe_load((folder / file).read_text())
+        for section, key, value in values:
+            data[section][key]["value"] = value
+        (folder / file).write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder
 
 
 def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):

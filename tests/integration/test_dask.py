@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import DURATION, ROOT, copy_build
+from helpers import DURATION, ROOT, copy_build, tiny_params
 
 from armlib.pipeline import recording
 
@@ -121,8 +121,8 @@ def test_a_second_build_on_a_dask_cluster_with_a_killed_worker_gives_the_same_nu
         [row for row in b["free"] if "longer" not in row["claim"]]
 
 
-def test_an_unreachable_scheduler_is_one_line(built, tmp_path):
-    params_dir, _, _ = built
+def test_an_unreachable_scheduler_is_one_line(tmp_path):
+    params_dir = tiny_params(tmp_path / "params")
     port = _free_port()
     proc = subprocess.run(
         [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import copy_build, pipeline
+from helpers import copy_build, pipeline, smallest_params, tiny_params
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -39,8 +39,8 @@ def test_a_second_pipeline_stops_at_once_naming_the_holder(built, tmp_path):
     assert "up to date" in proc.stdout
 
 
-def test_an_unwritable_reports_folder_is_one_line(built, tmp_path):
-    params_dir, _, _ = built
+def test_an_unwritable_reports_folder_is_one_line(tmp_path):
+    params_dir = tiny_params(tmp_path / "params")
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
     proc = pipeline(params_dir, blocker / "reports", check=False)
@@ -123,8 +123,8 @@ def small_disk(tmp_path):
         subprocess.run(["umount", "-l", str(mount)], capture_output=True)
 
 
-def test_a_full_disk_fails_in_one_line_within_seconds(built, small_disk):
-    params_dir, _, _ = built
+def test_a_full_disk_fails_in_one_line_within_seconds(tmp_path, small_disk):
+    params_dir = smallest_params(tmp_path / "params")  # a fresh build: the calibration first
     start = time.monotonic()
     proc = pipeline(params_dir, small_disk / "reports", "--jobs", "1", check=False)
     assert time.monotonic() - start < 240  # no hang: the first write that does not fit fails
