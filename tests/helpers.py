@@ -1,11 +1,13 @@
 """Shared helpers of the tests: tiny params, running the real pipeline, an arm problem."""
 
 import importlib.util
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from armlib.experiment import generators
 from armlib.scenario import first_guess, simulate
@@ -25,6 +27,25 @@ def tiny_params(folder: Path) -> Path:
     return quick.write_quick_copy(ROOT / "params", folder)
 
 
+def smallest_params(folder: Path) -> Path:
+    """``tiny_params`` cut further where a test needs a build to start but not its size: two
+    seeds per cell and the fewest evaluations of the calibration (the first execution of a
+    fresh build)."""
+    tiny_params(folder)
+    for file, values in (("runs.yaml", (("monte_carlo", "seeds", 2),
+                                        ("sweep", "seeds", 2))),
+                         ("study.yaml", (("study", "seeds", 2),
+                                         ("calibration", "seeds", 2),
+                                         ("calibration", "max_evaluations", 3),
+                                         ("references", "seeds", 2),
+                                         ("references", "pf_seeds", 2)))):
+        data = yaml.safe_load((folder / file).read_text())
+        for section, key, value in values:
+            data[section][key]["value"] = value
+        (folder / file).write_text(yaml.safe_dump(data, sort_keys=False))
+    return folder
+
+
 def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):
     proc = subprocess.run(
         [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
@@ -33,6 +54,16 @@ def pipeline(params_dir: Path, out: Path, *extra: str, check: bool = True):
     if check and proc.returncode != 0:
         raise AssertionError(f"pipeline failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return proc
+
+
+def copy_build(built: tuple, folder: Path) -> tuple[Path, Path]:
+    """A copy of the session's build ``built`` (its params and reports folders) under
+    ``folder``, for a test that damages or changes it: (params, reports). The copy is up to
+    date as it is (the inputs hashes do not depend on where the params folder lies)."""
+    params_dir, out, _ = built
+    shutil.copytree(params_dir, folder / "params")
+    shutil.copytree(out, folder / "reports", symlinks=True)
+    return folder / "params", folder / "reports"
 
 
 def arm_problem(setup, scenario: str, n_members: int, seeds: list[int], duration: float):
