@@ -330,7 +330,8 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
         cells.setdefault((run.method, run.ensemble_size), {})[run.scenario] = mc["seeds"]
         timing[(run.method, run.ensemble_size)] = mc["timing_repeats"]
     check_plan(folder, values, cells, duration, n["H"].shape[0])
-    check_study(folder / "study.yaml", values["study.yaml"], s["duration"], duration)
+    check_study(folder / "study.yaml", values["study.yaml"], s["duration"], duration,
+                raw["paper.yaml"])
     seed_lists: dict[int, tuple[int, ...]] = {}  # one tuple per length, shared by the cells
     for n_seeds in {k for per in cells.values() for k in per.values()}:
         seed_lists[n_seeds] = tuple(range(mc["first_seed"], mc["first_seed"] + n_seeds))

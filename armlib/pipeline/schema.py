@@ -126,6 +126,13 @@ def one_of(options: tuple[str, ...]) -> Check:
     return check
 
 
+def name(x: Any) -> str:
+    """A non-empty one-line text (what it must name is checked against another file)."""
+    if not isinstance(x, str) or not x.strip() or not x.isprintable():
+        raise _Bad("a name (a non-empty one-line text)")
+    return x
+
+
 def matrix(psd: bool = False, spd: bool = False, square: bool = True) -> Check:
     """A check of a matrix (a list of equal-length lists of finite numbers), returned as a
     (rows, cols) array; square if ``square``, symmetric positive (semi)definite if ``spd``
@@ -234,7 +241,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "start": Leaf(BOUNDS, FIT_UNIT),
             "lower": Leaf(BOUNDS, FIT_UNIT),
             "upper": Leaf(BOUNDS, FIT_UNIT),
-            "targets": Leaf(one_of(("enkf-200", "enkf_sr-200", "enkf-300", "enkf_sr-300")), "1"),
+            "targets": Leaf(name, "1"),  # a cell of paper.yaml's table1 (check_study)
             "method": Leaf(one_of(ENSEMBLE_METHODS), "1"),
             "ensemble_size": Leaf(integer(2), "members"),
             "seeds": Leaf(integer(2), "runs"),
@@ -394,12 +401,17 @@ def check_timing(path: Path, runs: dict[str, Any]) -> None:
 
 
 def check_study(path: Path, v: dict[str, Any], file_duration: float,
-                duration: float | None) -> None:
+                duration: float | None, paper: dict[str, Any]) -> None:
     """study.yaml's cross-checks: every dt a whole number of steps of the horizon, the burn-in
-    shorter than it, the calibration's lists as long as its parameters and start in bounds."""
+    shorter than it, the calibration's lists as long as its parameters and start in bounds,
+    its targets a cell of the paper's Table 1 (``paper``: paper.yaml as read)."""
     horizon = file_duration if duration is None else duration
     of = "" if duration is None else ", set by --duration"
     st, cal = v["study"], v["calibration"]
+    cells = sorted(paper["table1"])
+    if cal["targets"] not in cells:
+        raise ParamsError(f"{path}: key 'calibration.targets': got {short(cal['targets'])}; "
+                          f"expected a cell of paper.yaml's table1 ({', '.join(cells)})")
     for dt in st["dt"]:
         steps = horizon / dt
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) > MAX_STEPS:

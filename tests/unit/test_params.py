@@ -40,6 +40,8 @@ def test_defaults_load(setup):
 
 
 CASES = [
+    ("study.yaml", lambda d: d["calibration"]["targets"].update(value="enkf-250"), "key 'calibration.targets': got 'enkf-250'; expected a cell of paper.yaml's table1 (enkf-200, enkf-300, enkf_sr-200, enkf_sr-300)"),
+    ("study.yaml", lambda d: d["calibration"]["targets"].update(value=200), "key 'calibration.targets': got 200; expected a name (a non-empty one-line text)"),
     ("arm.yaml", lambda d: d["m1"].update(value=-1.4), "key 'm1': got -1.4; expected a positive number in kg"),
     ("arm.yaml", lambda d: d["L1"].update(value="thirty"), "key 'L1': got 'thirty'; expected a finite number in m"),
     ("arm.yaml", lambda d: d["L2"].update(unit="cm"), "key 'L2.unit': got 'cm'; expected 'm'"),
