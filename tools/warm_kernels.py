@@ -13,7 +13,6 @@ compiled for argument types, not values, so these numbers serve every set-up.
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 from armlib import experiment
 from armlib.arm import Arm
@@ -25,12 +24,19 @@ THETA0 = (0.7853981633974483, 1.5707963267948966)
 DT = 0.01
 
 
+@dataclass(frozen=True)
+class FilterChoice:
+    """The filter's options: the paper's sampled observation covariance (eq. 28)."""
+
+    sr_obs_cov: str = "sampled"
+
+
 @dataclass
 class WarmUpSetup:
     """The ``experiment.Setup`` of the warm-up: armlib's default noise, both scenarios."""
 
     noise: Noise = field(default_factory=Noise)
-    options: dict[str, Any] = field(default_factory=lambda: {"filter": {"sr_obs_cov": "sampled"}})
+    filter: FilterChoice = field(default_factory=FilterChoice)
 
     def scenario(self, name: str, duration: float | None = None) -> Scenario:
         """'free' (tau = 0) or 'reach' (one out-and-back reach), ``duration`` s (default 0.05)."""
