@@ -14,7 +14,7 @@ import psutil
 import pytest
 from helpers import DURATION, pipeline, tiny_params
 
-from armlib.pipeline import artifacts, driver, params, sources
+from armlib.pipeline import artifacts, driver, params, plan, sources
 from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
 
 TIMEOUT = 40  # s: --execution-timeout of the SIGSTOP build (a tiny execution takes a few)
@@ -60,7 +60,7 @@ class _Build(threading.Thread):
 
 def _tiny(tmp_path):
     folder = tiny_params(tmp_path / "params")
-    todo = driver.jobs(params.load(folder, duration=DURATION), DURATION)
+    todo = plan.jobs(params.load(folder, duration=DURATION), DURATION)
     # the first single run starts at once, beside the calibration (the first of all)
     victim = next(j for j in todo if j.folder.startswith("runs/"))
     return folder, todo, victim
@@ -142,15 +142,15 @@ def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_faile
     lock = tmp_path / "environment.lock"
     lock.write_text(sources.LOCK.read_text().replace("numpy==", "numpy===", 1))
     monkeypatch.setattr(sources, "LOCK", lock)
-    driver.notebook_hash.cache_clear()
+    plan.notebook_hash.cache_clear()
     try:
-        again = driver.jobs(params.load(folder, duration=DURATION), DURATION)
+        again = plan.jobs(params.load(folder, duration=DURATION), DURATION)
         assert [j.name for j in again] == [j.name for j in todo]
         assert all(artifacts.check_manifest(out / j.folder, j.inputs_hash) == "stale"
                    for j in again if j.name != victim.name)
     finally:
         monkeypatch.undo()
-        driver.notebook_hash.cache_clear()
+        plan.notebook_hash.cache_clear()
 
     resumed = pipeline(folder, out)
     assert f"1 of {len(todo)} executions to run ({len(todo) - 1} up to date)" in resumed.stdout
