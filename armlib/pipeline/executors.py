@@ -57,24 +57,6 @@ def _papermill(notebook: Any, output: Path, parameters: dict[str, Any], cwd: Pat
                                cwd=str(cwd), progress_bar=False, log_output=False, **engine)
 
 
-def _ipc_manager(base: type | None = None) -> type:
-    """A kernel manager class (``base``: jupyter_client's AsyncKernelManager) whose kernels talk
-    over Unix sockets in Jupyter's runtime folder instead of TCP ports. Each process picks
-    its kernels' TCP ports by binding and closing them, and the kernel binds them only seconds
-    later, at its start: two processes starting kernels at once (two builds, or a build beside
-    a Dask worker) can pick the same ports, and one kernel then dies before replying. Socket
-    files are made unique on creation; no port is ever picked."""
-    from jupyter_client.manager import AsyncKernelManager
-    from traitlets import default
-
-    class IPCKernelManager(base or AsyncKernelManager):
-        @default("transport")
-        def _transport_default(self) -> str:
-            return "ipc"
-
-    return IPCKernelManager
-
-
 def kill_tree(pid: int) -> None:
     """SIGKILL process ``pid`` and every descendant of it (children first listed, so none is
     orphaned unseen); processes already gone are skipped."""
@@ -107,13 +89,14 @@ class LocalExecutor:
     def _kernel_manager(self, name: str) -> type:
         """A kernel manager class whose kernels are execution ``name``'s: marked in their
         environment and registered here when started (killed at once if already stopped)."""
-        executor = self
-        base = _ipc_manager()
+        from jupyter_client.manager import AsyncKernelManager
 
-        class ExecutionKernelManager(base):
+        executor = self
+
+        class ExecutionKernelManager(AsyncKernelManager):
             async def start_kernel(self, **kw: Any) -> None:
                 kw["env"] = {**(kw.get("env") or os.environ), EXECUTION_VARIABLE: name}
-                await base.start_kernel(self, **kw)
+                await AsyncKernelManager.start_kernel(self, **kw)
                 executor._started(name, self.provisioner.pid)
 
         return ExecutionKernelManager
@@ -195,7 +178,7 @@ def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[st
         error, start = None, time.perf_counter()
         try:
             _papermill(nbformat.reads(notebook_json, as_version=4), out / executed_name,
-                       parameters, root, kernel_manager_class=_ipc_manager())
+                       parameters, root)
         except papermill.PapermillExecutionError as err:
             error = str(err)
         seconds = time.perf_counter() - start
