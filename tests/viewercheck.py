@@ -135,6 +135,12 @@ def _changed(a: bytes, b: bytes) -> float:
     return float(np.mean(np.abs(pa - pb).sum(axis=-1) > 0))
 
 
+#: The fraction of non-background pixels of a rendered recording (lines, points and text): the
+#: wait below goes on until the page shows at least this much and stops changing (a busy
+#: machine can pause mid-render between two identical screenshots), and the test asserts it.
+MIN_INK = 0.02
+
+
 def _ink(png: bytes) -> float:
     """Fraction of pixels that differ clearly from the most common colour (0.0 = blank)."""
     flat = _pixels(png).reshape(-1, 3)
@@ -195,7 +201,7 @@ def screenshot_recording(
             while time.monotonic() < deadline:
                 time.sleep(settle_s)
                 previous, png = png, page.screenshot()
-                if _changed(png, previous) < 0.001 and _ink(png) > 0.01:
+                if _changed(png, previous) < 0.001 and _ink(png) > MIN_INK:
                     break
             shot.write_bytes(png)
             canvas = page.evaluate(_CANVAS_JS)

@@ -38,7 +38,9 @@ def viewed(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_viewer_rendered_the_recording(viewed: dict) -> None:
     assert viewed["canvas"] is not None and viewed["canvas"]["width"] > 0
-    assert viewed["ink"] > 0.02  # not a blank page: lines, points and text were drawn
+    import viewercheck
+
+    assert viewed["ink"] > viewercheck.MIN_INK  # not a blank page: lines, points, text drawn
     shot = Path(viewed["screenshot"])
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 50_000
 
