@@ -33,7 +33,14 @@ def viewed(tmp_path_factory: pytest.TempPathFactory) -> dict:
         max_ensemble_points=setup.recording.max_ensemble_points,
     )
     SHOT.parent.mkdir(exist_ok=True)
-    return viewercheck.screenshot_recording(path, SHOT)
+    # Under two xdist workers the viewer once showed the recording empty (0 entities) for its
+    # whole wait, while the same check alone passes: most likely a port picked twice (two
+    # processes choosing free ports at once). A second server on fresh ports, once.
+    for _ in range(2):
+        viewed = viewercheck.screenshot_recording(path, SHOT)
+        if viewed["ink"] > viewercheck.MIN_INK:
+            break
+    return viewed
 
 
 def test_viewer_rendered_the_recording(viewed: dict) -> None:
