@@ -81,12 +81,13 @@ report: $(KERNELS_STAMP)
 check: $(KERNELS_STAMP)
 	@$(PY) -m armlib.pipeline check
 
-# Two pytest-xdist workers: the tests of the session's pipeline build one after the other on one
-# (one xdist group, see tests/conftest.py), every other test on the other meanwhile.
+# Two pytest-xdist workers for the unit tests (make test-fast; the groups are in tests/conftest.py).
 XDIST := -n 2 --dist loadgroup
 
+# make test stays one process: beside a second xdist worker the web viewer's check showed its
+# recording empty (a port picked by two processes at once, most likely), 2 runs in 3.
 test: $(KERNELS_STAMP) lint
-	@$(PY) -m pytest -q $(XDIST)
+	@$(PY) -m pytest -q
 
 # The unit tests alone (seconds): the edit-run loop.
 test-fast: $(KERNELS_STAMP)
