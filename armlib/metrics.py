@@ -8,7 +8,7 @@ All functions take arrays whose second-to-last axis is time, (..., T, n), and re
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 __all__ = [
     "accuracy",
@@ -60,7 +60,7 @@ def mean_interval(samples: np.ndarray, level: float = 0.95, axis: int = 0
     if n < 2:
         raise ValueError(f"a confidence interval needs at least 2 samples, got {n}")
     mean = x.mean(axis=axis)
-    half = stats.t.ppf(0.5 + level / 2.0, n - 1) * x.std(axis=axis, ddof=1) / np.sqrt(n)
+    half = special.stdtrit(n - 1, 0.5 + level / 2.0) * x.std(axis=axis, ddof=1) / np.sqrt(n)
     return mean, mean - half, mean + half
 
 
