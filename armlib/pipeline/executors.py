@@ -21,11 +21,13 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import tempfile
 import threading
 import time
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlparse
 
 import psutil
 
@@ -187,12 +189,22 @@ def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[st
     return {"error": error, "files": files, "seconds": seconds}
 
 
+def _probe(address: str, timeout: float = 5.0) -> None:
+    """Raise OSError at once if nothing listens at the TCP ``address`` (tcp://HOST:PORT): a
+    refused connection is known in a millisecond, while the Dask client retries it for its
+    whole timeout. Other protocols are left to the client."""
+    url = urlparse(address)
+    if url.scheme == "tcp" and url.hostname and url.port:
+        socket.create_connection((url.hostname, url.port), timeout=timeout).close()
+
+
 class DaskExecutor:
     """Executions as tasks on the Dask cluster at ``address`` (e.g. tcp://127.0.0.1:8786)."""
 
     def __init__(self, address: str, params_dir: Path, retries: int = 3):
         from distributed import Client
 
+        _probe(address)
         self.client = Client(address, timeout="20s")
         self.params_files = {p.name: p.read_bytes() for p in sorted(Path(params_dir).glob("*"))
                              if p.is_file()}

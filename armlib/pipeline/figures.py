@@ -230,6 +230,17 @@ def pf_figure(cells: Cells, method: str = "pf", scenario: str = "free") -> plt.F
 
 
 # ----------------------------------------------------------------------------- study maps
+def _map_axes(rows: int, row_height: float) -> tuple[plt.Figure, np.ndarray]:
+    """A figure of ``rows`` x 2 heat-map axes (rows, 2), laid out once in inches: the maps are
+    the report's most numerous axes, and a layout engine (constrained layout) doubled their
+    drawing time."""
+    height = row_height * rows + 1.1
+    fig, axes = plt.subplots(rows, 2, figsize=(10, height), squeeze=False, gridspec_kw={
+        "left": 0.08, "right": 0.92, "top": 1 - 1.0 / height, "bottom": 0.5 / height,
+        "wspace": 0.45, "hspace": 0.75 / (row_height - 0.75)})
+    return fig, axes
+
+
 def _heat(ax, xs, ys, values, norm, cmap, annotate):
     im = ax.pcolormesh(np.arange(len(xs) + 1) - 0.5, np.arange(len(ys) + 1) - 0.5, values,
                        norm=norm, cmap=cmap)
@@ -254,8 +265,7 @@ def rmse_maps(points: Records, x: str, y: str, fixed: Mapping[str, float], windo
         return None
     score = cl.WINDOWS[window]
     theirs_table = paper_cells(paper) if paper is not None else None
-    fig, axes = plt.subplots(len(methods), 2, figsize=(10, 3.3 * len(methods)), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = _map_axes(len(methods), 3.3)
     for row, m in enumerate(methods):
         for col, (state, w) in enumerate(cl.STATES):
             vals = np.full((len(ys), len(xs)), np.nan)
@@ -270,7 +280,7 @@ def rmse_maps(points: Records, x: str, y: str, fixed: Mapping[str, float], windo
             ok = vals[np.isfinite(vals)]
             norm = LogNorm(ok.min(), max(ok.max(), ok.min() * 1.01)) if ok.size else None
             im = _heat(ax, xs, ys, vals, norm, "viridis", notes)
-            fig.colorbar(im, ax=ax, shrink=0.85)
+            fig.colorbar(im, ax=ax, shrink=0.85).ax.tick_params(labelsize=7)
             cell = theirs_table.get(method=m, ensemble_size=size) if theirs_table else None
             theirs = f"; paper {cell.rmse(state):g}" if cell else ""
             ax.set_title(f"{METHOD_LABELS[m]} N = {size}: mean RMSE {w} (rad/s){theirs}",
@@ -295,8 +305,7 @@ def claim_maps(points: Records, x: str, y: str, fixed: Mapping[str, float], wind
     mark = {"supported": "S", "contradicted": "C"}
     every = cl.comparisons(p, time=False)
     labels = list(dict.fromkeys(c.label for c in every))
-    fig, axes = plt.subplots(len(labels), 2, figsize=(10, 3.1 * len(labels)), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = _map_axes(len(labels), 3.1)
     for row, label in enumerate(labels):
         for col, c in enumerate(c for c in every if c.label == label):
             w = dict(cl.STATES)[c.quantity]
@@ -319,13 +328,14 @@ def claim_maps(points: Records, x: str, y: str, fixed: Mapping[str, float], wind
                     (vals - theirs).min() < 0 < (vals - theirs).max():
                 ax.contour(np.arange(len(xs)), np.arange(len(ys)), vals, levels=[theirs],
                            colors="black", linewidths=1.5)
-            fig.colorbar(im, ax=ax, shrink=0.85)
+            fig.colorbar(im, ax=ax, shrink=0.85).ax.tick_params(labelsize=7)
             ax.set_title(f"{label}, RMSE {w} (×1e-3 rad/s); paper {theirs * 1e3:+.2f}",
-                         fontsize=9)
+                         fontsize=8)
             ax.set_xlabel(AXES[x], fontsize=8)
             ax.set_ylabel(AXES[y], fontsize=8)
-    fig.suptitle(f"The paper's claims over {window} (negative: claim holds; S supported, C "
-                 "contradicted, · not resolved; + the paper's difference inside our 95 % "
-                 "interval; black line: our mean = the paper's), "
-                 + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()), fontsize=9)
+    fig.suptitle(f"The paper's claims over {window}, "
+                 + ", ".join(f"{k} = {v:g}" for k, v in fixed.items())
+                 + "\n(negative: claim holds; S supported, C contradicted, · not resolved; + the "
+                 "paper's difference inside our 95 % interval; black line: our mean = the "
+                 "paper's)", fontsize=9)
     return fig

@@ -1,7 +1,7 @@
-"""The pipeline on a real Dask cluster: a scheduler and two workers started with the dask CLI on
-127.0.0.1, the tiny pipeline's runs and Monte Carlo sent through them with the Monte Carlo split
-into seed blocks, one worker killed mid-run; the numbers equal the session's local build's bit
-for bit (apart from timings): a second build gives the same numbers as the first."""
+"""The pipeline on a real Dask cluster: a scheduler and three workers started with the dask CLI on
+127.0.0.1, two of the tiny pipeline's runs and its Monte Carlo sent through them with the Monte
+Carlo split into seed blocks, one worker killed mid-run; the numbers equal the session's local
+build's bit for bit (apart from timings): a second build gives the same numbers as the first."""
 
 import json
 import os
@@ -56,7 +56,7 @@ def cluster():
         from distributed import Client
 
         with Client(address, timeout="60s") as client:
-            client.wait_for_workers(2, timeout=120)
+            client.wait_for_workers(3, timeout=120)
         yield address, workers
     finally:
         for proc in [*workers, scheduler]:
@@ -71,14 +71,16 @@ def _blocks(params_dir: Path, seeds: int) -> None:
 
 def test_a_second_build_on_a_dask_cluster_with_a_killed_worker_gives_the_same_numbers(
         built, cluster, tmp_path):
-    # The second build of the session's params: its single runs and its Monte Carlo (split into
-    # seed blocks) executed again from nothing, on the cluster, without the last build's times
-    # (so in another order); the study, the calibration and the timing are carried over.
+    # The second build of the session's params on the cluster, without the last build's times
+    # (so in another order): two single runs executed again from nothing, and every Monte Carlo
+    # cell of 5 seeds split into seed blocks (3 and 2, merged in seed order); the cells of
+    # fewer seeds (one block, as before), the other runs, the study, the calibration and the
+    # timing are carried over.
     local_params, local, _ = built
     address, workers = cluster
     params_dir, out = copy_build(built, tmp_path)
-    _blocks(params_dir, 2)  # 5 seeds per cell: blocks of 2, 2 and 1, merged in seed order
-    for stale in ("runs", "mc", "timings.json"):
+    _blocks(params_dir, 3)
+    for stale in ("runs/free-enkf-20", "runs/free-enkf_sr-30", "timings.json"):
         path = out / stale
         shutil.rmtree(path) if path.is_dir() else path.unlink()
     proc = subprocess.Popen(
@@ -89,14 +91,16 @@ def test_a_second_build_on_a_dask_cluster_with_a_killed_worker_gives_the_same_nu
     for line in proc.stdout:
         lines.append(line)
         if not killed and re.search(r"\] \S+: done in ", line):
-            _stop(workers[0])  # mid-run: its running task must be run again elsewhere
+            _stop(workers[0])  # mid-run: its running task must be run again elsewhere (on
+            # one of the two left, which share the machine's two cores)
             killed = True
         assert time.monotonic() < deadline, "".join(lines)
     assert proc.wait() == 0, "".join(lines)
     text = "".join(lines)
-    assert killed and "on the Dask cluster" in text and "merging 3 blocks" in text
+    assert killed and "on the Dask cluster" in text and "merging 2 blocks" in text
     executed = set(re.findall(r"\[pipeline\] (\S+): executing ", text))
-    assert {"free-enkf-20", "mc-enkf-20-part3of3", "report"} <= executed
+    assert {"free-enkf-20", "free-enkf_sr-30", "mc-enkf-20-part2of2", "report"} <= executed
+    assert not any(name.startswith(("reach-", "study-", "mc-pf-")) for name in executed)
     assert (out / "report.html").is_file()
     for folder in sorted((local / "runs").iterdir()):
         other = out / "runs" / folder.name

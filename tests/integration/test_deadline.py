@@ -1,7 +1,8 @@
 """Deadlines and --keep-going: a kernel that stops answering (SIGSTOP) ends its execution in one
 line at its deadline while the executions beside it finish; a killed kernel with --keep-going
-leaves every other execution finished and the failure listed, and the next build runs only the
-failed one; a changed environment.lock makes every finished execution stale."""
+(on a copy of the session's build, its single runs stale) leaves every other execution finished,
+the failure listed and the report as it was, and the next build runs only the failed one; a
+changed environment.lock makes every finished execution stale."""
 
 import json
 import re
@@ -12,7 +13,8 @@ import time
 
 import psutil
 import pytest
-from helpers import DURATION, pipeline, tiny_params
+import yaml
+from helpers import DURATION, copy_build, pipeline, tiny_params
 
 from armlib.pipeline import artifacts, driver, params, plan, sources
 from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
@@ -115,9 +117,18 @@ def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(tmp_path
 
 
 def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_failed(
-        tmp_path, monkeypatch):
-    folder, todo, victim = _tiny(tmp_path)
-    out = tmp_path / "reports"
+        built, tmp_path, monkeypatch):
+    # a copy of the session's build whose 8 single runs are stale (another seed): one of them
+    # killed, the other 7 still run
+    folder, out = copy_build(built, tmp_path)
+    data = yaml.safe_load((folder / "runs.yaml").read_text())
+    data["table1"]["seed"]["value"] = 2
+    (folder / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    todo = plan.jobs(params.load(folder, duration=DURATION), DURATION)
+    stale = [j for j in todo if artifacts.check_manifest(out / j.folder, j.inputs_hash)]
+    assert len(stale) == 8 and all(j.folder.startswith("runs/") for j in stale)
+    victim = stale[0]
+    report = (out / "report.html").read_bytes()
     build = _Build(folder, out, "--keep-going")
     build.start()
     _kernel_of(victim.name).send_signal(signal.SIGKILL)
@@ -128,15 +139,14 @@ def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_faile
                      rf"{re.escape(str(out / 'failed' / victim.name))}/estimate.ipynb$",
                      proc.stderr, re.M), proc.stderr
     assert proc.stderr.count("error: ") == 1
-    assert f"1 of {len(todo)} executions failed, the other {len(todo) - 1} finished" in \
-        proc.stdout
-    for job in todo:
+    assert "1 of 8 executions failed, the other 7 finished" in proc.stdout
+    for job in todo:  # the victim's earlier folder is kept as it was: stale, not removed
         problem = artifacts.check_manifest(out / job.folder, job.inputs_hash)
-        assert problem == ("missing" if job is victim else None), (job.name, problem)
-    assert not (out / "report.html").exists()
+        assert problem == ("stale" if job is victim else None), (job.name, problem)
+    assert (out / "report.html").read_bytes() == report  # not rebuilt
     assert _our_kernels() == []
-    timed = json.loads((out / "timings.json").read_text())["executions"]  # for the next build
-    assert sorted(timed) == sorted(j.folder for j in todo if j is not victim)
+    timed = json.loads((out / "timings.json").read_text())
+    assert sorted(timed["executed"]) == sorted(j.folder for j in stale if j is not victim)
 
     # the environment is in every execution's inputs hash: another lock, all stale
     lock = tmp_path / "environment.lock"
@@ -154,5 +164,5 @@ def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_faile
 
     resumed = pipeline(folder, out)
     assert f"1 of {len(todo)} executions to run ({len(todo) - 1} up to date)" in resumed.stdout
-    assert (out / "report.html").is_file()
+    assert (out / "report.html").read_bytes() != report  # rebuilt on the new runs
     assert not (out / "failed" / victim.name).exists()

@@ -2,7 +2,9 @@
 intact, ends in one line, and the next build redoes only the rest.
 
 The three interruptions are carried by one copy of the session's build, one after the other:
-each checks what it leaves, and the build after the last one checks the resumption of all.
+each checks what it leaves. Then finished results are damaged, and the build after the last
+interruption checks the resumption of all and that a damaged execution runs again (a finished
+execution is trusted only while it matches its manifest).
 """
 
 import json
@@ -14,8 +16,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import yaml
 from helpers import DURATION, ROOT, copy_build, pipeline
+
+from armlib.pipeline import artifacts
 
 
 def _set(params_dir, file, keys, value):
@@ -104,6 +109,17 @@ def _run_seeds(out: Path) -> dict[str, int]:
             for f in (out / "runs").iterdir()}
 
 
+DAMAGES = {  # Monte Carlo cell -> (file, what is done to it, what the pipeline says)
+    "ekf-20": ("mc.npz", lambda p: p.unlink(), "is missing"),
+    "enkf_sr-30": ("mc.npz", lambda p: p.write_bytes(p.read_bytes()[:-10]),
+                   "is truncated or grown"),
+    "ukf-20": ("mc.json", lambda p: p.write_text(p.read_text().replace("ukf", "ekf", 1)),
+               "was changed"),
+    "enkf-20": (artifacts.MANIFEST, lambda p: p.write_bytes(b"\xff\x00 not json"),
+                "is unreadable"),
+}
+
+
 def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one_resumes(
         built, tmp_path):
     params_dir, out = copy_build(built, tmp_path)
@@ -133,12 +149,23 @@ def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one
     done = {name for name, seed in _run_seeds(out).items() if seed == 2}
     assert changed <= done and len(done) == second - (22 - 8)
 
-    # 3. the next build executes only what is missing: not the runs that had finished
+    # 3. finished Monte Carlo cells damaged meanwhile (a file gone, cut, edited; a manifest
+    # that is not JSON): the next build executes what is missing and what is damaged, says
+    # which file is wrong, and not the runs that had finished
+    for name, (file, damage, _) in DAMAGES.items():
+        damage(out / "mc" / name / file)
     again = pipeline(params_dir, out)
-    assert f"{22 - second} of 22 executions to run ({second} up to date)" in again.stdout
+    todo = 22 - second + len(DAMAGES)
+    assert f"{todo} of 22 executions to run ({22 - todo} up to date)" in again.stdout
+    for name, (file, _, says) in DAMAGES.items():
+        path = out / "mc" / name / file
+        assert f"[pipeline] mc-{name}: {path} {says}; executing it again" in again.stdout
+        assert artifacts.check_manifest(out / "mc" / name) is None
+    with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
+        assert a["free/rmse"].shape == (5, 4)
     executed = set(re.findall(r"\[pipeline\] (\S+): executing ", again.stdout))
     runs = set(_run_seeds(out))
-    assert executed & runs == runs - done
+    assert executed == (runs - done) | {f"mc-{name}" for name in DAMAGES} | {"report"}
     assert set(_run_seeds(out).values()) == {2}
 
 
@@ -148,12 +175,24 @@ def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
     _set(params_dir, "noise.yaml", ["guess_sigma"], [0.05, 0.05, 1e200, 1e200])  # overflows
     proc = pipeline(params_dir, out, "--jobs", "1", check=False)
     assert proc.returncode == 1
-    # Every execution fails on these params; the first to start (the longest by the last
-    # build's times, so any of them) stops the build and names itself.
+    # Every filter fails on these params; the first of them to start (by the last build's
+    # times, so any of them) stops the build and names itself. The derivative of the measured
+    # angles (baseline) has no first guess: if it came first it finished, and only its folder
+    # and the timings changed, to a complete new result.
     found = re.fullmatch(r"error: run (\S+) failed: FilterError: \w+: step 0: forecast "
                          r"[^\n]*not finite[^\n]*\n  see (\S+)\n", proc.stderr)
     assert found, proc.stderr
     first, notebook = found.groups()
     assert notebook.startswith(f"{out / 'failed' / first}/") and notebook.endswith(".ipynb")
     assert "FilterError" in Path(notebook).read_text()
-    assert _snapshot(out) == before                 # every earlier result exactly as it was
+    finished = re.findall(r"\[pipeline\] \[\d+/\d+\] (\S+): done in ", proc.stdout)
+    assert set(finished) <= {"mc-baseline-20"}, finished
+    if finished:
+        assert artifacts.check_manifest(out / "mc" / "baseline-20") is None
+
+    def kept(p: Path) -> bool:
+        return not finished or p.parent != Path("mc", "baseline-20") and p.name != "timings.json"
+
+    # every earlier result exactly as it was
+    assert {p: b for p, b in _snapshot(out).items() if kept(p)} == \
+        {p: b for p, b in before.items() if kept(p)}

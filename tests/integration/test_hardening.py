@@ -1,13 +1,12 @@
 """Hardening of the pipeline: one pipeline per reports folder, an unwritable reports folder or a
-full disk is one line, and a finished execution is trusted only while it matches its manifest.
-(Ctrl-C and SIGTERM: test_faults.py.)"""
+full disk is one line, and any byte changed in a finished execution is detected. (Ctrl-C,
+SIGTERM and damaged executions run again: test_faults.py.)"""
 
 import os
 import re
 import subprocess
 import time
 
-import numpy as np
 import pytest
 from helpers import copy_build, pipeline, smallest_params, tiny_params
 from hypothesis import HealthCheck, given, settings
@@ -47,35 +46,6 @@ def test_an_unwritable_reports_folder_is_one_line(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {blocker / 'reports'}: cannot write")
-
-
-DAMAGES = {  # run -> (file, what is done to it, what the pipeline says)
-    "free-enkf-20": ("trajectory.npz", lambda p: p.unlink(), "is missing"),
-    "free-enkf_sr-30": ("trajectory.npz", lambda p: p.write_bytes(p.read_bytes()[:-10]),
-                        "is truncated or grown"),
-    "reach-enkf-30": ("metrics.json",
-                      lambda p: p.write_text(p.read_text().replace('"seed": 1', '"seed": 4')),
-                      "was changed"),
-}
-
-
-def test_damaged_runs_and_a_corrupt_manifest_are_executed_again_and_say_so(built, tmp_path):
-    params_dir, out = copy_build(built, tmp_path)
-    for name, (file, damage, _) in DAMAGES.items():
-        damage(out / "runs" / name / file)
-    (out / "mc" / "enkf-20" / artifacts.MANIFEST).write_bytes(b"\xff\x00 not json")
-    proc = pipeline(params_dir, out)
-    for name, (file, _, says) in DAMAGES.items():
-        assert f"[pipeline] {name}: {out / 'runs' / name / file} {says}; executing it again" \
-            in proc.stdout
-        assert artifacts.check_manifest(out / "runs" / name) is None
-        assert '"seed": 1' in (out / "runs" / name / "metrics.json").read_text()
-    assert "mc-enkf-20: " in proc.stdout and "is unreadable; executing it again" in proc.stdout
-    with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
-        assert a["free/rmse"].shape == (5, 4)
-    executed = set(re.findall(r"\[pipeline\] (\S+): executing ", proc.stdout))
-    # those executions, and the report that reads them
-    assert executed == {*DAMAGES, "mc-enkf-20", "report"}
 
 
 @settings(max_examples=60, deadline=None,
