@@ -51,7 +51,7 @@ def cluster():
     scheduler = _start("scheduler", "--host", "127.0.0.1", "--port", str(port),
                        "--no-dashboard")
     workers = [_start("worker", address, "--nthreads", "1", "--host", "127.0.0.1",
-                      "--no-dashboard", "--name", f"w{i}") for i in range(2)]
+                      "--no-dashboard", "--name", f"w{i}") for i in range(3)]
     try:
         from distributed import Client
 

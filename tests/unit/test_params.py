@@ -15,7 +15,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from armlib.pipeline import params, schema
+from armlib.pipeline import driver, params, schema
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -386,14 +386,23 @@ def test_tiny_but_valid_covariance_is_accepted(folder):
     (False, "0.015", "--duration: got 0.015; expected a whole number of time steps of dt = 0.01 s"),
     (False, "nan", "--duration: got nan; expected a positive finite number in s"),
 ])
-def test_pipeline_check_prints_the_line_and_exits_2(folder, bomb, duration, expected):
+def test_pipeline_check_prints_the_line_and_exits_2(folder, bomb, duration, expected, capsys):
+    # the command line's own function here; its process once, in the test below
     if bomb:
         (folder / "arm.yaml").write_text(BOMB)
+    assert driver.main(["check", "--params", str(folder), "--duration", duration]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == \
+        ["error: " + expected.format(folder=folder)]
+
+
+def test_pipeline_check_as_a_process_prints_the_line_and_exits_2(folder):
+    (folder / "arm.yaml").write_text(BOMB)
     proc = subprocess.run([sys.executable, "-m", "armlib.pipeline", "check", "--params",
-                           str(folder), "--duration", duration], capture_output=True, text=True,
+                           str(folder)], capture_output=True, text=True,
                           timeout=120, env=os.environ | {"PYTHONPATH": str(ROOT)})
     assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == ["error: " + expected.format(folder=folder)]
+    assert proc.stderr.strip().splitlines() == [
+        f"error: {folder}/arm.yaml: line 1: got an anchor (&a); expected no anchors or aliases"]
 
 
 def test_inputs_hash_follows_values_not_sources(folder):
