@@ -8,6 +8,8 @@ Anything else raises ``ReadError`` with one line naming the file and the place.
 
 from __future__ import annotations
 
+import copy
+import functools
 import os
 import stat
 from pathlib import Path
@@ -148,15 +150,14 @@ class _StrictLoader(yaml.SafeLoader):
 
 
 def read_yaml(path: Path) -> Any:
-    """The parsed content of the YAML file ``path`` (see the module's rules).
+    """The parsed content of the YAML file ``path`` (see the module's rules): a fresh object
+    each call (a text read before is not parsed again: the parse is most of a params load).
 
     Raises ReadError with one line starting with ``path``.
     """
     text = _decode(path, _read_bytes(path))
-    loader = None
     try:
-        loader = _StrictLoader(text)  # checks the characters already
-        return loader.get_single_data()
+        return copy.deepcopy(_parsed(text))
     except _Refused as err:
         raise ReadError(f"{path}: {err}") from None
     except yaml.YAMLError as err:
@@ -165,6 +166,14 @@ def read_yaml(path: Path) -> Any:
         problem = getattr(err, "problem", None) or str(err).splitlines()[0]
         problem = " ".join(str(problem).split())
         raise ReadError(f"{path}: not valid YAML{where}: {problem}") from None
+
+
+@functools.lru_cache(maxsize=64)
+def _parsed(text: str) -> Any:
+    """The content of the YAML ``text`` (never handed out: ``read_yaml`` copies it). Raises
+    _Refused or yaml.YAMLError (an error is not cached)."""
+    loader = _StrictLoader(text)  # checks the characters already
+    try:
+        return loader.get_single_data()
     finally:
-        if loader is not None:
-            loader.dispose()
+        loader.dispose()
