@@ -228,7 +228,9 @@ class ArmTransition:
     """f of eq. 4: one RK4 step of the arm, x_k -> x_{k+1}, for any batch (..., 4).
 
     Called as ``transition(x, k)``; k selects the stage torques (3, 2) of step k in
-    tau_stages (steps, 3, 2) (None means tau = 0). rk4: the RK4 that evaluates it (``rk4_arm``,
+    tau_stages (steps, 3, 2) (None means tau = 0); ``transition(x, k, tau=...)`` takes the
+    step's stage torques (3, 2) given instead (the torque applied over that one interval, as
+    ``armlib.online.Estimator.step`` has it). rk4: the RK4 that evaluates it (``rk4_arm``,
     numpy, by default; ``scenario.simulate(backend=...)`` chooses it by name).
     ``filters.assimilate(..., backend="numba")`` fuses any ArmTransition into its compiled
     step, whatever its rk4.
@@ -239,9 +241,11 @@ class ArmTransition:
     tau_stages: np.ndarray | None = None
     rk4: ArmRK4 = rk4_arm
 
-    def __call__(self, x: np.ndarray, k: int) -> np.ndarray:
-        """x (..., 4) at step k -> (..., 4) at step k + 1."""
-        tau = None if self.tau_stages is None else self.tau_stages[k]
+    def __call__(self, x: np.ndarray, k: int, tau: np.ndarray | None = None) -> np.ndarray:
+        """x (..., 4) at step k -> (..., 4) at step k + 1; tau: (3, 2) stage torques of this
+        step instead of tau_stages[k], or None."""
+        if tau is None and self.tau_stages is not None:
+            tau = self.tau_stages[k]
         return self.rk4(x, self.arm, self.dt, tau)
 
 

@@ -201,21 +201,52 @@ class NoiseStream:
 
     ``NoiseStream(rngs, batch, n_members, q_factor, r_factor, steps).at(k)`` -> (w (..., N, n),
     v (..., N, m)) of step k. Each batch member draws only from its own Generator, in a fixed
-    order (per chunk: its (k, N, q) process normals, then its (k, N, r) observation normals),
-    so a batch gives exactly the numbers of the single runs with the same Generators.
+    order (per chunk of ``chunk_size(start)`` steps: its (k, N, q) process normals, then its
+    (k, N, r) observation normals), so a batch gives exactly the numbers of the single runs
+    with the same Generators. This order is the one definition of the ensemble filters' noise:
+    ``filters.assimilate``'s per-step path, armlib.compiled's whole run and
+    ``armlib.online.Estimator`` all draw it.
+
+    steps: the horizon T, the last chunk is cut to it (min(NOISE_CHUNK, T - start) steps);
+    None for a stream of unknown length, chunks of NOISE_CHUNK forever (the same draws as a
+    horizon T whenever T is a multiple of NOISE_CHUNK).
+
+    ahead: when the draws happen, never what they are. False (``assimilate``): a chunk is
+    drawn whole at its first step. True (the online estimator, for an even latency per step):
+    the first chunk is drawn now, and each step of a chunk draws its share of the next chunk's
+    normals (the Generators' streams in the same order, in pieces), and w and v are scaled for
+    that step alone; the Generators then run up to one chunk ahead of the steps taken.
+    ``checkpoint`` and ``rewind`` put a stream (and its Generators) back as it was before a
+    step.
     """
 
     def __init__(self, rngs: Sequence[np.random.Generator], batch: tuple[int, ...],
-                 n_members: int, q_factor: np.ndarray, r_factor: np.ndarray, steps: int):
+                 n_members: int, q_factor: np.ndarray, r_factor: np.ndarray,
+                 steps: int | None, *, ahead: bool = False):
         self.rngs, self.batch, self.n_members = rngs, batch, n_members
         self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
+        self.ahead = ahead
         self.start, self.w, self.v = 0, None, None
         self._buffers = None
+        if ahead:
+            n, m = q_factor.shape[0], r_factor.shape[0]
+            self._out = (np.empty((len(rngs), n_members, n)),
+                         np.empty((len(rngs), n_members, m)))
+            self._raw = None
+            self._next = self._empty_chunk(0)
+            self._fill(self._next, self._next[1].shape[1])
+            self._swap()
+
+    def chunk_size(self, start: int) -> int:
+        """The number of steps of the chunk that starts at step ``start`` (0: past the horizon)."""
+        if self.steps is None:
+            return NOISE_CHUNK
+        return max(0, min(NOISE_CHUNK, self.steps - start))
 
     def _draw(self, start: int) -> None:
         # The buffers are reused chunk after chunk (a large ensemble's chunk is hundreds of
         # MB: fresh ones cost more in page faults than the draws). Same draws, same order.
-        k = min(NOISE_CHUNK, self.steps - start)
+        k = self.chunk_size(start)
         n, m = self.q_factor.shape[0], self.r_factor.shape[0]
         if self._buffers is None or self._buffers[0].shape[1] != k:
             self._buffers = (
@@ -232,16 +263,88 @@ class NoiseStream:
         self.w = w.reshape(self.batch + (k, self.n_members, n))
         self.v = v.reshape(self.batch + (k, self.n_members, m))
 
+    # ---------------------------------------------------------------- drawing ahead
+    def _empty_chunk(self, start: int, reuse: np.ndarray | None = None) -> list:
+        """[start, raw normals (B, L), how many of each row are drawn]: a chunk to fill, its
+        L = k N (q + r) normals in the order drawn (the k N q process normals first). ``reuse``:
+        a buffer of the right size whose normals are no longer needed."""
+        k = self.chunk_size(start)
+        size = k * self.n_members * (self.q_factor.shape[1] + self.r_factor.shape[1])
+        if reuse is None or reuse.shape[1] != size:
+            reuse = np.empty((len(self.rngs), size))
+        return [start, reuse, 0]
+
+    def _fill(self, chunk: list, count: int) -> None:
+        """Draw the next ``count`` normals of ``chunk`` (fewer if it is complete)."""
+        _, raw, done = chunk
+        stop = min(raw.shape[1], done + count)
+        if stop > done:
+            for b, g in enumerate(self.rngs):
+                g.standard_normal(out=raw[b, done:stop])
+            chunk[2] = stop
+
+    def _swap(self) -> None:
+        """Make the (complete) next chunk the current one, and start an empty next one in the
+        buffer of the current one (steps come in order: its normals are never used again)."""
+        start, raw, _ = self._next
+        k = self.chunk_size(start)
+        q, r = self.q_factor.shape[1], self.r_factor.shape[1]
+        split = k * self.n_members * q
+        old, self._raw = self._raw, raw
+        self._raw_w = raw[:, :split].reshape(len(self.rngs), k, self.n_members, q)
+        self._raw_v = raw[:, split:].reshape(len(self.rngs), k, self.n_members, r)
+        self.start, self._size = start, k
+        self._next = self._empty_chunk(start + k, old)
+        self._share = -(-self._next[1].shape[1] // k) if k else 0  # ceil: done in k steps
+
+    def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        if not self.start <= step < self._next[0] + self.chunk_size(self._next[0]):
+            raise ValueError(f"the noise stream is at step {self.start} .. "
+                             f"{self.start + self._size - 1} (horizon {self.steps}), not {step}")
+        if step >= self._next[0]:
+            if step > self._next[0]:
+                raise ValueError(f"the noise stream's steps come in order: {step} skips "
+                                 f"{self._next[0]}")
+            self._fill(self._next, self._next[1].shape[1])  # complete already
+            self._swap()
+        self._fill(self._next, self._share)
+        i = step - self.start
+        w, v = self._out
+        for b in range(len(self.rngs)):  # a loop over seeds, never over members
+            np.matmul(self._raw_w[b, i], self.q_factor.T, out=w[b])
+            np.matmul(self._raw_v[b, i], self.r_factor.T, out=v[b])
+        shape = self.batch + (self.n_members,)
+        return w.reshape(shape + w.shape[-1:]), v.reshape(shape + v.shape[-1:])
+
+    def checkpoint(self) -> tuple:
+        """The stream's position and its Generators' states, for ``rewind`` (ahead streams)."""
+        return ([g.bit_generator.state for g in self.rngs], self.start, self._size,
+                self._raw, self._raw_w, self._raw_v, self._next, self._next[2], self._share)
+
+    def rewind(self, mark: tuple) -> None:
+        """Back to a ``checkpoint``: the same draws come again. Steps still come in order:
+        only the normals of the steps at or after the checkpoint's step are used again."""
+        states, self.start, self._size, self._raw, self._raw_w, self._raw_v, nxt, done, \
+            self._share = mark
+        for g, state in zip(self.rngs, states, strict=True):
+            g.bit_generator.state = state
+        self._next, nxt[2] = nxt, done
+
     def at(self, step: int) -> tuple[np.ndarray, np.ndarray]:
-        """The noise (w (..., N, n), v (..., N, m)) of ``step`` (steps come in order)."""
+        """The noise (w (..., N, n), v (..., N, m)) of ``step`` (steps come in order).
+
+        An ahead stream's arrays are buffers that the next call overwrites."""
+        if self.ahead:
+            return self._at_ahead(step)
         if self.w is None or step >= self.start + self.w.shape[-3]:
             self._draw(step)
         i = step - self.start
         return self.w[..., i, :, :], self.v[..., i, :, :]
 
 
-#: A backend's step: ``step(ensemble (..., N, n), k, w (..., N, n), v (..., N, m), z (..., m))
-#: -> (analysed ensemble, mean (..., n), spread (..., n))``, made by a factory
+#: A backend's step: ``step(ensemble (..., N, n), k, w (..., N, n), v (..., N, m), z (..., m),
+#: tau=None) -> (analysed ensemble, mean (..., n), spread (..., n))`` (tau: the arm's stage
+#: torques (3, 2) of this step instead of its transition's), made by a factory
 #: ``(method, transition, H, R, *, exact_obs_cov) -> step`` (``NumpyStep`` is one).
 Step = Callable[[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray],
                 tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -262,10 +365,16 @@ class NumpyStep:
         self.exact_obs_cov = exact_obs_cov
 
     def __call__(self, ensemble: np.ndarray, k: int, w: np.ndarray, v: np.ndarray,
-                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Step k: ensemble (..., N, n) -> (analysed ensemble, mean (..., n), spread (..., n))."""
+                 z: np.ndarray, tau: np.ndarray | None = None,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step k: ensemble (..., N, n) -> (analysed ensemble, mean (..., n), spread (..., n)).
+
+        tau: the stage torques (3, 2) of this step, handed to the transition
+        (``transition(ensemble, k, tau=tau)``, an ``arm.ArmTransition``); None: not passed."""
         name = self.method.name
-        ensemble = self.transition(ensemble, k) + w                    # eqs. 9 / 23
+        forecast = (self.transition(ensemble, k) if tau is None
+                    else self.transition(ensemble, k, tau=tau))
+        ensemble = forecast + w                                        # eqs. 9 / 23
         if not np.all(np.isfinite(ensemble)):
             raise FilterError(name, k, FORECAST_NOT_FINITE)
         ensemble = self.method.analysis(ensemble, self.H, self.R, z, v,

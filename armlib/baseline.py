@@ -36,7 +36,8 @@ import numpy as np
 
 from armlib.assimilation import Assimilation, Transition
 
-__all__ = ["WINDOW", "ORDER", "causal_savgol", "derivative_baseline", "run"]
+__all__ = ["ORDER", "WINDOW", "BaselineStep", "SavgolStep", "causal_savgol",
+           "derivative_baseline", "run"]
 
 #: Default fit: degree 2 over the last 21 samples (0.2 s at dt = 0.01 s); module docstring.
 WINDOW, ORDER = 21, 2
@@ -56,31 +57,99 @@ def _coefficients(length: int, order: int, dt: float, deriv: int) -> np.ndarray:
                          pos=length - 1, use="conv")
 
 
+class SavgolStep:
+    """The causal Savitzky-Golay value (deriv = 0) or derivative (deriv = 1) at one step k from
+    the samples so far: the loop body of ``causal_savgol``.
+
+    ``step = SavgolStep(dt, window=..., order=..., deriv=...)``, then ``estimate, gain =
+    step(recent, k)`` with recent (..., j, m) the samples z_{k-j+1} .. z_k, j = min(k + 1,
+    window), estimate (..., m) and gain = sqrt(sum c_j^2) of the taps used. A full window is
+    ``np.convolve``'s full-overlap value (the sum ``scipy.signal.lfilter`` computes for these
+    taps, what this module computed before its step form); the first window - 1 steps use the
+    shorter fits of the samples so far.
+    """
+
+    def __init__(self, dt: float, *, window: int = WINDOW, order: int = ORDER, deriv: int = 1):
+        if window < 1 or order < 0 or (window > 1 and order >= window):
+            raise ValueError(f"need window >= 1 and 0 <= order < window, got {window}, {order}")
+        if deriv not in (0, 1):
+            raise ValueError(f"deriv must be 0 or 1, got {deriv}")
+        self.window = window
+        self.taps = _coefficients(window, order, dt, deriv)
+        start = [_coefficients(k + 1, order, dt, deriv) for k in range(window - 1)]
+        self.start_taps = [c[::-1] for c in start]   # c_j pairs with z_{k-j}
+        self.gains = [float(np.sqrt(np.sum(c**2))) for c in start]
+        self.gain = float(np.sqrt(np.sum(self.taps**2)))
+
+    def __call__(self, recent: np.ndarray, k: int) -> tuple[np.ndarray, float]:
+        """Step k: recent (..., min(k + 1, window), m) -> (estimate (..., m), gain)."""
+        if k < self.window - 1:  # start-up: the samples seen so far
+            return np.einsum("j,...jm->...m", self.start_taps[k], recent), self.gains[k]
+        rows = np.moveaxis(recent, -2, -1)                          # (..., m, window)
+        flat = rows.reshape(-1, self.window)
+        taps = self.taps
+        out = np.array([np.convolve(row, taps, "valid")[0] for row in flat])  # per channel
+        return out.reshape(rows.shape[:-1]), self.gain
+
+
 def causal_savgol(signal: np.ndarray, dt: float, *, window: int = WINDOW, order: int = ORDER,
                   deriv: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Causal Savitzky-Golay value (deriv = 0) or derivative (deriv = 1) of signal (..., T, m).
+    """Causal Savitzky-Golay value (deriv = 0) or derivative (deriv = 1) of signal (..., T, m):
+    ``SavgolStep`` step after step.
 
     Returns (estimate (..., T, m), gain (T,)): gain_k = sqrt(sum c_j^2) of the taps used at k,
     the factor from white noise on the signal to noise on the estimate (0 at k = 0 for
-    deriv = 1, where the estimate is 0). Vectorized over the batch and the m channels; the
-    loop is over the first window - 1 (start-up) steps only.
+    deriv = 1, where the estimate is 0). Vectorized over the batch; the loops are over time
+    and, for a full window, the batch's channels. (Before the step form, a horizon of exactly
+    ``window`` steps summed its last full window in the opposite order, lfilter's choice for a
+    signal no longer than its taps: that one value may differ in its last bit.)
     """
-    if window < 1 or order < 0 or (window > 1 and order >= window):
-        raise ValueError(f"need window >= 1 and 0 <= order < window, got {window}, {order}")
-    if deriv not in (0, 1):
-        raise ValueError(f"deriv must be 0 or 1, got {deriv}")
+    step = SavgolStep(dt, window=window, order=order, deriv=deriv)
     z = np.asarray(signal, dtype=float)
     steps = z.shape[-2]
-    from scipy.signal import lfilter  # see _coefficients
-
-    taps = _coefficients(window, order, dt, deriv)
-    out = lfilter(taps, 1.0, z, axis=-2)
-    gain = np.full(steps, np.sqrt(np.sum(taps**2)))
-    for k in range(min(window - 1, steps)):  # start-up: the samples seen so far
-        c = _coefficients(k + 1, order, dt, deriv)
-        out[..., k, :] = np.einsum("j,...jm->...m", c[::-1], z[..., : k + 1, :])
-        gain[k] = np.sqrt(np.sum(c**2))
+    out = np.empty(z.shape)
+    gain = np.empty(steps)
+    for k in range(steps):
+        out[..., k, :], gain[k] = step(z[..., max(0, k - window + 1):k + 1, :], k)
     return out, gain
+
+
+class BaselineStep:
+    """One step of the no-filter estimate: the loop body of ``derivative_baseline``.
+
+    ``step = BaselineStep(H, R, dt, window=..., order=..., smooth_angles=...)``, then ``mean,
+    spread = step(recent, k)`` with recent (..., j, m) the measurements z_{k-j+1} .. z_k,
+    j = min(k + 1, window); mean, spread (..., 2m) as ``derivative_baseline``'s at step k.
+    """
+
+    def __init__(self, H: np.ndarray, R: np.ndarray, dt: float, *, window: int = WINDOW,
+                 order: int = ORDER, smooth_angles: bool = False):
+        H, R = np.asarray(H, dtype=float), np.asarray(R, dtype=float)
+        m = H.shape[0]
+        if H.shape != (m, 2 * m) or not np.array_equal(H, np.eye(m, 2 * m)):
+            raise ValueError(f"the baseline needs H = [I, 0] of shape ({m}, {2 * m}), state "
+                             "[measured, their rates]")
+        if R.shape != (m, m):
+            raise ValueError(f"R ({m}, {m}) expected, got {R.shape}")
+        self.m, self.window = m, window
+        self.sigma = np.sqrt(np.diag(R))
+        self.rate = SavgolStep(dt, window=window, order=order, deriv=1)
+        self.angle = SavgolStep(dt, window=window, order=order, deriv=0) if smooth_angles \
+            else None
+
+    def __call__(self, recent: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Step k: recent (..., min(k + 1, window), m) -> (mean (..., 2m), spread (..., 2m))."""
+        rates, rate_gain = self.rate(recent, k)
+        if self.angle is None:
+            angles, angle_gain = recent[..., -1, :].copy(), 1.0
+        else:
+            angles, angle_gain = self.angle(recent, k)
+        rate_sd = rate_gain * self.sigma
+        if k == 0:
+            rate_sd = np.full(self.m, np.nan)
+        mean = np.concatenate([angles, rates], axis=-1)
+        spread = np.concatenate([angle_gain * self.sigma, rate_sd], axis=-1)
+        return mean, np.array(np.broadcast_to(spread, mean.shape))
 
 
 def derivative_baseline(
@@ -93,33 +162,24 @@ def derivative_baseline(
     order: int = ORDER,
     smooth_angles: bool = False,
 ) -> Assimilation:
-    """The no-filter estimate of x = [q, dq/dt] from z = q + v (module docstring).
+    """The no-filter estimate of x = [q, dq/dt] from z = q + v (module docstring):
+    ``BaselineStep`` step after step.
 
     H: (m, 2m), must be [I, 0] (the measured components are the first m, their rates the
     last m); R: (m, m); observations (..., T, m); dt: the sampling step (s).
     Returns an Assimilation("baseline"): mean (..., T, 2m), spread (..., T, 2m) (noise part).
     """
-    H, R = np.asarray(H, dtype=float), np.asarray(R, dtype=float)
+    step = BaselineStep(H, R, dt, window=window, order=order, smooth_angles=smooth_angles)
     z = np.asarray(observations, dtype=float)
-    m = H.shape[0]
-    if H.shape != (m, 2 * m) or not np.array_equal(H, np.eye(m, 2 * m)):
-        raise ValueError(f"the baseline needs H = [I, 0] of shape ({m}, {2 * m}), state "
-                         "[measured, their rates]")
-    if z.shape[-1] != m or R.shape != (m, m):
-        raise ValueError(f"observations (..., T, {m}) and R ({m}, {m}) expected, got "
-                         f"{z.shape} and {R.shape}")
-    sigma = np.sqrt(np.diag(R))
-    rates, rate_gain = causal_savgol(z, dt, window=window, order=order, deriv=1)
-    if smooth_angles:
-        angles, angle_gain = causal_savgol(z, dt, window=window, order=order, deriv=0)
-    else:
-        angles, angle_gain = z.copy(), np.ones(z.shape[-2])
-    rate_sd = rate_gain[:, None] * sigma
-    rate_sd[0] = np.nan
-    spread = np.concatenate([angle_gain[:, None] * sigma, rate_sd], axis=-1)
-    mean = np.concatenate([angles, rates], axis=-1)
-    return Assimilation(method=METHOD, mean=mean,
-                        spread=np.array(np.broadcast_to(spread, mean.shape)))
+    m = step.m
+    if z.shape[-1] != m:
+        raise ValueError(f"observations (..., T, {m}) expected, got {z.shape}")
+    steps = z.shape[-2]
+    mean = np.empty(z.shape[:-1] + (2 * m,))
+    spread = np.empty(mean.shape)
+    for k in range(steps):
+        mean[..., k, :], spread[..., k, :] = step(z[..., max(0, k - window + 1):k + 1, :], k)
+    return Assimilation(method=METHOD, mean=mean, spread=spread)
 
 
 def run(transition: Transition, H: np.ndarray, Q: np.ndarray, R: np.ndarray,

@@ -56,7 +56,9 @@ if TYPE_CHECKING:  # scenario is a layer above this module
     from armlib.scenario import Noise
 
 __all__ = [
+    "ExtendedStep",
     "KalmanResult",
+    "UnscentedStep",
     "complex_step_jacobian",
     "extended_kalman_filter",
     "finite_difference_jacobian",
@@ -67,6 +69,7 @@ __all__ = [
     "kalman_filter",
     "run_ekf",
     "run_ukf",
+    "spread_of",
     "unscented_kalman_filter",
 ]
 
@@ -157,6 +160,49 @@ def _value_and_jacobian(transition, x, k):
     return out[..., 0, :], jac
 
 
+class ExtendedStep:
+    """One EKF step, the loop body of ``extended_kalman_filter``: predict, then update.
+
+    ``step = ExtendedStep(H, Q, R, jacobian=None)``, then for each step k ``x, p =
+    step(transition, x, p, k, z)`` with x (..., n), p (..., n, n), z (..., m). The arguments
+    are never changed in place. Raises FilterError.
+    """
+
+    def __init__(self, H: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
+                 jacobian: Jacobian | None = None):
+        self.H, self.Q, self.R, self.jacobian = H, Q, R, jacobian
+
+    def __call__(self, transition: Transition, x: np.ndarray, p: np.ndarray, k: int,
+                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step k: (x (..., n), P (..., n, n)) with z (..., m) -> the updated (x, P)."""
+        if self.jacobian is None:
+            fx, jac = _value_and_jacobian(transition, x, k)
+        else:
+            fx, jac = transition(x[..., None, :], k)[..., 0, :], np.asarray(self.jacobian(x, k))
+        x, p = fx, jac @ p @ np.swapaxes(jac, -1, -2) + self.Q
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(p))):
+            raise FilterError("ekf", k, "forecast is not finite (NaN or inf)")
+        return _kalman_update(x, p, z, self.H, self.R, "ekf", k)
+
+
+def spread_of(cov: np.ndarray) -> np.ndarray:
+    """The standard deviations sqrt(diag P) (..., n) of covariances (..., n, n) (negative
+    rounding clipped to 0)."""
+    return np.sqrt(np.clip(np.diagonal(cov, 0, -2, -1), 0.0, None))
+
+
+def _kalman_run(method: str, step, transition: Transition, x: np.ndarray, p: np.ndarray,
+                z: np.ndarray) -> KalmanResult:
+    """``step`` (an ExtendedStep or UnscentedStep) over the T observations z (..., T, m)."""
+    steps, n = z.shape[-2], x.shape[-1]
+    means = np.empty(x.shape[:-1] + (steps, n))
+    covs = np.empty(x.shape[:-1] + (steps, n, n))
+    for k in range(steps):
+        x, p = step(transition, x, p, k, z[..., k, :])
+        means[..., k, :], covs[..., k, :, :] = x, p
+    return KalmanResult(method=method, mean=means, spread=spread_of(covs), cov=covs)
+
+
 def extended_kalman_filter(
     transition: Transition,
     H: np.ndarray,
@@ -168,7 +214,8 @@ def extended_kalman_filter(
     *,
     jacobian: Jacobian | None = None,
 ) -> KalmanResult:
-    """Extended Kalman filter over T observations (module docstring for the maths).
+    """Extended Kalman filter over T observations (module docstring for the maths):
+    ``ExtendedStep`` step after step.
 
     transition(x (..., K, n), k) -> (..., K, n); H: (m, n); Q: (n, n) PSD; R: (m, m) SPD;
     mean0: (..., n), cov0: (..., n, n) or (n, n) the prior before step 0; observations:
@@ -177,21 +224,7 @@ def extended_kalman_filter(
     Returns a KalmanResult("ekf"): mean, spread (..., T, n), cov (..., T, n, n).
     """
     H, Q, R, x, p, z = _check(H, Q, R, mean0, cov0, observations)
-    steps, n = z.shape[-2], x.shape[-1]
-    means = np.empty(x.shape[:-1] + (steps, n))
-    covs = np.empty(x.shape[:-1] + (steps, n, n))
-    for k in range(steps):
-        if jacobian is None:
-            fx, jac = _value_and_jacobian(transition, x, k)
-        else:
-            fx, jac = transition(x[..., None, :], k)[..., 0, :], np.asarray(jacobian(x, k))
-        x, p = fx, jac @ p @ np.swapaxes(jac, -1, -2) + Q
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(p))):
-            raise FilterError("ekf", k, "forecast is not finite (NaN or inf)")
-        x, p = _kalman_update(x, p, z[..., k, :], H, R, "ekf", k)
-        means[..., k, :], covs[..., k, :, :] = x, p
-    spread = np.sqrt(np.clip(np.diagonal(covs, 0, -2, -1), 0.0, None))
-    return KalmanResult(method="ekf", mean=means, spread=spread, cov=covs)
+    return _kalman_run("ekf", ExtendedStep(H, Q, R, jacobian=jacobian), transition, x, p, z)
 
 
 def merwe_weights(n: int, alpha: float, beta: float, kappa: float):
@@ -202,6 +235,46 @@ def merwe_weights(n: int, alpha: float, beta: float, kappa: float):
     wm[0] = lam / (n + lam)
     wc[0] = wm[0] + 1.0 - alpha**2 + beta
     return lam, wm, wc
+
+
+class UnscentedStep:
+    """One UKF step, the loop body of ``unscented_kalman_filter``: sigma points, predict,
+    update.
+
+    ``step = UnscentedStep(H, Q, R, alpha=1.0, beta=2.0, kappa=0.0)``, then for each step k
+    ``x, p = step(transition, x, p, k, z)`` with x (..., n), p (..., n, n), z (..., m). The
+    arguments are never changed in place. Raises ValueError (n + lambda not positive) when
+    made, FilterError when stepped.
+    """
+
+    def __init__(self, H: np.ndarray, Q: np.ndarray, R: np.ndarray, *, alpha: float = 1.0,
+                 beta: float = 2.0, kappa: float = 0.0):
+        n = Q.shape[0]
+        self.H, self.Q, self.R = H, Q, R
+        self.lam, self.wm, self.wc = merwe_weights(n, alpha, beta, kappa)
+        if n + self.lam <= 0:
+            raise ValueError(f"n + lambda = {n + self.lam} must be positive (alpha, kappa)")
+
+    def __call__(self, transition: Transition, x: np.ndarray, p: np.ndarray, k: int,
+                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step k: (x (..., n), P (..., n, n)) with z (..., m) -> the updated (x, P)."""
+        n, lam, wm, wc = x.shape[-1], self.lam, self.wm, self.wc
+        try:
+            root = np.linalg.cholesky((n + lam) * p)                 # L, L L^T = (n + lambda) P
+        except np.linalg.LinAlgError:
+            raise FilterError("ukf", k, "covariance is not positive definite") from None
+        offsets = np.swapaxes(root, -1, -2)                          # row i: column i of L
+        sigma = np.concatenate([x[..., None, :], x[..., None, :] + offsets,
+                                x[..., None, :] - offsets], axis=-2)
+        fs = transition(sigma, k)                                    # (..., 2n + 1, n)
+        if not np.all(np.isfinite(fs)):
+            raise FilterError("ukf", k, "forecast sigma points are not finite (NaN or inf)")
+        rel = fs - fs[..., :1, :]                                    # relative to f(X_0)
+        x = fs[..., 0, :] + np.einsum("i,...ij->...j", wm, rel)
+        d = fs - x[..., None, :]
+        p = np.swapaxes(d, -1, -2) @ (wc[:, None] * d) + self.Q
+        return _kalman_update(x, 0.5 * (p + np.swapaxes(p, -1, -2)), z, self.H, self.R,
+                              "ukf", k)
 
 
 def unscented_kalman_filter(
@@ -217,7 +290,8 @@ def unscented_kalman_filter(
     beta: float = 2.0,
     kappa: float = 0.0,
 ) -> KalmanResult:
-    """Unscented Kalman filter over T observations (module docstring for the maths).
+    """Unscented Kalman filter over T observations (module docstring for the maths):
+    ``UnscentedStep`` step after step.
 
     Shapes as ``extended_kalman_filter``; the transition is called once per step on the
     2n + 1 sigma points (..., 2n + 1, n), ordered X_0, X_+1 .. X_+n, X_-1 .. X_-n (filterpy's
@@ -225,32 +299,8 @@ def unscented_kalman_filter(
     Returns a KalmanResult("ukf"): mean, spread (..., T, n), cov (..., T, n, n).
     """
     H, Q, R, x, p, z = _check(H, Q, R, mean0, cov0, observations)
-    steps, n = z.shape[-2], x.shape[-1]
-    lam, wm, wc = merwe_weights(n, alpha, beta, kappa)
-    if n + lam <= 0:
-        raise ValueError(f"n + lambda = {n + lam} must be positive (alpha, kappa)")
-    means = np.empty(x.shape[:-1] + (steps, n))
-    covs = np.empty(x.shape[:-1] + (steps, n, n))
-    for k in range(steps):
-        try:
-            root = np.linalg.cholesky((n + lam) * p)                 # L, L L^T = (n + lambda) P
-        except np.linalg.LinAlgError:
-            raise FilterError("ukf", k, "covariance is not positive definite") from None
-        offsets = np.swapaxes(root, -1, -2)                          # row i: column i of L
-        sigma = np.concatenate([x[..., None, :], x[..., None, :] + offsets,
-                                x[..., None, :] - offsets], axis=-2)
-        fs = transition(sigma, k)                                    # (..., 2n + 1, n)
-        if not np.all(np.isfinite(fs)):
-            raise FilterError("ukf", k, "forecast sigma points are not finite (NaN or inf)")
-        rel = fs - fs[..., :1, :]                                    # relative to f(X_0)
-        x = fs[..., 0, :] + np.einsum("i,...ij->...j", wm, rel)
-        d = fs - x[..., None, :]
-        p = np.swapaxes(d, -1, -2) @ (wc[:, None] * d) + Q
-        x, p = _kalman_update(x, 0.5 * (p + np.swapaxes(p, -1, -2)), z[..., k, :], H, R,
-                              "ukf", k)
-        means[..., k, :], covs[..., k, :, :] = x, p
-    spread = np.sqrt(np.clip(np.diagonal(covs, 0, -2, -1), 0.0, None))
-    return KalmanResult(method="ukf", mean=means, spread=spread, cov=covs)
+    step = UnscentedStep(H, Q, R, alpha=alpha, beta=beta, kappa=kappa)
+    return _kalman_run("ukf", step, transition, x, p, z)
 
 
 def prior_from_guess(z0: np.ndarray, noise: Noise) -> tuple[np.ndarray, np.ndarray]:

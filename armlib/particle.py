@@ -41,7 +41,7 @@ import numpy as np
 from armlib.analysis import FilterError
 from armlib.assimilation import Assimilation, Transition, noise_factor
 
-__all__ = ["particle_filter", "run", "systematic_resample"]
+__all__ = ["ParticleStep", "particle_filter", "run", "systematic_resample"]
 
 METHOD = "pf"
 
@@ -77,6 +77,77 @@ def systematic_resample(weights: np.ndarray, uniforms: np.ndarray) -> np.ndarray
     return np.minimum(flat - np.arange(rows)[:, None] * count, count - 1)
 
 
+class ParticleStep:
+    """One step of the bootstrap particle filter, the loop body of ``particle_filter``.
+
+    ``step = ParticleStep(H, Q, R, rngs, count, resample_threshold=..., roughening=...)``,
+    then for each step k ``particles, log_w, mean, spread = step(transition, particles, log_w,
+    k, z)`` with particles (B, P, n) and log weights (B, P) of the B batch members (one
+    Generator each in ``rngs``), z (B, m); mean and spread (B, n) the weighted posterior
+    mean and standard deviation before resampling. ``transition(x (*batch, P, n), k)`` is
+    called on the particles in the batch shape ``batch``. The arguments are never changed in
+    place (new arrays are returned); the Generators draw as ``particle_filter`` says. Raises
+    FilterError (the arguments untouched, the Generators advanced by the step's draws).
+    """
+
+    def __init__(self, H: np.ndarray, Q: np.ndarray, R: np.ndarray,
+                 rngs: Sequence[np.random.Generator], count: int, *,
+                 batch: tuple[int, ...] = (), resample_threshold: float = 0.5,
+                 roughening: float = 0.0):
+        if not 0.0 <= resample_threshold <= 1.0:
+            raise ValueError(f"resample_threshold must be in [0, 1], got {resample_threshold}")
+        self.H, self.rngs, self.count, self.batch = H, list(rngs), count, batch
+        self.resample_threshold, self.roughening = resample_threshold, roughening
+        self.q_factor = noise_factor(Q)
+        self.r_inv_factor = np.linalg.inv(np.linalg.cholesky(R))    # L^-1, R = L L^T
+        self.draws = np.empty((len(self.rngs), count, self.q_factor.shape[1]))
+        self.uniforms = np.empty(len(self.rngs))
+
+    def initial_log_weights(self) -> np.ndarray:
+        """Equal weights (B, P) in logs: the first guess's."""
+        return np.full((len(self.rngs), self.count), -np.log(self.count))
+
+    def __call__(self, transition: Transition, particles: np.ndarray, log_w: np.ndarray,
+                 k: int, z: np.ndarray,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Step k: (particles (B, P, n), log_w (B, P)) with z (B, m) -> (particles, log_w,
+        mean (B, n), spread (B, n))."""
+        rngs, count, draws, uniforms = self.rngs, self.count, self.draws, self.uniforms
+        rows, _, n = particles.shape
+        for b, g in enumerate(rngs):  # a loop over seeds for the draws only
+            g.standard_normal(out=draws[b])
+            uniforms[b] = g.random()
+        forecast = transition(particles.reshape(self.batch + (count, n)), k).reshape(
+            rows, count, n)
+        flat = forecast + draws @ self.q_factor.T
+        if not np.all(np.isfinite(flat)):
+            raise FilterError(METHOD, k, "forecast particles are not finite (NaN or inf)")
+        y = (z[:, None, :] - flat @ self.H.T) @ self.r_inv_factor.T   # L^-1 (z - H x_i)
+        with np.errstate(over="ignore"):  # an overflow is -inf: caught just below
+            log_w = log_w - 0.5 * np.sum(y * y, axis=-1)
+        top = log_w.max(axis=-1, keepdims=True)
+        if not np.all(np.isfinite(top)):
+            raise FilterError(METHOD, k, "all particle weights vanished (likelihood underflow)")
+        w = np.exp(log_w - top)
+        w /= w.sum(axis=-1, keepdims=True)
+        with np.errstate(divide="ignore"):  # a weight that underflowed is log 0 = -inf
+            log_w = np.log(w)
+        mu = np.sum(w[..., None] * flat, axis=-2)
+        sd = np.sqrt(np.sum(w[..., None] * (flat - mu[:, None, :]) ** 2, axis=-2))
+        ess = 1.0 / np.sum(w * w, axis=-1)
+        redo = np.flatnonzero(ess < self.resample_threshold * count)
+        if redo.size:
+            idx = systematic_resample(w[redo], uniforms[redo])
+            chosen = np.take_along_axis(flat[redo], idx[..., None], axis=-2)
+            if self.roughening > 0.0:
+                width = chosen.max(axis=-2, keepdims=True) - chosen.min(axis=-2, keepdims=True)
+                jitter = np.stack([rngs[b].standard_normal((count, n)) for b in redo])
+                chosen = chosen + self.roughening * width * count ** (-1.0 / n) * jitter
+            flat[redo] = chosen
+            log_w[redo] = -np.log(count)
+        return flat, log_w, mu, sd
+
+
 def particle_filter(
     transition: Transition,
     H: np.ndarray,
@@ -90,7 +161,7 @@ def particle_filter(
     roughening: float = 0.0,
     keep_ensembles: bool = False,
 ) -> Assimilation:
-    """Bootstrap particle filter over T observations.
+    """Bootstrap particle filter over T observations: ``ParticleStep`` step after step.
 
     transition(x (..., P, n), k) -> (..., P, n) deterministic (the filter adds w ~ N(0, Q));
     H: (m, n); Q: (n, n) PSD, may be singular (``filters.noise_factor``); R: (m, m) SPD;
@@ -123,53 +194,19 @@ def particle_filter(
         )
     if observations.shape[:-2] != batch or observations.shape[-1] != m:
         raise ValueError(f"observations must be {batch + ('T', m)}, got {observations.shape}")
-    if not 0.0 <= resample_threshold <= 1.0:
-        raise ValueError(f"resample_threshold must be in [0, 1], got {resample_threshold}")
     rngs = _generators(rng, batch)
+    step = ParticleStep(H, Q, R, rngs, count, batch=batch,
+                        resample_threshold=resample_threshold, roughening=roughening)
     rows = len(rngs)
-    q_factor = noise_factor(Q)
-    r_inv_factor = np.linalg.inv(np.linalg.cholesky(R))      # L^-1, R = L L^T
     steps = observations.shape[-2]
     flat = particles.reshape(rows, count, n)
     z_flat = observations.reshape(rows, steps, m)
-    log_w = np.full((rows, count), -np.log(count))
+    log_w = step.initial_log_weights()
     mean = np.empty((rows, steps, n))
     spread = np.empty((rows, steps, n))
     kept = np.empty((rows, steps, count, n)) if keep_ensembles else None
-    draws = np.empty((rows, count, q_factor.shape[1]))
-    uniforms = np.empty(rows)
-    for k in range(steps):  # a loop over time (and over seeds for the draws only)
-        for b, g in enumerate(rngs):
-            g.standard_normal(out=draws[b])
-            uniforms[b] = g.random()
-        forecast = transition(flat.reshape(batch + (count, n)), k).reshape(rows, count, n)
-        flat = forecast + draws @ q_factor.T
-        if not np.all(np.isfinite(flat)):
-            raise FilterError(METHOD, k, "forecast particles are not finite (NaN or inf)")
-        y = (z_flat[:, k, None, :] - flat @ H.T) @ r_inv_factor.T   # L^-1 (z - H x_i)
-        with np.errstate(over="ignore"):  # an overflow is -inf: caught just below
-            log_w = log_w - 0.5 * np.sum(y * y, axis=-1)
-        top = log_w.max(axis=-1, keepdims=True)
-        if not np.all(np.isfinite(top)):
-            raise FilterError(METHOD, k, "all particle weights vanished (likelihood underflow)")
-        w = np.exp(log_w - top)
-        w /= w.sum(axis=-1, keepdims=True)
-        with np.errstate(divide="ignore"):  # a weight that underflowed is log 0 = -inf
-            log_w = np.log(w)
-        mu = np.sum(w[..., None] * flat, axis=-2)
-        mean[:, k] = mu
-        spread[:, k] = np.sqrt(np.sum(w[..., None] * (flat - mu[:, None, :]) ** 2, axis=-2))
-        ess = 1.0 / np.sum(w * w, axis=-1)
-        redo = np.flatnonzero(ess < resample_threshold * count)
-        if redo.size:
-            idx = systematic_resample(w[redo], uniforms[redo])
-            chosen = np.take_along_axis(flat[redo], idx[..., None], axis=-2)
-            if roughening > 0.0:
-                width = chosen.max(axis=-2, keepdims=True) - chosen.min(axis=-2, keepdims=True)
-                jitter = np.stack([rngs[b].standard_normal((count, n)) for b in redo])
-                chosen = chosen + roughening * width * count ** (-1.0 / n) * jitter
-            flat[redo] = chosen
-            log_w[redo] = -np.log(count)
+    for k in range(steps):  # a loop over time
+        flat, log_w, mean[:, k], spread[:, k] = step(transition, flat, log_w, k, z_flat[:, k])
         if kept is not None:
             kept[:, k] = flat
     shape = batch + (steps, n)

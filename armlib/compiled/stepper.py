@@ -201,8 +201,13 @@ class Stepper:
         self.buf = None
 
     def __call__(self, ensemble: np.ndarray, k: int, w: np.ndarray, v: np.ndarray,
-                 z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Step k: ensemble (..., N, n) -> (analysed ensemble, mean (..., n), spread (..., n))."""
+                 z: np.ndarray, tau: np.ndarray | None = None,
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Step k: ensemble (..., N, n) -> (analysed ensemble, mean (..., n), spread (..., n)).
+
+        tau: (3, 2) stage torques of this step instead of the transition's tau_stages[k]
+        (``assimilation.NumpyStep``'s argument), or None."""
+        given = tau
         *batch, n_members, n = ensemble.shape
         n_batch = int(np.prod(batch)) if batch else 1
         m = self.H.shape[0]
@@ -220,7 +225,9 @@ class Stepper:
             if ensemble is not self.view:
                 self.view[...] = ensemble
             mode = RK4_FORECAST
-            if self.taus is not None:
+            if given is not None:
+                tau = _writeable(given)
+            elif self.taus is not None:
                 tau = self.taus[k]
             if n_batch == 1 and big:  # one large ensemble: the RK4 by rows in threads
                 rk4, rows, wr = compiled(rk4_rows, RK4_SIG), x[0], w3[0]
@@ -228,7 +235,9 @@ class Stepper:
                                                       self.prm, True), threads.split(n_members))
                 mode = CHECK_FORECAST
         else:
-            np.add(self.transition(ensemble, k), w, out=self.view)
+            forecast = (self.transition(ensemble, k) if given is None
+                        else self.transition(ensemble, k, tau=given))
+            np.add(forecast, w, out=self.view)
         step, prm, dt, sr, exact, H, R = (self.step, self.prm, self.dt, self.sr, self.exact,
                                           self.H, self.R)
 
