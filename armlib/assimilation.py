@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -27,6 +28,7 @@ __all__ = [
     "Method",
     "NoiseStream",
     "NumpyStep",
+    "Online",
     "Problem",
     "Registry",
     "Step",
@@ -99,7 +101,9 @@ class Method:
     "square_root"; None: numpy only). Any other estimator gives ``run(transition, H, Q, R,
     ensemble, observations, rng, **options) -> Assimilation`` (mean, spread (..., T, n)) for a
     whole run instead; options are assimilate's keyword arguments (keep_ensembles,
-    exact_obs_cov, backend).
+    exact_obs_cov, backend); and ``online(transition, H, Q, R, ensemble (N, n), rng)`` ->
+    an ``Online``, the same estimator one observation at a time (``armlib.online``), whose
+    steps the whole run is a loop over; None: it has no per-step form.
     """
 
     name: str
@@ -107,11 +111,32 @@ class Method:
     analysis: Analysis | None = None
     kernel: str | None = None
     run: Callable[..., Assimilation] | None = None
+    online: Callable[..., Online] | None = None
 
     def __post_init__(self) -> None:
         if (self.analysis is None) == (self.run is None):
             raise ValueError(f"method {self.name!r}: a Method gives either an analysis or a "
                              "whole-run function")
+        if self.online is not None and self.run is None:
+            raise ValueError(f"method {self.name!r}: a per-step form (online) belongs to a "
+                             "whole-run function; an analysis runs online as it is")
+
+
+class Online(Protocol):
+    """A reference estimator one observation at a time, for a single run (``Method.online``).
+
+    ``state = online.start()`` is its state before step 0 (a tuple of arrays that no step
+    changes in place); ``state, mean, spread = online(state, transition, k, z)`` is step k with
+    z (m,), mean and spread (n,) (what its whole run gives at step k); ``members(state)`` its
+    ensemble (N, n) (particles) or None. A step may draw from the estimator's Generator.
+    """
+
+    def start(self) -> tuple: ...
+
+    def __call__(self, state: tuple, transition: Transition, k: int, z: np.ndarray,
+                 ) -> tuple[tuple, np.ndarray, np.ndarray]: ...
+
+    def members(self, state: tuple) -> np.ndarray | None: ...
 
 
 class Registry(dict[str, Method]):

@@ -241,12 +241,14 @@ class Stepper:
         step, prm, dt, sr, exact, H, R = (self.step, self.prm, self.dt, self.sr, self.exact,
                                           self.H, self.R)
 
-        def part(lo, hi):
-            return step(x[lo:hi], w3[lo:hi], v3[lo:hi], z2[lo:hi], H, R, tau, prm, dt, mode,
-                        sr, exact, mean[lo:hi], spread[lo:hi])
+        if big:
+            def part(lo, hi):
+                return step(x[lo:hi], w3[lo:hi], v3[lo:hi], z2[lo:hi], H, R, tau, prm, dt,
+                            mode, sr, exact, mean[lo:hi], spread[lo:hi])
 
-        parts = threads.split(n_batch) if big else [(0, n_batch)]
-        status = _first_failure(threads.in_threads(part, parts))
+            status = _first_failure(threads.in_threads(part, threads.split(n_batch)))
+        else:  # one part, in this thread: no hand-over (the online estimator's latency)
+            status = step(x, w3, v3, z2, H, R, tau, prm, dt, mode, sr, exact, mean, spread)
         if status != OK:
             raise maths.FilterError(self.method, k, analysis.cause(status))
         out = tuple(batch) + (n,)
