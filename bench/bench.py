@@ -1,6 +1,6 @@
 """Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
-    python bench/bench.py [--quick] [--section single|scaling|batch|dapper|pipeline ...]
+    python bench/bench.py [--quick] [--section single|scaling|batch|dapper|online|pipeline ...]
                           [--out PATH]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
@@ -33,6 +33,11 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
                (or: python bench/bench.py --dapper-path /tmp/dapper-site --section dapper)
 
            (--no-deps: numpy, scipy and matplotlib stay the environment's.)
+- online:  the online estimator (``armlib.online.Estimator``, backend "numba", two links,
+           N = 300, enkf and enkf_sr) one measurement at a time: the latency of each
+           ``step(z)`` through the Python call over 10,000 steps (median, p99, max), and a
+           simulated 1 kHz control loop (each step starts at its 1 ms tick, sleeping then
+           spinning until it; a miss is a step that ends after its tick + 1 ms), its misses.
 - pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
            work split into kernel start-up, simulation and filtering, recording, figures and
            report rendering (from the executed notebooks' cell durations), then the same
@@ -76,6 +81,7 @@ TARGET_STEP_US = 30.0        # one step, N = 300, single run
 TARGET_SPEEDUP = 5.0         # against the plain vectorized numpy baseline
 TARGET_BATCH_US = 20.0       # per run-step, batched
 TARGET_GROWTH = 1.3          # t(1e5) / t(1e3) at most 1.3 x (1e5 / 1e3)
+TARGET_ONLINE_P99_US = 100.0  # the online estimator's step, p99, N = 300, two links
 #: N -> the least speed-up over DAPPER's EnKF 'PertObs' (its filter alone).
 TARGET_DAPPER = {300: 10.0, 3000: 5.0}
 
@@ -414,6 +420,72 @@ def section_batch(setup, cfg, out):
                                           for k, v in r.items()))
 
 
+# --------------------------------------------------------------- the online estimator
+
+
+def _wait_until(t: float) -> None:
+    """Sleep, then spin, until time.perf_counter() reaches t (the sleep's wake-up is late by
+    up to ~0.1 ms: it ends 0.3 ms early)."""
+    ahead = t - time.perf_counter()
+    if ahead > 3e-4:
+        time.sleep(ahead - 3e-4)
+    while time.perf_counter() < t:
+        pass
+
+
+def section_online(setup, cfg, out):
+    """The online estimator's latency per step and a simulated 1 kHz loop's deadline misses."""
+    from armlib.online import Estimator
+
+    n_members, steps, loop_steps = cfg["online_N"], cfg["online_steps"], cfg["online_loop"]
+    period = 1e-3
+    sc = setup.scenario("free", (max(steps, loop_steps) + 1) * setup.scenario("free").dt)
+    truth_rng, filter_rng = generators(cfg["seed"])
+    truth = simulate(sc, setup.noise, truth_rng)
+    z = truth.z[1:]
+    rows = {}
+    for method in METHODS:
+        est = Estimator(method, sc.transition, setup.noise, n_members,
+                        copy.deepcopy(filter_rng), truth.z[0], backend="numba")
+        for k in range(min(200, steps)):  # warm: kernels loaded, buffers touched
+            est.step(z[k])
+        est.reset()
+        lat = np.empty(steps)
+        for k in range(steps):
+            start = time.perf_counter_ns()
+            est.step(z[k])
+            lat[k] = (time.perf_counter_ns() - start) / 1e3
+        est.reset()
+        misses, late_start, worst = 0, 0, 0.0
+        t0 = time.perf_counter() + 0.01
+        for k in range(loop_steps):
+            tick = t0 + k * period
+            _wait_until(tick)
+            begun = time.perf_counter()
+            est.step(z[k])
+            end = time.perf_counter()
+            late_start += begun - tick > period  # the previous step ran over this tick
+            misses += end > tick + period
+            worst = max(worst, end - tick)
+        rows[method] = {"median_us": float(np.median(lat)),
+                        "p99_us": float(np.percentile(lat, 99)),
+                        "max_us": float(lat.max()), "mean_us": float(lat.mean()),
+                        "steps": steps,
+                        "loop": {"rate_hz": 1 / period, "steps": loop_steps, "misses": misses,
+                                 "late_starts": late_start,
+                                 "worst_finish_after_tick_us": 1e6 * worst}}
+    out["online"] = {"N": n_members, "links": 2, "backend": "numba", "methods": rows,
+                     "load_avg": os.getloadavg()}
+    print(f"\nonline estimator, Estimator(backend='numba').step(z), two links, N = {n_members}: "
+          f"latency per step over {steps} steps (us), and a simulated 1 kHz loop of "
+          f"{loop_steps} steps; load average {os.getloadavg()[0]:.2f}")
+    print(f"{'method':9s}{'median':>9s}{'p99':>9s}{'max':>10s}{'misses':>10s}{'worst':>10s}")
+    for method, r in rows.items():
+        lp = r["loop"]
+        print(f"{method:9s}{r['median_us']:9.1f}{r['p99_us']:9.1f}{r['max_us']:10.1f}"
+              f"{lp['misses']:>6d}/{lp['steps']:<5d}{lp['worst_finish_after_tick_us']:8.0f} us")
+
+
 # ------------------------------------------------------------------------ against DAPPER
 
 
@@ -603,6 +675,14 @@ def verdicts(out):
                   g["time_ratio"] <= limit, f"x{g['time_ratio']:.1f} (limit x{limit:.0f})")
             check(f"{m} memory linear in N", g["memory_ratio"] <= limit,
                   f"x{g['memory_ratio']:.1f} (limit x{limit:.0f})")
+    if "online" in out:
+        for m, r in out["online"]["methods"].items():
+            lp = r["loop"]
+            check(f"online {m} step p99 <= {TARGET_ONLINE_P99_US:g} us (N = "
+                  f"{out['online']['N']}, two links, through the Python call)",
+                  r["p99_us"] <= TARGET_ONLINE_P99_US,
+                  f"{r['p99_us']:.1f} us (median {r['median_us']:.1f}, max {r['max_us']:.0f}; "
+                  f"1 kHz loop: {lp['misses']} of {lp['steps']} deadlines missed)")
     if "pipeline" in out:
         p = out["pipeline"]
         check("make report with nothing changed < 2 s", p["noop_seconds"] < 2.0,
@@ -618,12 +698,14 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "growth_from": 1000, "growth_to": 100_000,
         "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50,
         "dapper": [(300, 200, True), (3000, 100, False)],
+        "online_N": 300, "online_steps": 10_000, "online_loop": 10_000,
         "pipeline_quick": False}
 QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "scaling": [(100, 10), (1000, 10), (10_000, 5)],
          "growth_from": 1000, "growth_to": 10_000,
          "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5,
          "dapper": [(30, 10, True)],
+         "online_N": 30, "online_steps": 200, "online_loop": 100,
          "pipeline_quick": True}
 
 
@@ -631,7 +713,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
     ap.add_argument("--section", action="append",
-                    choices=["single", "scaling", "batch", "dapper", "pipeline"],
+                    choices=["single", "scaling", "batch", "dapper", "online", "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
@@ -644,7 +726,7 @@ def main(argv=None) -> int:
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
-    sections = a.section or ["single", "scaling", "batch", "dapper", "pipeline"]
+    sections = a.section or ["single", "scaling", "batch", "dapper", "online", "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
     warm_up(setup)
@@ -660,7 +742,8 @@ def main(argv=None) -> int:
           f"{' (quick)' if a.quick else ''}")
     for name in sections:
         {"single": section_single, "scaling": section_scaling, "batch": section_batch,
-         "dapper": section_dapper, "pipeline": section_pipeline}[name](setup, cfg, out)
+         "dapper": section_dapper, "online": section_online,
+         "pipeline": section_pipeline}[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start
     print()

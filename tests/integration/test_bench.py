@@ -22,7 +22,8 @@ def _bench_module():
 
 def test_bench_quick_runs_and_writes_every_section(tmp_path):
     out = tmp_path / "bench.json"
-    sections = [a for s in ("single", "scaling", "batch", "dapper") for a in ("--section", s)]
+    sections = [a for s in ("single", "scaling", "batch", "dapper", "online")
+                for a in ("--section", s)]
     proc = subprocess.run([sys.executable, str(ROOT / "bench" / "bench.py"), "--quick",
                            *sections, "--out", str(out)], capture_output=True, text=True,
                           timeout=600)
@@ -35,6 +36,11 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
         assert row["equal_to_per_step"]  # whole_run=False: the same bits, one call a step
         assert data["single"]["floor"]["total_us"][method] > 0  # the floor beside the total
     assert data["single"]["methods"]["enkf"]["filterpy"]["median_us"] > 0
+    for method in ("enkf", "enkf_sr"):  # the online estimator's latency and its 1 kHz loop
+        row = data["online"]["methods"][method]
+        assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
+        assert 0 <= row["loop"]["misses"] <= row["loop"]["steps"]
+    assert any(t["target"].startswith("online enkf_sr step p99") for t in data["targets"])
     assert "PASS" in proc.stdout or "FAIL" in proc.stdout
 
 
