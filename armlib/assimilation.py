@@ -241,8 +241,8 @@ class NoiseStream:
     the first chunk is drawn now, and each step of a chunk draws its share of the next chunk's
     normals (the Generators' streams in the same order, in pieces), and w and v are scaled for
     that step alone; the Generators then run up to one chunk ahead of the steps taken.
-    ``checkpoint`` and ``rewind`` put a stream (and its Generators) back as it was before a
-    step.
+    ``draw_ahead(k)`` draws step k's share before ``at(k)`` (between steps); ``checkpoint``
+    and ``rewind`` put a stream (and its Generators) back as it was before a step.
     """
 
     def __init__(self, rngs: Sequence[np.random.Generator], batch: tuple[int, ...],
@@ -257,7 +257,7 @@ class NoiseStream:
             n, m = q_factor.shape[0], r_factor.shape[0]
             self._out = (np.empty((len(rngs), n_members, n)),
                          np.empty((len(rngs), n_members, m)))
-            self._raw = None
+            self._raw, self._shared = None, -1
             self._next = self._empty_chunk(0)
             self._fill(self._next, self._next[1].shape[1])
             self._swap()
@@ -322,7 +322,9 @@ class NoiseStream:
         self._next = self._empty_chunk(start + k, old)
         self._share = -(-self._next[1].shape[1] // k) if k else 0  # ceil: done in k steps
 
-    def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+    def _advance(self, step: int) -> None:
+        """To ``step``: the next chunk made current at its first step, and ``step``'s share of
+        the chunk after drawn (once)."""
         if not self.start <= step < self._next[0] + self.chunk_size(self._next[0]):
             raise ValueError(f"the noise stream is at step {self.start} .. "
                              f"{self.start + self._size - 1} (horizon {self.steps}), not {step}")
@@ -332,7 +334,19 @@ class NoiseStream:
                                  f"{self._next[0]}")
             self._fill(self._next, self._next[1].shape[1])  # complete already
             self._swap()
-        self._fill(self._next, self._share)
+        if self._shared != step:
+            self._fill(self._next, self._share)
+            self._shared = step
+
+    def draw_ahead(self, step: int) -> None:
+        """Draw ``step``'s share of the normals now, before ``at(step)`` (an ahead stream; in a
+        control loop's idle time between steps): the same normals in the same order, and
+        ``at(step)`` then only scales them."""
+        if self.ahead:
+            self._advance(step)
+
+    def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        self._advance(step)
         i = step - self.start
         w, v = self._out
         for b in range(len(self.rngs)):  # a loop over seeds, never over members
@@ -344,13 +358,14 @@ class NoiseStream:
     def checkpoint(self) -> tuple:
         """The stream's position and its Generators' states, for ``rewind`` (ahead streams)."""
         return ([g.bit_generator.state for g in self.rngs], self.start, self._size,
-                self._raw, self._raw_w, self._raw_v, self._next, self._next[2], self._share)
+                self._raw, self._raw_w, self._raw_v, self._next, self._next[2], self._share,
+                self._shared)
 
     def rewind(self, mark: tuple) -> None:
         """Back to a ``checkpoint``: the same draws come again. Steps still come in order:
         only the normals of the steps at or after the checkpoint's step are used again."""
         states, self.start, self._size, self._raw, self._raw_w, self._raw_v, nxt, done, \
-            self._share = mark
+            self._share, self._shared = mark
         for g, state in zip(self.rngs, states, strict=True):
             g.bit_generator.state = state
         self._next, nxt[2] = nxt, done

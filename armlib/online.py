@@ -25,7 +25,9 @@ The references draw no chunks: for them the horizon only bounds the steps.
 Latency. The first chunk is drawn when the estimator is made (and at ``reset``); each step
 draws its share of the next chunk (``NoiseStream(ahead=True)``: the same normals in the same
 order, spread evenly over the steps), so no step pays for a whole chunk. The Generator hence
-runs up to a chunk ahead of ``assimilate``'s at the same step.
+runs up to a chunk ahead of ``assimilate``'s at the same step. A control loop can take even
+those draws off the step: ``idle()`` after a step (in the time left until the next
+measurement) draws the next step's share, and the next step only scales it.
 
 The torque. ``step(z, tau)`` hands tau to the arm's transition for that one step: shape
 (n_joints,) held over the interval (zero-order hold, what a controller applies), or
@@ -167,6 +169,13 @@ class Estimator:
             return self._x.copy()
         members = self._online.members(self._state)
         return None if members is None else np.array(members)
+
+    def idle(self) -> None:
+        """Use a control loop's idle time: draw the next step's share of the noise now (the
+        ensemble filters; nothing for the references), so that the next ``step`` only scales
+        it. The same normals in the same order: the numbers do not change."""
+        if self.spec.analysis is not None and (self.horizon is None or self._k < self.horizon):
+            self._noise.draw_ahead(self._k)
 
     # -------------------------------------------------------------------------- step
     def _checked_z(self, z: object) -> np.ndarray:

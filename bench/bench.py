@@ -37,7 +37,9 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            N = 300, enkf and enkf_sr) one measurement at a time: the latency of each
            ``step(z)`` through the Python call over 10,000 steps (median, p99, max), and a
            simulated 1 kHz control loop (each step starts at its 1 ms tick, sleeping then
-           spinning until it; a miss is a step that ends after its tick + 1 ms), its misses.
+           spinning until it; a miss is a step that ends after its tick + 1 ms; after each
+           step ``idle()`` draws the next step's noise), its misses. The latency also with
+           ``idle()`` between the timed steps (the step without its normal draws).
 - pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
            work split into kernel start-up, simulation and filtering, recording, figures and
            report rendering (from the executed notebooks' cell durations), then the same
@@ -456,6 +458,13 @@ def section_online(setup, cfg, out):
             est.step(z[k])
             lat[k] = (time.perf_counter_ns() - start) / 1e3
         est.reset()
+        lat_idle = np.empty(steps)  # the same with idle() between the steps (not timed)
+        for k in range(steps):
+            est.idle()
+            start = time.perf_counter_ns()
+            est.step(z[k])
+            lat_idle[k] = (time.perf_counter_ns() - start) / 1e3
+        est.reset()
         misses, late_start, worst = 0, 0, 0.0
         t0 = time.perf_counter() + 0.01
         for k in range(loop_steps):
@@ -464,6 +473,7 @@ def section_online(setup, cfg, out):
             begun = time.perf_counter()
             est.step(z[k])
             end = time.perf_counter()
+            est.idle()  # the next step's draws, in the time left until the next tick
             late_start += begun - tick > period  # the previous step ran over this tick
             misses += end > tick + period
             worst = max(worst, end - tick)
@@ -471,6 +481,9 @@ def section_online(setup, cfg, out):
                         "p99_us": float(np.percentile(lat, 99)),
                         "max_us": float(lat.max()), "mean_us": float(lat.mean()),
                         "steps": steps,
+                        "with_idle": {"median_us": float(np.median(lat_idle)),
+                                      "p99_us": float(np.percentile(lat_idle, 99)),
+                                      "max_us": float(lat_idle.max())},
                         "loop": {"rate_hz": 1 / period, "steps": loop_steps, "misses": misses,
                                  "late_starts": late_start,
                                  "worst_finish_after_tick_us": 1e6 * worst}}
@@ -479,11 +492,14 @@ def section_online(setup, cfg, out):
     print(f"\nonline estimator, Estimator(backend='numba').step(z), two links, N = {n_members}: "
           f"latency per step over {steps} steps (us), and a simulated 1 kHz loop of "
           f"{loop_steps} steps; load average {os.getloadavg()[0]:.2f}")
-    print(f"{'method':9s}{'median':>9s}{'p99':>9s}{'max':>10s}{'misses':>10s}{'worst':>10s}")
+    print(f"{'method':22s}{'median':>9s}{'p99':>9s}{'max':>10s}   1 kHz loop (with idle())")
     for method, r in rows.items():
-        lp = r["loop"]
-        print(f"{method:9s}{r['median_us']:9.1f}{r['p99_us']:9.1f}{r['max_us']:10.1f}"
-              f"{lp['misses']:>6d}/{lp['steps']:<5d}{lp['worst_finish_after_tick_us']:8.0f} us")
+        lp, idle = r["loop"], r["with_idle"]
+        print(f"{method + ' step':22s}{r['median_us']:9.1f}{r['p99_us']:9.1f}{r['max_us']:10.1f}"
+              f"   {lp['misses']} of {lp['steps']} deadlines missed, worst finish "
+              f"{lp['worst_finish_after_tick_us']:.0f} us after its tick")
+        print(f"{method + ' step after idle()':22s}{idle['median_us']:9.1f}{idle['p99_us']:9.1f}"
+              f"{idle['max_us']:10.1f}")
 
 
 # ------------------------------------------------------------------------ against DAPPER
@@ -683,6 +699,10 @@ def verdicts(out):
                   r["p99_us"] <= TARGET_ONLINE_P99_US,
                   f"{r['p99_us']:.1f} us (median {r['median_us']:.1f}, max {r['max_us']:.0f}; "
                   f"1 kHz loop: {lp['misses']} of {lp['steps']} deadlines missed)")
+            idle = r["with_idle"]
+            check(f"online {m} step p99 <= {TARGET_ONLINE_P99_US:g} us with idle() between "
+                  "steps", idle["p99_us"] <= TARGET_ONLINE_P99_US,
+                  f"{idle['p99_us']:.1f} us (median {idle['median_us']:.1f})")
     if "pipeline" in out:
         p = out["pipeline"]
         check("make report with nothing changed < 2 s", p["noop_seconds"] < 2.0,

@@ -82,6 +82,26 @@ def test_no_horizon_equals_assimilate_over_a_multiple_of_the_chunk(setup, method
     _same_bits(spread, ref.spread)
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_idle_draws_ahead_without_changing_the_numbers(setup, backend):
+    sc, truth, state = _problem(setup, "free", 130)
+    n_ = setup.noise
+    plain = Estimator("enkf_sr", sc.transition, n_, N, _rng(state), truth.z[0],
+                      backend=backend, horizon=130)
+    eager = Estimator("enkf_sr", sc.transition, n_, N, _rng(state), truth.z[0],
+                      backend=backend, horizon=130)
+    for k in range(130):
+        eager.idle()
+        if k % 7 == 0:
+            eager.idle()  # twice: the share is drawn once
+        if k in (10, 64):  # a failed step after idle() is rewound to after it
+            with np.errstate(all="ignore"), pytest.raises(FilterError):
+                eager.step(truth.z[k + 1], np.full(2, 1e300))
+        _same_bits(eager.step(truth.z[k + 1]).mean, plain.step(truth.z[k + 1]).mean)
+    eager.idle()  # past the horizon: nothing
+    assert eager.rng.bit_generator.state == plain.rng.bit_generator.state
+
+
 def test_a_torque_held_over_the_interval_is_three_equal_stages(setup):
     sc, truth, state = _problem(setup, "free", 20)
     bare, n_ = ArmTransition(sc.arm, sc.dt), setup.noise
