@@ -355,9 +355,11 @@ class NoiseStream:
         shape = self.batch + (self.n_members,)
         return w.reshape(shape + w.shape[-1:]), v.reshape(shape + v.shape[-1:])
 
-    def checkpoint(self) -> tuple:
-        """The stream's position and its Generators' states, for ``rewind`` (ahead streams)."""
-        return ([g.bit_generator.state for g in self.rngs], self.start, self._size,
+    def checkpoint(self, step: int) -> tuple:
+        """The stream's position before ``at(step)``, for ``rewind`` (ahead streams), with its
+        Generators' states if that call will draw (not once ``draw_ahead(step)`` has)."""
+        states = None if self._shared == step else [g.bit_generator.state for g in self.rngs]
+        return (states, self.start, self._size,
                 self._raw, self._raw_w, self._raw_v, self._next, self._next[2], self._share,
                 self._shared)
 
@@ -366,7 +368,7 @@ class NoiseStream:
         only the normals of the steps at or after the checkpoint's step are used again."""
         states, self.start, self._size, self._raw, self._raw_w, self._raw_v, nxt, done, \
             self._share, self._shared = mark
-        for g, state in zip(self.rngs, states, strict=True):
+        for g, state in zip(self.rngs, states or (), strict=states is not None):
             g.bit_generator.state = state
         self._next, nxt[2] = nxt, done
 

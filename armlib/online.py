@@ -227,7 +227,7 @@ class Estimator:
         z = self._checked_z(z)
         stages = self._stage_torques(tau, k)
         if self.spec.analysis is not None:
-            mark = self._noise.checkpoint()
+            mark = self._noise.checkpoint(k)
             try:
                 w, v = self._noise.at(k)
                 x, mean, spread = self._step(self._x, k, w, v, z, tau=stages)
