@@ -12,10 +12,11 @@
 # ---
 
 # %% [markdown]
-# # Calibration: the unstated noise levels fitted to the paper's EnKF RMSE
+# # Calibration: the unstated set-up fitted to the paper's EnKF RMSE
 #
-# `armlib.calibration.fit`: least squares on the logarithms of the parameters of
-# `params/study.yaml`'s `calibration` section, so that the Monte Carlo mean RMSE of omega1 and
+# `armlib.calibration.fit`: least squares on the logarithms of the magnitudes of the parameters
+# of `params/study.yaml`'s `calibration` section (by default the truth's initial velocities,
+# the noise kept at `params/noise.yaml`'s values), so that the Monte Carlo mean RMSE of omega1 and
 # omega2 of the EnKF at the paper's ensemble size (over every analysis step, like the paper's
 # single number) equals the paper's Table 1, on fixed seeds (a deterministic objective). Then
 # Table 1's cells and the reference estimators are run again under the calibrated set-up, on
@@ -23,8 +24,8 @@
 # scores like `mc.npz`) through `armlib.pipeline.results` (a `Calibration`).
 
 # %% tags=["parameters"]
-calibration = {"parameters": ["r_sd", "q_sd"], "start": [0.005, 0.001],
-               "lower": [0.0002, 0.00001], "upper": [0.25, 0.05], "method": "enkf",
+calibration = {"parameters": ["omega0_1", "omega0_2"], "start": [1.0, -1.0],
+               "lower": [0.02, -5.0], "upper": [5.0, -0.02], "method": "enkf",
                "ensemble_size": 200, "seeds": [1000, 1001, 1002], "max_evaluations": 10}
 targets = [0.02351, 0.0352]  # the paper's RMSE omega1, omega2 of that cell
 cells = [{"method": "enkf", "ensemble_size": 200},  # run under the calibrated set-up
@@ -67,6 +68,8 @@ for name, v, sd, bound in zip(fit.names, fit.values, fit.sd, fit.at_bound, stric
     print(f"{name} = {v:.4g} ± {sd:.2g}{' (at its bound)' if bound else ''}")
 print(f"model {fit.model} vs targets {fit.targets}: residual {fit.residual} "
       f"({fit.evaluations} evaluations, {fit_seconds:.0f} s; {fit.message})")
+print(f"Jacobian condition number {fit.condition:.3g}"
+      + (" (near-singular)" if fit.near_singular else ""))
 
 # %%
 calibrated = params.variant(setup, **dict(zip(names, map(float, fit.values), strict=True)))

@@ -76,9 +76,11 @@ refs = setup.references
 pf_cell = ("pf", max(refs.pf_particles))
 ref_cells = [(m, refs.ensemble_size) for m in refs.methods] + [pf_cell]
 d = params.default_point(setup)
+fitted = [(pc.method, pc.ensemble_size) for pc in results.paper_cells(setup.paper)
+          if results.cell_name(pc.method, pc.ensemble_size) == setup.calibration.targets]
 lines = summary({"default": mcs} | ({"calibrated": cal.cells} if cal else {}), setup.paper,
                 pairing, points, cal.fit if cal else None, ref_cells, pf_cell,
-                study=study_pairing)
+                study=study_pairing, fitted=fitted)
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())} Monte Carlo "
              f"executions: {', '.join(mcs.names())}; {len(points)} study grid points</p>"))
 
@@ -86,8 +88,8 @@ display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())
 # ## Summary: what was reproduced, and what was not
 #
 # Computed from the results below (`armlib.pipeline.summary`): the *default* set-up is
-# `params/`'s, the *calibrated* one has the noise levels fitted so that our EnKF at 200 members
-# matches the paper's RMSE; the scanned set-up is the study's grid. A verdict is *supported*
+# `params/`'s, the *calibrated* one has the truth's initial velocities fitted so that our EnKF
+# at 200 members matches the paper's RMSE (its other numbers are then predictions); the scanned set-up is the study's grid. A verdict is *supported*
 # when the whole 95 % interval of the paired mean difference lies on the paper's side of zero.
 
 # %%
@@ -152,24 +154,33 @@ plt.show()
 
 # %%
 display(HTML(tables.pf_table(mcs, pf_cell[0])))
+display(HTML(f"<p>{tables.pf_convergence_text(claims.pf_convergence(mcs, pf_cell[0]))}</p>"))
 if figures.pf_figure(mcs, pf_cell[0]) is not None:
     plt.show()
 
 # %% [markdown]
 # ## The calibrated set-up
 #
-# The paper states no noise level. `armlib.calibration.fit` fits the two parameters of
-# `params/study.yaml`'s `calibration` section (by default the angles' measurement noise sd and
-# the velocities' first-guess spread: two parameters for the two targets, the two that set
-# the initial transient, which dominates the all-steps RMSE; the process noise and the RMSE
-# window are mapped by the study below) so that the Monte Carlo mean RMSE of our EnKF at 200
-# members over every analysis step equals the paper's Table 1 (least squares on the
-# logarithms, fixed seeds). Then Table 1, every claim and the references again under that
-# set-up, on the same seeds.
+# The paper states neither its noise levels nor the truth's initial state. Almost all of the
+# all-steps RMSE is the initial transient, from the first guess (velocity 0) to the true
+# initial velocity, so each joint's RMSE is set mostly by its own initial velocity.
+# `armlib.calibration.fit` fits the parameters of `params/study.yaml`'s `calibration` section
+# (by default the two initial velocities omega0_1, omega0_2: one per target; the noise stays at
+# `params/noise.yaml`'s physical values) so that the Monte Carlo mean RMSE of our EnKF at 200
+# members over every analysis step equals the paper's EnKF N = 200 cell (least squares on the
+# logarithms of the magnitudes, fixed seeds). Then Table 1, every claim and the references
+# again under that set-up, on the same seeds: the paper's other three cells and its
+# differences are then *predictions* of the calibrated model, tested below.
 
 # %%
 if cal is not None:
     display(HTML(tables.fit_table(cal)))
+    predicted = claims.predictions(cal.cells, setup.paper, pairing, fitted)
+    display(HTML(tables.predictions_table(
+        predicted, caption="The calibrated model's predictions: the paper's Table 1 values "
+        "and RMSE differences against ours under the calibrated set-up (the fitted cell "
+        "marked; RMSE in rad/s over every step; the paper's numbers are single runs, so the "
+        "last column asks whether one of our runs could give them)")))
     display(HTML(tables.mc_table1(cal.cells, setup.paper, "free", table_methods, table_sizes,
                                   references=ref_cells, pf=pf_cell,
                                   title="Table 1 under the calibrated set-up")))
@@ -177,6 +188,12 @@ if cal is not None:
     display(HTML(cal_table))
     display(HTML(tables.claims_table(cal.cells, "free", pairing, setup.paper,
                                      score="rmse_burn_in", window=" after the burn-in")[0]))
+    display(HTML(tables.pf_table(cal.cells, pf_cell[0]).replace(
+        "Particle-filter convergence", "Particle-filter convergence under the calibrated "
+        "set-up")))
+    display(HTML(f"<p>Under the calibrated set-up: "
+                 f"{tables.pf_convergence_text(claims.pf_convergence(cal.cells, pf_cell[0]))}"
+                 "</p>"))
 else:
     cal_verdicts = []
     display(HTML("<p>No calibration yet.</p>"))
@@ -185,16 +202,17 @@ else:
 # ## Where do the paper's claims hold? The parameter study
 #
 # At every grid point of `params/study.yaml` (the noise levels, the first-guess spread, the
-# time step: what the paper leaves unstated), a Monte Carlo of EnKF and EnKF-SR at each
+# time step, the truth's initial velocities and angles: what the paper leaves unstated), a
+# Monte Carlo of EnKF and EnKF-SR at each
 # ensemble size on common random numbers, scored over every analysis step and after the
 # burn-in. First the mean RMSE at 200 members, then each claim's paired mean difference with
 # its verdict; the paper's own difference is the black contour (where our mean equals it) and
 # a + in the cells whose 95 % interval contains it.
 
 # %%
-study_maps = [("r_sd", "q_sd", {"guess_omega_sd": d.guess_omega_sd, "dt": d.dt}),
-              ("r_sd", "guess_omega_sd", {"q_sd": d.q_sd, "dt": d.dt})]
-for x, y, fixed in study_maps:
+study_maps = [("r_sd", "q_sd"), ("r_sd", "guess_omega_sd"), ("omega0_1", "omega0_2")]
+for x, y in study_maps:
+    fixed = {k: v for k, v in d.as_dict().items() if k not in (x, y)}
     for window in claims.WINDOWS:
         fig = figures.rmse_maps(points, x, y, fixed, window, study_pairing.ours[0],
                                 study_pairing.methods, paper=setup.paper)
@@ -203,8 +221,9 @@ for x, y, fixed in study_maps:
         fig = figures.claim_maps(points, x, y, fixed, window, setup.paper, study_pairing)
         if fig is not None:
             plt.show()
-display(HTML(tables.dt_table(points, {"r_sd": d.r_sd, "q_sd": d.q_sd,
-                                      "guess_omega_sd": d.guess_omega_sd}, study_pairing)))
+display(HTML(tables.dt_table(points, d.as_dict(), study_pairing)))
+for axis in ("theta0_1", "theta0_2"):
+    display(HTML(tables.scan_table(points, axis, d.as_dict(), study_pairing)))
 
 # %% [markdown]
 # ### Does the ensemble know how wrong it is? Spread against error

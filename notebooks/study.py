@@ -15,14 +15,16 @@
 # # Parameter study: a group of grid points
 #
 # Each grid point is a set-up the paper leaves open (the angles' measurement noise sd, the
-# velocities' process noise sd per step, the velocities' first-guess spread, the time step),
+# velocities' process noise sd per step, the velocities' first-guess spread, the time step, the
+# free arm's initial velocities and angles per joint),
 # derived from `params/` by `params.variant`. At each point, a Monte Carlo of every method and
 # ensemble size of `params/study.yaml` on the `free` scenario, on the same seeds (common random
 # numbers), scored over every analysis step and after the burn-in (RMSE, (S, 4) per seed).
 # Writes `study.npz` and `study.json` through `armlib.pipeline.results` (a `Study`).
 
 # %% tags=["parameters"]
-points = [{"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0, "dt": 0.01}]
+points = [{"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0, "dt": 0.01, "omega0_1": 1.0,
+           "omega0_2": -1.0, "theta0_1": 0.7853981633974483, "theta0_2": 1.5707963267948966}]
 methods = ["enkf", "enkf_sr"]
 ensemble_sizes = [20, 200]
 seeds = [1000, 1001, 1002, 1003]

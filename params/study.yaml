@@ -1,10 +1,10 @@
 # The parameter study, the calibration and the reference estimators (docs/setup.md, "The study").
-# The paper states none of the noise levels, the first-guess spread, the time step or the RMSE
-# window; the study maps the paper's claims over them. Every grid point is a Monte Carlo of each
+# The paper states none of the noise levels, the first-guess spread, the time step, the RMSE
+# window or the truth's initial state; the study maps the paper's claims over them. Every grid point is a Monte Carlo of each
 # method and ensemble size on the `free` scenario, on the seeds of runs.yaml's monte_carlo
 # (first_seed, first_seed + 1, ...: common random numbers with Table 1).
 study:
-  grid:           {value: maps, unit: "1", source: "assumed: 'maps': the 2-D maps R sd x Q sd and R sd x guess spread (the other parameters at noise.yaml's and scenario.yaml's values) plus a 1-D scan of dt; 'full': every combination of the four lists (expensive: their product)"}
+  grid:           {value: maps, unit: "1", source: "assumed: 'maps': the 2-D maps R sd x Q sd, R sd x guess spread and omega0_1 x omega0_2 (the other parameters at noise.yaml's and scenario.yaml's values) plus 1-D scans of dt, theta0_1 and theta0_2; 'full': every combination of the lists (expensive: their product)"}
   methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
   ensemble_sizes: {value: [20, 200, 300], unit: members, source: "paper Table 1 (200, 300), and 20 to show a small ensemble"}
   seeds:          {value: 30, unit: runs, source: "assumed: seeds per grid point, enough for the paired differences' 95 % intervals"}
@@ -13,11 +13,15 @@ study:
   q_sd:           {value: [0.0001, 0.001, 0.01], unit: rad/s per step, source: "assumed: velocity process noise sd per step, log-spaced around noise.yaml's 0.001"}
   guess_omega_sd: {value: [0.1, 1.0, 3.0], unit: rad/s, source: "assumed: first-guess spread of the velocities, around noise.yaml's 1.0"}
   dt:             {value: [0.002, 0.01, 0.05], unit: s, source: "assumed: time steps around scenario.yaml's 0.01 (0.002 rather than 0.001: half the cost), horizon kept; Q stays per step"}
+  omega0_1:       {value: [0.3, 0.6, 1.0], unit: rad/s, source: "assumed: the free arm's initial shoulder velocity (the truth's; the first guess stays at 0), from scenario.yaml's 1.0 down to where the paper's EnKF omega1 RMSE lies"}
+  omega0_2:       {value: [-1.5, -1.0, -0.5], unit: rad/s, source: "assumed: the free arm's initial elbow velocity, around scenario.yaml's -1.0"}
+  theta0_1:       {value: [0.0, 0.7853981633974483, 1.5707963267948966], unit: rad, source: "assumed: the initial shoulder angle, 0, 45 (scenario.yaml's) and 90 deg: a short scan"}
+  theta0_2:       {value: [0.7853981633974483, 1.5707963267948966, 2.356194490192345], unit: rad, source: "assumed: the initial elbow angle, 45, 90 (scenario.yaml's) and 135 deg: a short scan"}
 calibration:
-  parameters: {value: [r_sd, guess_omega_sd], unit: "1", source: "assumed: the two parameters that move the all-steps RMSE most (the study's maps: it is the initial transient's, set by the measurement noise and the first-guess spread; Q sd below 1e-3 hardly moves it)"}
-  start:      {value: [0.005, 1.0], unit: "rad, rad/s per step, rad/s", source: "assumed: noise.yaml's levels, in the order of parameters (units: r_sd rad, q_sd rad/s per step, guess_omega_sd rad/s)"}
-  lower:      {value: [0.0002, 0.02], unit: "rad, rad/s per step, rad/s", source: "assumed: bounds of the fit, about 5 times beyond the study's range"}
-  upper:      {value: [0.25, 20.0], unit: "rad, rad/s per step, rad/s", source: "assumed: bounds of the fit, about 5 times beyond the study's range"}
+  parameters: {value: [omega0_1, omega0_2], unit: "1", source: "assumed: the truth's initial velocities: 96-98 % of the all-steps error is the first tenth of a second, the transient from the first guess (velocity 0) to the true velocity, so each joint's RMSE is set mostly by its own initial velocity (identifiable: one per target); the noise stays at noise.yaml's physical values"}
+  start:      {value: [1.0, -1.0], unit: "rad, rad/s per step, rad/s", source: "assumed: scenario.yaml's free.omega0, in the order of parameters (units: r_sd rad, q_sd rad/s per step, guess_omega_sd and omega0_j rad/s, theta0_j rad)"}
+  lower:      {value: [0.02, -5.0], unit: "rad, rad/s per step, rad/s", source: "assumed: bounds of the fit, each of its start's sign (the fit keeps the direction of each joint's motion), beyond the study's range"}
+  upper:      {value: [5.0, -0.02], unit: "rad, rad/s per step, rad/s", source: "assumed: bounds of the fit, each of its start's sign, beyond the study's range"}
   targets:       {value: enkf-200, unit: "1", source: "paper Table 1: the cell of paper.yaml whose RMSE omega1, omega2 the fit must match"}
   method:        {value: enkf, unit: "1", source: "paper Table 1: the method of that cell"}
   ensemble_size: {value: 200, unit: members, source: "paper Table 1"}

@@ -20,10 +20,10 @@ import numpy as np
 from armlib.metrics import mean_interval, verdict
 from armlib.pipeline.results import METHOD_LABELS, Cell, Cells, Records, paper_cells
 
-__all__ = ["REPRODUCED_WITHIN", "STATES", "TIME", "WINDOWS", "Comparison", "Outcome", "Pairing",
-           "SeedMismatch", "best_match", "comparisons", "evaluate", "max_deviation", "paired",
-           "pf_ratio",
-           "pairing", "paper_difference", "sr_advantage"]
+__all__ = ["PF_PLATEAU", "REPRODUCED_WITHIN", "STATES", "TIME", "WINDOWS", "Comparison",
+           "Outcome", "Pairing", "PfConvergence", "Prediction", "SeedMismatch", "best_match",
+           "comparisons", "evaluate", "max_deviation", "paired", "pairing", "paper_difference",
+           "pf_convergence", "pf_ratio", "predictions", "sr_advantage"]
 
 #: RMSE window -> score key: every analysis step, or after study.yaml's burn-in
 WINDOWS = {"all steps": "rmse", "after the burn-in": "rmse_burn_in"}
@@ -33,6 +33,9 @@ STATES = ((2, "ω1"), (3, "ω2"))
 TIME = "time"
 #: A mean RMSE "reproduces" the paper's value within this relative deviation
 REPRODUCED_WITHIN = 0.05
+#: The particle filter's mean RMSE has reached its plateau when going from its second-largest
+#: particle count to its largest changes it by at most this fraction (each state, each window)
+PF_PLATEAU = 0.05
 
 
 class SeedMismatch(ValueError):
@@ -245,3 +248,111 @@ def pf_ratio(cell: Cell, pf: Cell, score: str = "rmse") -> np.ndarray:
     if not np.array_equal(cell.seeds[:n], pf.seeds[:n]):
         raise SeedMismatch("the particle filter's seeds are not the first of the cell's")
     return cell.scores[score][:n, 2:].mean(0) / pf.scores[score][:n, 2:].mean(0)
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """One of the paper's numbers against ours: a Table 1 value (``kind`` "cell": a mean RMSE)
+    or a claim's difference ("difference": a paired mean difference). role: "fitted" (a
+    calibration target) or "predicted"; mean, [low, high]: our mean and its 95 % interval
+    over n seeds; single_low, single_high: the central 95 % of our single runs (where one run
+    like the paper's falls); deviation: (mean - paper) / |paper|."""
+
+    label: str
+    kind: str
+    role: str
+    paper: float
+    mean: float
+    low: float
+    high: float
+    single_low: float
+    single_high: float
+    n: int
+
+    @property
+    def deviation(self) -> float:
+        """(ours - paper) / |paper|."""
+        return (self.mean - self.paper) / abs(self.paper)
+
+    @property
+    def reproduced(self) -> bool:
+        """Our mean within REPRODUCED_WITHIN of the paper's number."""
+        return abs(self.deviation) <= REPRODUCED_WITHIN
+
+    @property
+    def paper_in_interval(self) -> bool:
+        """The paper's number inside our mean's 95 % interval."""
+        return self.low <= self.paper <= self.high
+
+    @property
+    def paper_in_single_runs(self) -> bool:
+        """The paper's number inside the central 95 % of our single runs."""
+        return self.single_low <= self.paper <= self.single_high
+
+
+def _prediction(label: str, kind: str, role: str, paper: float, x: np.ndarray) -> Prediction:
+    mean, low, high = mean_interval(x)
+    a, b = np.quantile(x, [0.025, 0.975])
+    return Prediction(label, kind, role, float(paper), float(mean), float(low), float(high),
+                      float(a), float(b), len(x))
+
+
+def predictions(cells: Cells, paper: Mapping[str, Any], p: Pairing,
+                fitted: Sequence[tuple[str, int]] = (), scenario: str = "free",
+                score: str = "rmse") -> list[Prediction]:
+    """Every number of the paper's Table 1 (each cell's RMSE omega1, omega2) and every RMSE
+    claim's paper difference against ``cells``: "fitted" for the paper's cells (method, N) in
+    ``fitted``, else "predicted". Cells or scores missing are left out."""
+    out = []
+    for pc in paper_cells(paper):
+        ours = cells.get(method=pc.method, ensemble_size=p.sizes[pc.ensemble_size],
+                         scenario=scenario)
+        if ours is None or score not in ours.scores:
+            continue
+        role = "fitted" if (pc.method, pc.ensemble_size) in set(fitted) else "predicted"
+        for state, w in STATES:
+            out.append(_prediction(f"{METHOD_LABELS[pc.method]} N = {pc.ensemble_size}, RMSE {w}",
+                                   "cell", role, pc.rmse(state), ours.scores[score][:, state]))
+    for c in comparisons(p, time=False):
+        ca = cells.get(method=c.a[0], ensemble_size=c.a[1], scenario=scenario)
+        cb = cells.get(method=c.b[0], ensemble_size=c.b[1], scenario=scenario)
+        theirs = paper_difference(paper, c)
+        if ca is None or cb is None or theirs is None or score not in ca.scores \
+                or score not in cb.scores:
+            continue
+        out.append(_prediction(f"{c.label}, RMSE {dict(STATES)[c.quantity]}", "difference",
+                               "predicted", theirs, paired(ca, cb, c.quantity, score)))
+    return out
+
+
+@dataclass(frozen=True)
+class PfConvergence:
+    """The particle filter's mean RMSE at each particle count: counts (k,), means: window ->
+    (k, 2) mean RMSE of omega1, omega2; change: window -> (2,) the relative change from the
+    second-largest count to the largest (None with one count); plateau: every change at most
+    PF_PLATEAU."""
+
+    counts: tuple[int, ...]
+    means: Mapping[str, np.ndarray]
+    change: Mapping[str, np.ndarray] | None
+
+    @property
+    def plateau(self) -> bool:
+        """Whether the largest count changed every mean RMSE by at most PF_PLATEAU."""
+        return self.change is not None and all(
+            bool(np.all(np.abs(v) <= PF_PLATEAU)) for v in self.change.values())
+
+
+def pf_convergence(cells: Cells, method: str = "pf", scenario: str = "free"
+                   ) -> PfConvergence | None:
+    """The particle filter's convergence in its particle count over the cells of ``method``
+    (on the seeds all its counts share); None without such cells."""
+    chosen = [c for n in cells.sizes(method, scenario)
+              if (c := cells.get(method=method, ensemble_size=n, scenario=scenario)) is not None]
+    if not chosen:
+        return None
+    n = min(len(c.seeds) for c in chosen)
+    means = {w: np.array([c.scores[sc][:n, 2:].mean(0) for c in chosen])
+             for w, sc in WINDOWS.items() if all(sc in c.scores for c in chosen)}
+    change = ({w: m[-1] / m[-2] - 1 for w, m in means.items()} if len(chosen) > 1 else None)
+    return PfConvergence(tuple(c.ensemble_size for c in chosen), means, change)

@@ -27,7 +27,11 @@ __all__ = ["AXES", "claim_maps", "consistency_figure", "energy_figure", "hand_pa
 #: A study parameter -> its axis label
 AXES = {"r_sd": "measurement noise sd of the angles (rad)",
         "q_sd": "process noise sd of the velocities (rad/s per step)",
-        "guess_omega_sd": "first-guess spread of the velocities (rad/s)", "dt": "dt (s)"}
+        "guess_omega_sd": "first-guess spread of the velocities (rad/s)", "dt": "dt (s)",
+        "omega0_1": "the truth's initial shoulder velocity ω0_1 (rad/s)",
+        "omega0_2": "the truth's initial elbow velocity ω0_2 (rad/s)",
+        "theta0_1": "the truth's initial shoulder angle θ0_1 (rad)",
+        "theta0_2": "the truth's initial elbow angle θ0_2 (rad)"}
 
 
 def _method_runs(runs: Records[SingleRun], scenario: str, ensemble_size: int

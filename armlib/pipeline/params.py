@@ -153,8 +153,9 @@ class Limits:
 
 @dataclass(frozen=True)
 class StudyGrid:
-    """study.yaml ``study``: the parameter study's grid ("maps" or "full") over the four lists
-    of levels, the methods, ensemble sizes and seeds at each point, the RMSE's burn-in."""
+    """study.yaml ``study``: the parameter study's grid ("maps" or "full") over the lists of
+    levels (noise, guess spread, time step, the free arm's initial velocities and angles per
+    joint), the methods, ensemble sizes and seeds at each point, the RMSE's burn-in."""
 
     grid: str
     methods: tuple[str, ...]
@@ -165,6 +166,10 @@ class StudyGrid:
     q_sd: tuple[float, ...]  # rad/s per step
     guess_omega_sd: tuple[float, ...]  # rad/s
     dt: tuple[float, ...]  # s
+    omega0_1: tuple[float, ...]  # rad/s
+    omega0_2: tuple[float, ...]  # rad/s
+    theta0_1: tuple[float, ...]  # rad
+    theta0_2: tuple[float, ...]  # rad
 
 
 @dataclass(frozen=True)

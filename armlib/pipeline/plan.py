@@ -131,18 +131,27 @@ def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:
 
 
 def study_groups(setup: params.Setup) -> dict[str, list[params.Point]]:
-    """The study's grid points by execution: one per (dt, R sd) row, named 'dtDT-rR'.
-    Changing a point re-executes its row only; adding an R sd or a dt adds executions."""
+    """The study's grid points by execution: one per (dt, R sd) row, named 'dtDT-rR', at the
+    default initial state; points at another initial velocity one per (dt, R sd, omega0_1)
+    ('dtDT-rR-wW'), at other initial angles one per (dt, R sd, omega0) ('...-theta0').
+    Changing a point re-executes its group only; adding a level adds executions."""
+    d = params.default_point(setup)
     groups: dict[str, list[params.Point]] = {}
     for p in params.study_points(setup):
-        groups.setdefault(f"dt{p.dt:g}-r{p.r_sd:g}", []).append(p)
+        name = f"dt{p.dt:g}-r{p.r_sd:g}"
+        if (p.theta0_1, p.theta0_2) != (d.theta0_1, d.theta0_2):
+            name += f"-w{p.omega0_1:g},{p.omega0_2:g}-theta0"
+        elif (p.omega0_1, p.omega0_2) != (d.omega0_1, d.omega0_2):
+            name += f"-w{p.omega0_1:g}"
+        groups.setdefault(name, []).append(p)
     return groups
 
 
 def calibration_parameters(setup: params.Setup) -> dict[str, Any]:
     """The calibration execution's parameters: the fit (study.yaml's calibration, its seeds
     the first of the Table 1 seeds), its targets (the paper's Table 1 cell), and the cells
-    run under the calibrated set-up (Table 1's methods and sizes, the references)."""
+    run under the calibrated set-up (Table 1's methods and sizes, the references, the particle
+    filter at each of its counts)."""
     cal = params.section_values(setup.calibration)
     first = setup.monte_carlo_options.first_seed
     cell = setup.paper["table1"][cal.pop("targets")]
@@ -151,8 +160,8 @@ def calibration_parameters(setup: params.Setup) -> dict[str, Any]:
     n_seeds = setup.monte_carlo_options.seeds
     refs = [{"method": m, "ensemble_size": ref.ensemble_size,
              "seeds": list(range(first, first + ref.seeds))} for m in ref.methods]
-    refs.append({"method": "pf", "ensemble_size": max(ref.pf_particles),
-                 "seeds": list(range(first, first + ref.pf_seeds))})
+    refs += [{"method": "pf", "ensemble_size": n,  # its convergence under the calibration
+              "seeds": list(range(first, first + ref.pf_seeds))} for n in ref.pf_particles]
     return {"calibration": cal, "targets": [cell["rmse_omega1"], cell["rmse_omega2"]],
             "cells": [{"method": m, "ensemble_size": n} for n in t1.ensemble_sizes
                       for m in t1.methods],

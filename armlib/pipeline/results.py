@@ -176,6 +176,10 @@ class StudyPoint:
     q_sd = property(lambda self: self.point.q_sd)
     guess_omega_sd = property(lambda self: self.point.guess_omega_sd)
     dt = property(lambda self: self.point.dt)
+    omega0_1 = property(lambda self: self.point.omega0_1)
+    omega0_2 = property(lambda self: self.point.omega0_2)
+    theta0_1 = property(lambda self: self.point.theta0_1)
+    theta0_2 = property(lambda self: self.point.theta0_2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -408,7 +412,7 @@ def read_study(folder: str | Path) -> Study:
     with np.load(artifacts.verified(folder, "study.npz")) as data:
         seeds = data["seeds"]
         for row in meta["points"]:
-            point = Point(row["r_sd"], row["q_sd"], row["guess_omega_sd"], row["dt"])
+            point = Point(**{f.name: row[f.name] for f in dataclasses.fields(Point)})
             cells = [Cell(m, n, scenario, seeds,
                           {k: data[f"{row['name']}/{cell_name(m, n)}/{k}"]
                            for k in meta["scores"]})

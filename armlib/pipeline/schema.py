@@ -68,6 +68,14 @@ def nonnegative(x: Any) -> float:
     return v
 
 
+def nonzero(x: Any) -> float:
+    """``x`` as a float if it is a finite number other than 0."""
+    v = _number(x)
+    if v == 0:
+        raise _Bad("a nonzero number")
+    return v
+
+
 def integer(low: int) -> Check:
     """A check of an integer >= ``low`` (not a bool, not a float)."""
     def check(x: Any) -> int:
@@ -173,7 +181,8 @@ MAX_TARGETS = 1000
 TARGETS = vector(None, vector(2), "hand displacements [dx, dy]", most=MAX_TARGETS)
 SIZES = vector(None, integer(2), "integers >= 2", unique=True)
 LEVELS = vector(None, positive, "positive numbers", unique=True)
-BOUNDS = vector(None, positive, "positive numbers", most=len(PARAMETERS))
+VALUES = vector(None, _number, "numbers", unique=True)
+BOUNDS = vector(None, nonzero, "nonzero numbers", most=len(PARAMETERS))
 FIT_UNIT = "rad, rad/s per step, rad/s"
 SCHEMA: dict[str, dict[str, Any]] = {
     "arm.yaml": {
@@ -235,6 +244,10 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "q_sd": Leaf(LEVELS, "rad/s per step"),
             "guess_omega_sd": Leaf(LEVELS, "rad/s"),
             "dt": Leaf(LEVELS, "s"),
+            "omega0_1": Leaf(VALUES, "rad/s"),
+            "omega0_2": Leaf(VALUES, "rad/s"),
+            "theta0_1": Leaf(VALUES, "rad"),
+            "theta0_2": Leaf(VALUES, "rad"),
         },
         "calibration": {
             "parameters": Leaf(choices(PARAMETERS), "1"),
@@ -434,6 +447,10 @@ def check_study(path: Path, v: dict[str, Any], file_duration: float,
             raise ParamsError(f"{path}: key 'calibration.start': got {short(cal['start'])}; "
                               f"expected each start strictly between its bounds ({name}: "
                               f"{lo} < {x0} < {hi})")
+        if not (lo > 0) == (hi > 0):
+            raise ParamsError(f"{path}: key 'calibration.lower': got {short(cal['lower'])}; "
+                              f"expected bounds of one sign, the fit keeps each parameter's "
+                              f"sign ({name}: {lo} and {hi})")
 
 
 def check_duration(duration: Any, dt: float, where: str) -> float:

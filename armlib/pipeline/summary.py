@@ -42,7 +42,39 @@ def _fit_text(fit: Mapping[str, Any]) -> str:
         f"{n} = {v:.3g} ± {s:.2g}" + (" at its bound" if b else "") for n, v, s, b in
         zip(fit["names"], fit["values"], fit["sd"],
             fit.get("at_bound", [False] * len(fit["names"])), strict=True))
-    return where + f"; fit residual {', '.join(f'{100 * r:+.1f} %' for r in fit['residual'])})"
+    cond = fit.get("condition")
+    conditioning = "" if cond is None else (
+        f"; Jacobian condition number {cond:.3g}"
+        + (", near-singular" if fit.get("near_singular") else ""))
+    return (where + f"; fit residual {', '.join(f'{100 * r:+.1f} %' for r in fit['residual'])}"
+            + conditioning + ")")
+
+
+def _predictions_text(cells: Cells, paper: Mapping[str, Any], p: cl.Pairing,
+                      fitted: Sequence[tuple[str, int]]) -> list[str]:
+    """Which of the paper's numbers the set-up of ``cells`` reproduces within
+    REPRODUCED_WITHIN, the fitted ones apart from the predicted ones."""
+    found = cl.predictions(cells, paper, p, fitted)
+    within = f"{100 * cl.REPRODUCED_WITHIN:g} %"
+
+    def names(rows: list[cl.Prediction]) -> str:
+        return "; ".join(f"{f.label} ({100 * f.deviation:+.1f} %)" for f in rows) or "none"
+
+    out = []
+    for role, kind, what in (("fitted", "cell", "fitted Table 1 values"),
+                             ("predicted", "cell", "predicted Table 1 values"),
+                             ("predicted", "difference", "predicted RMSE differences")):
+        rows = [f for f in found if f.role == role and f.kind == kind]
+        if not rows:
+            continue
+        ok = [f for f in rows if f.reproduced]
+        bad = [f for f in rows if not f.reproduced]
+        inside = sum(f.paper_in_single_runs for f in rows)
+        out.append(f"Calibrated set-up, the paper's {what}: {len(ok)} of {len(rows)} within "
+                   f"{within} — reproduced: {names(ok)}; not reproduced: {names(bad)}; the "
+                   f"paper's value inside the central 95 % of our single runs in {inside} of "
+                   f"{len(rows)}.")
+    return out
 
 
 def _references_text(name: str, cells: Cells, p: cl.Pairing, references: Sequence[tuple[str, int]],
@@ -64,6 +96,13 @@ def _references_text(name: str, cells: Cells, p: cl.Pairing, references: Sequenc
                 ratios.append(f"{METHOD_LABELS[m]} {n} "
                               + ", after the burn-in ".join(f"{x[0]:.2f} / {x[1]:.2f}"
                                                             for x in r))
+    conv = cl.pf_convergence(cells, pf[0])
+    plateau = "" if conv is None or conv.change is None else (
+        f" Its convergence in the particle count ({', '.join(map(str, conv.counts))}): "
+        + ("plateaued" if conv.plateau else "not plateaued")
+        + f" (largest relative change from {conv.counts[-2]} to {conv.counts[-1]} "
+        f"particles {100 * max(float(abs(c).max()) for c in conv.change.values()):.1f} %, "
+        f"plateau means at most {100 * cl.PF_PLATEAU:g} %).")
     filters = [c for c in cells if c.method in kalman]
     warn = ""
     if filters:
@@ -76,7 +115,7 @@ def _references_text(name: str, cells: Cells, p: cl.Pairing, references: Sequenc
     return (f"Reference estimators, {name} set-up (mean RMSE ω1 / ω2 over every step, "
             f"PF with {pf[1]} particles): {'; '.join(refs)}. Ratio of each EnKF's "
             f"RMSE to the PF's on the PF's {len(pf_cell.seeds)} seeds (every "
-            f"step, after the burn-in): {'; '.join(ratios)}.{warn}")
+            f"step, after the burn-in): {'; '.join(ratios)}.{plateau}{warn}")
 
 
 def _study_text(points: Records, paper: Mapping[str, Any], p: cl.Pairing) -> list[str]:
@@ -106,8 +145,8 @@ def _study_text(points: Records, paper: Mapping[str, Any], p: cl.Pairing) -> lis
 def summary(tables: Mapping[str, Cells], paper: Mapping[str, Any], p: cl.Pairing,
             points: Records | None = None, fit: Mapping[str, Any] | None = None,
             references: Sequence[tuple[str, int]] = (), pf: tuple[str, int] | None = None,
-            kalman: Sequence[str] = ("ekf", "ukf"), study: cl.Pairing | None = None
-            ) -> list[str]:
+            kalman: Sequence[str] = ("ekf", "ukf"), study: cl.Pairing | None = None,
+            fitted: Sequence[tuple[str, int]] = ()) -> list[str]:
     """The report's opening sentences, every one computed from the results.
 
     tables: set-up name ('default', 'calibrated') -> its Monte Carlo cells (the free scenario's
@@ -115,7 +154,8 @@ def summary(tables: Mapping[str, Cells], paper: Mapping[str, Any], p: cl.Pairing
     study's points (``results.StudyPoint``), whose cells stand for the paper's by ``study``
     (default: ``p``); fit: calibration.json's "fit"; references: the reference cells (method,
     N) and pf the particle filter's among them; kalman: the methods the particle filter is
-    checked against.
+    checked against; fitted: the paper's Table 1 cells (method, N) the calibration fitted (the
+    calibrated set-up's other numbers are its predictions).
     """
     out = []
     theirs = paper_cells(paper)
@@ -141,6 +181,8 @@ def summary(tables: Mapping[str, Cells], paper: Mapping[str, Any], p: cl.Pairing
             f"{pm.rmse_omega1:g} / {pm.rmse_omega2:g}; the largest deviation of the "
             f"eight values is {100 * dev:.0f} % (reproduced means within "
             f"{100 * cl.REPRODUCED_WITHIN:.0f} %).")
+        if name == "calibrated":
+            out += _predictions_text(cells, paper, p, fitted)
         text, k, n = _claims_text(cells, "method", paper, p)
         out.append(f"{METHOD_LABELS[mod]} lower than {METHOD_LABELS[base]}, {name} set-up: "
                    f"{'reproduced' if k == n and n else 'not reproduced'} — {text}.")

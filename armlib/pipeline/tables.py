@@ -23,8 +23,9 @@ from armlib.pipeline.results import (
     paper_cells,
 )
 
-__all__ = ["Raw", "bench_table", "claims_table", "dt_table", "fit_table", "html_table",
-           "map_grid", "mc_table1", "pf_table", "table1"]
+__all__ = ["SCAN_HEADS", "Raw", "bench_table", "claims_table", "dt_table", "fit_table",
+           "fit_diagnosis", "html_table", "map_grid", "mc_table1", "pf_convergence_text",
+           "pf_table", "predictions_table", "scan_table", "table1"]
 
 
 class Raw(str):
@@ -223,17 +224,26 @@ def map_grid(points: Records, x: str, y: str, fixed: Mapping[str, float]
     return xs, ys, found
 
 
-def dt_table(points: Records, fixed: Mapping[str, float], p: cl.Pairing) -> str:
-    """The dt scan: per dt and window, mean RMSE of both methods at our smallest size
-    standing for the paper's, and each claim's paired mean difference and verdict."""
-    xs, _, found = map_grid(points, "dt", "r_sd", fixed)
+#: A scanned study parameter -> its column head
+SCAN_HEADS = {"dt": "dt (s)", "theta0_1": "θ0_1 (rad)", "theta0_2": "θ0_2 (rad)",
+              "omega0_1": "ω0_1 (rad/s)", "omega0_2": "ω0_2 (rad/s)", "r_sd": "R sd (rad)",
+              "q_sd": "Q sd (rad/s per step)", "guess_omega_sd": "guess spread (rad/s)"}
+
+
+def scan_table(points: Records, axis: str, fixed: Mapping[str, float], p: cl.Pairing,
+               caption: str = "") -> str:
+    """A 1-D scan of the study along ``axis`` at the points with ``fixed`` values: per value
+    and window, mean RMSE of both methods at our smallest size standing for the paper's, and
+    each claim's paired mean difference and verdict."""
+    found = {getattr(r, axis): r for r in points
+             if all(np.isclose(getattr(r, k), v) for k, v in fixed.items() if k != axis)}
     small = p.ours[0]
     groups = list(dict.fromkeys(c.label for c in cl.comparisons(p, time=False)))
     rows = []
-    for dt in xs:
-        r = next(v for k, v in found.items() if k[0] == dt)
+    for value in sorted(found):
+        r = found[value]
         for window, score in cl.WINDOWS.items():
-            row = [f"{dt:g}", window]
+            row = [f"{value:.4g}", window]
             for m in p.methods:
                 c = r.cells.get(method=m, ensemble_size=small)
                 row.append("—" if c is None else f"{c.scores[score][:, 2].mean():.4f} / "
@@ -244,13 +254,19 @@ def dt_table(points: Records, fixed: Mapping[str, float], p: cl.Pairing) -> str:
                 row.append(" / ".join("—" if o is None else f"{o.mean * 1e3:+.2f} "
                                       f"{o.verdict.split(' ')[0]}" for o in found_c))
             rows.append(row)
-    return html_table(["dt (s)", "window", *[f"{METHOD_LABELS[m]} {small}"
-                                             + (" RMSE ω1 / ω2" if i == 0 else "")
-                                             for i, m in enumerate(p.methods)],
+    return html_table([SCAN_HEADS.get(axis, axis), "window",
+                       *[f"{METHOD_LABELS[m]} {small}" + (" RMSE ω1 / ω2" if i == 0 else "")
+                         for i, m in enumerate(p.methods)],
                        *[f"{g} (×1e-3; ω1 / ω2)" for g in groups]], rows,
-                      caption="The time-step scan at the default noise and guess spread "
-                      "(Q per step unchanged): mean RMSE and the claims' paired mean "
-                      "differences with verdicts")
+                      caption=caption or f"The scan of {axis} at the default of the rest: mean "
+                      "RMSE and the claims' paired mean differences with verdicts")
+
+
+def dt_table(points: Records, fixed: Mapping[str, float], p: cl.Pairing) -> str:
+    """The dt scan (``scan_table`` along dt)."""
+    return scan_table(points, "dt", fixed, p, caption="The time-step scan at the default noise, "
+                      "guess spread and initial state (Q per step unchanged): mean RMSE and the "
+                      "claims' paired mean differences with verdicts")
 
 
 def fit_table(calibration: Calibration) -> str:
@@ -271,7 +287,67 @@ def fit_table(calibration: Calibration) -> str:
         ["", "target (paper)", "ours at the optimum (mean ± s.e.)", "residual"], rows,
         caption=f"The fit: {METHOD_LABELS[cal['method']]} N = {cal['ensemble_size']}, "
         f"{len(cal['seeds'])} seeds, every analysis step; {fit['evaluations']} Monte Carlo "
-        f"evaluations, {html.escape(fit['message'])}")
+        f"evaluations, {html.escape(fit['message'])}") + Raw(
+        f"<p>{html.escape(fit_diagnosis(fit))}</p>")
+
+
+def fit_diagnosis(fit: Mapping[str, Any]) -> str:
+    """The fit's well-posedness in words: the parameters on a bound, the Jacobian's condition
+    number and whether it is near-singular (``calibration.NEAR_SINGULAR``)."""
+    bound = [n for n, b in zip(fit["names"], fit["at_bound"], strict=True) if b]
+    cond = float(fit["condition"])
+    out = ("No parameter ended on a bound. " if not bound else
+           f"On a bound (the fit wanted to go further; its value is then no estimate): "
+           f"{', '.join(bound)}. ")
+    out += (f"The Jacobian (relative residuals by log |value|) has condition number "
+            f"{cond:.3g}: ")
+    out += (f"near-singular (above {NEAR_SINGULAR:g}): the targets hardly tell some "
+            f"combination of {', '.join(fit['names'])} apart, and their uncertainties are "
+            "unreliable." if fit["near_singular"] else
+            f"well-conditioned (at most {NEAR_SINGULAR:g}): the targets tell the parameters "
+            "apart.")
+    worst = max(abs(r) for r in fit["residual"])
+    out += (f" The largest residual is {100 * worst:.2g} % "
+            + ("(within " if worst <= cl.REPRODUCED_WITHIN else "(beyond ")
+            + f"{100 * cl.REPRODUCED_WITHIN:g} %).")
+    return out
+
+
+def predictions_table(found: Sequence[cl.Prediction], caption: str = "") -> str:
+    """The paper's numbers against ours (``claims.predictions``): fitted or predicted, our
+    mean with its 95 % interval, the central 95 % of single runs, the relative deviation and
+    the tests (within REPRODUCED_WITHIN; the paper's value inside each range)."""
+    def yes(b: bool) -> str:
+        return "yes" if b else "no"
+
+    rows = [[f.label, f.role, f"{f.paper:+.5f}" if f.kind == "difference" else f"{f.paper:g}",
+             f"{f.mean:.5f} [{f.low:.5f}, {f.high:.5f}]",
+             f"[{f.single_low:.5f}, {f.single_high:.5f}]", f"{100 * f.deviation:+.1f} %",
+             yes(f.reproduced), yes(f.paper_in_interval), yes(f.paper_in_single_runs)]
+            for f in found]
+    within = f"{100 * cl.REPRODUCED_WITHIN:g} %"
+    return html_table(["", "role", "paper", "ours: mean [95 % interval]",
+                       "ours: central 95 % of single runs", "deviation",
+                       f"within {within}", "paper in our interval",
+                       "paper in our single runs"], rows,
+                      caption=caption or "The paper's numbers against the model's (RMSE in "
+                      "rad/s; differences paired seed by seed; the paper's are single runs)")
+
+
+def pf_convergence_text(conv: cl.PfConvergence | None) -> str:
+    """Whether the particle filter's RMSE has reached its plateau (``claims.pf_convergence``),
+    in one sentence."""
+    if conv is None or conv.change is None:
+        return "The particle filter ran at fewer than two particle counts: no convergence test."
+    last, prev = conv.counts[-1], conv.counts[-2]
+    changes = "; ".join(f"{w}: {100 * c[0]:+.1f} % / {100 * c[1]:+.1f} % (ω1 / ω2)"
+                        for w, c in conv.change.items())
+    verdict = (f"it has reached its plateau (every change at most {100 * cl.PF_PLATEAU:g} %)"
+               if conv.plateau else f"it has NOT converged (a change above "
+               f"{100 * cl.PF_PLATEAU:g} %): more particles than {last} are needed, and its "
+               "RMSE is an upper bound of the best possible, not a yardstick")
+    return (f"From {prev} to {last} particles the particle filter's mean RMSE changes by "
+            f"{changes}: {verdict}.")
 
 
 def pf_table(cells: Cells, method: str = "pf", scenario: str = "free") -> str:

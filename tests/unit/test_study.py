@@ -21,6 +21,10 @@ PAPER = {"table1": {"enkf-200": {"rmse_omega1": 0.02351, "rmse_omega2": 0.0352, 
                     "enkf_sr-300": {"rmse_omega1": 0.0195, "rmse_omega2": 0.02883,
                                     "time": 7.213}}}
 PAIRING = claims.pairing(["enkf", "enkf_sr"], [200, 300], PAPER)
+#: The synthetic study's initial state: omega0_1, omega0_2 (rad/s), theta0_1, theta0_2 (rad)
+X0 = {"omega0_1": 1.0, "omega0_2": -1.0, "theta0_1": 0.785, "theta0_2": 1.571}
+#: The name of the synthetic study's point at R sd 0.005, Q sd 0.001
+LIKE = params.Point(0.005, 0.001, 1.0, 0.01, **X0).name
 
 
 def _cells(like_paper: bool, seeds: int = 40, scale: float = 1.0) -> list[Cell]:
@@ -50,7 +54,7 @@ def _study(like_paper_at: str | None) -> Records:
     out = []
     for r in (0.001, 0.005):
         for q in (0.0001, 0.001):
-            point = params.Point(r, q, 1.0, 0.01)
+            point = params.Point(r, q, 1.0, 0.01, **X0)
             out.append(StudyPoint(point, Cells(_cells(point.name == like_paper_at)), 100, 20,
                                   1.0))
     return Records(out)
@@ -60,7 +64,7 @@ def test_summary_says_reproduced_when_the_paper_is_planted():
     fit = {"names": ["r_sd", "q_sd"], "values": [0.002, 0.003], "sd": [1e-4, 2e-4],
            "residual": [0.001, -0.002]}
     lines = summary({"default": Cells(_cells(False)), "calibrated": Cells(_cells(True))},
-                    PAPER, PAIRING, _study("r0.005-q0.001-g1-dt0.01"), fit)
+                    PAPER, PAIRING, _study(LIKE), fit)
     text = "\n".join(lines)
     assert "RMSE magnitude, default set-up: not reproduced" in text
     assert "RMSE magnitude, calibrated set-up (r_sd = 0.002 ± 0.0001, q_sd = 0.003 ± 0.0002" \
@@ -70,7 +74,8 @@ def test_summary_says_reproduced_when_the_paper_is_planted():
     assert "EnKF-SR lower than EnKF, calibrated set-up: reproduced — supported in 4 of 4" in text
     assert "EnKF-SR lower than EnKF, default set-up: not reproduced — supported in 0 of 4" in text
     assert "the paper's own difference excluded by our 95 % interval in 4 of 4" in text
-    assert "The set-up r0.005-q0.001-g1-dt0.01 (all steps) reproduces all eight" in text
+    assert f"The set-up {LIKE} (all steps) reproduces all eight" in text
+    assert LIKE == "r0.005-q0.001-g1-dt0.01-w1,-1-th0.785,1.57"
 
 
 def test_summary_follows_our_sizes_standing_for_the_papers():
@@ -93,7 +98,7 @@ def test_summary_names_the_closest_miss_when_nothing_reproduces():
     points = list(_study(None))
     points[0] = dataclasses.replace(points[0], cells=Cells(_cells(True, scale=1.3)))
     best = claims.best_match(Records(points), PAPER, PAIRING)
-    assert best["best_with_sr_advantage"]["point"] == "r0.001-q0.0001-g1-dt0.01"
+    assert best["best_with_sr_advantage"]["point"] == "r0.001-q0.0001-g1-dt0.01-w1,-1-th0.785,1.57"
     assert best["best_with_sr_advantage"]["deviation"] == pytest.approx(0.3, abs=0.01)
     assert not best["reproduced"]
     assert "misses by 30 %" in summary({}, PAPER, PAIRING, Records(points))[-1]
@@ -122,7 +127,7 @@ def test_the_pf_ratio_refuses_other_seeds():
 
 
 def test_claim_maps_rmse_maps_and_dt_table_draw():
-    points = _study("r0.005-q0.001-g1-dt0.01")
+    points = _study(LIKE)
     fixed = {"guess_omega_sd": 1.0, "dt": 0.01}
     fig = figures.claim_maps(points, "r_sd", "q_sd", fixed, "all steps", PAPER, PAIRING)
     assert len(fig.axes) == 16  # 8 maps and their colour bars
@@ -130,7 +135,7 @@ def test_claim_maps_rmse_maps_and_dt_table_draw():
                              PAIRING.methods) is not None
     assert figures.rmse_maps(points, "r_sd", "q_sd", {"dt": 0.5}, "all steps", 200,
                              PAIRING.methods) is None
-    html = tables.dt_table(points, {"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0},
+    html = tables.dt_table(points, {"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0, **X0},
                            PAIRING)
     assert "EnKF 200 RMSE ω1 / ω2" in html and "EnKF-SR − EnKF, N = 300 (×1e-3; ω1 / ω2)" in html
     assert html.count("supported") == 2 * 4 * 2  # both windows, four claims, both states
@@ -140,13 +145,41 @@ def test_study_points_maps_and_full():
     setup = params.load()
     pts = params.study_points(setup)
     s = setup.study_grid
-    n_r, n_q, n_g, n_dt = (len(getattr(s, k)) for k in ("r_sd", "q_sd", "guess_omega_sd", "dt"))
-    assert len(pts) == len(set(pts)) == n_r * n_q + n_r * (n_g - 1) + (n_dt - 1)
+    n = {k: len(getattr(s, k)) for k in ("r_sd", "q_sd", "guess_omega_sd", "dt", "omega0_1",
+                                         "omega0_2", "theta0_1", "theta0_2")}
+    # each map and scan shares the default point (every list holds the default's value)
+    assert len(pts) == len(set(pts)) == (n["r_sd"] * n["q_sd"] + n["r_sd"] * (n["guess_omega_sd"] - 1)
+                                         + (n["dt"] - 1) + (n["omega0_1"] * n["omega0_2"] - 1)
+                                         + (n["theta0_1"] - 1) + (n["theta0_2"] - 1))
+    assert params.default_point(setup) in pts
     full = dataclasses.replace(setup, study_grid=dataclasses.replace(s, grid="full"), _built={})
-    assert len(params.study_points(full)) == n_r * n_q * n_g * n_dt
+    assert len(params.study_points(full)) == int(np.prod(list(n.values())))
     v = params.variant(setup, dt=0.05, r_sd=0.01)
     assert v.scenario("free").steps == 200 and setup.scenario("free").steps == 1000
     assert v.noise.R[0, 0] == pytest.approx(1e-4) and setup.noise.R[0, 0] == 2.5e-5
+
+
+def test_variant_sets_the_free_initial_state_per_joint():
+    setup = params.load()
+    v = params.variant(setup, omega0_2=-1.5, theta0_1=0.3)
+    x0, old = v.scenario("free").x0, setup.scenario("free").x0
+    np.testing.assert_array_equal(x0, [0.3, old[1], old[2], -1.5])
+    np.testing.assert_array_equal(v.scenario("reach").x0, setup.scenario("reach").x0)
+    assert params.default_point(v) == dataclasses.replace(
+        params.default_point(setup), omega0_2=-1.5, theta0_1=0.3)
+
+
+def test_study_groups_keep_initial_state_points_apart():
+    from armlib.pipeline import plan
+
+    setup = params.load()
+    groups = plan.study_groups(setup)
+    d = params.default_point(setup)
+    assert sum(map(len, groups.values())) == len(params.study_points(setup))
+    assert all(p.theta0_1 == d.theta0_1 and p.theta0_2 == d.theta0_2
+               for name, pts in groups.items() if not name.endswith("theta0") for p in pts)
+    assert [p for p in groups[f"dt{d.dt:g}-r{d.r_sd:g}"]
+            if (p.omega0_1, p.omega0_2) != (d.omega0_1, d.omega0_2)] == []
 
 
 CASES = [
@@ -157,9 +190,13 @@ CASES = [
     (lambda d: d["study"]["dt"].update(value=[0.03]), "key 'study.dt': got [0.03]; expected time steps that divide the horizon (10.0 s)"),
     (lambda d: d["study"]["burn_in"].update(value=10.0), "key 'study.burn_in': got 10.0; expected less than the horizon"),
     (lambda d: d["study"]["seeds"].update(value=1), "key 'study.seeds': got 1; expected an integer >= 2 in runs"),
-    (lambda d: d["calibration"]["start"].update(value=[0.005]), "key 'calibration.start': got [0.005]; expected 2 numbers, one per parameter (r_sd, guess_omega_sd)"),
-    (lambda d: d["calibration"]["start"].update(value=[0.5, 1.0]), "key 'calibration.start': got [0.5, 1.0]; expected each start strictly between its bounds (r_sd: 0.0002 < 0.5 < 0.25)"),
-    (lambda d: d["calibration"]["parameters"].update(value=["r_sd", "tau"]), "expected names from r_sd, q_sd, guess_omega_sd (unknown: tau)"),
+    (lambda d: d["calibration"]["start"].update(value=[0.5]), "key 'calibration.start': got [0.5]; expected 2 numbers, one per parameter (omega0_1, omega0_2)"),
+    (lambda d: d["calibration"]["start"].update(value=[6.0, -1.0]), "key 'calibration.start': got [6.0, -1.0]; expected each start strictly between its bounds (omega0_1: 0.02 < 6.0 < 5.0)"),
+    (lambda d: d["calibration"]["upper"].update(value=[5.0, 0.5]), "key 'calibration.lower': got [0.02, -5.0]; expected bounds of one sign, the fit keeps each parameter's sign (omega0_2: -5.0 and 0.5)"),
+    (lambda d: d["calibration"]["lower"].update(value=[0.0, -5.0]), "key 'calibration.lower': got [0.0, -5.0]; expected a list of at most 7 nonzero numbers (a nonzero number)"),
+    (lambda d: d["calibration"]["parameters"].update(value=["r_sd", "tau"]), "expected names from r_sd, q_sd, guess_omega_sd, theta0_1, theta0_2, omega0_1, omega0_2 (unknown: tau)"),
+    (lambda d: d["study"]["omega0_2"].update(value=[-1.0, -1.0]), "key 'study.omega0_2': got [-1.0, -1.0]; expected a list of numbers, each once (repeated: -1.0)"),
+    (lambda d: d["study"]["theta0_1"].update(unit="deg"), "key 'study.theta0_1.unit': got 'deg'; expected 'rad'"),
     (lambda d: d["references"]["pf_particles"].update(value=[300, 300]), "key 'references.pf_particles': got [300, 300]; expected a list of integers >= 2, each once (repeated: 300)"),
     (lambda d: d.pop("references"), "key 'references': missing"),
 ]
