@@ -4,12 +4,12 @@ The paper gives its filters' RMSE but not the set-up that produced them (noise l
 truth's initial state). ``fit`` finds parameter values (e.g. the truth's initial velocities) at
 which a Monte Carlo mean of our filter's RMSE equals given targets:
 ``scipy.optimize.least_squares`` on the logarithms of the parameters' magnitudes (each keeps the
-sign of its start: an initial velocity may be negative), the residuals relative to the targets. The objective is deterministic: every
-evaluation runs the same seeds (common random numbers), so it is a smooth function of the
-parameters, not a noisy one. The Monte Carlo standard error of the means is propagated through
-the Jacobian at the optimum into an uncertainty of the fitted values; the Jacobian's condition
-number says whether the targets tell the parameters apart (``NEAR_SINGULAR``), ``at_bound``
-whether a value ended on its bound.
+sign of its start: an initial velocity may be negative), the residuals relative to the targets.
+The objective is deterministic: every evaluation runs the same seeds (common random numbers), so
+it is a smooth function of the parameters, not a noisy one. The Monte Carlo standard error of
+the means is propagated through the Jacobian at the optimum into an uncertainty of the fitted
+values; the Jacobian's condition number says whether the targets tell the parameters apart
+(``NEAR_SINGULAR``), ``at_bound`` whether a value ended on its bound.
 
 ``noise_variant`` derives the noise model of one parameter point; ``monte_carlo_means`` is the
 usual objective (mean RMSE of chosen states over seeds, with its standard error).
@@ -27,8 +27,8 @@ from scipy import optimize
 from armlib import experiment
 from armlib.scenario import Noise
 
-__all__ = ["INITIAL_STATE", "NEAR_SINGULAR", "NOISE_PARAMETERS", "PARAMETERS", "Fit", "fit",
-           "monte_carlo_means", "noise_variant"]
+__all__ = ["INITIAL_STATE", "NEAR_SINGULAR", "NOISE_PARAMETERS", "PARAMETERS", "Fit",
+           "condition_number", "fit", "monte_carlo_means", "noise_variant"]
 
 #: The noise model's parameters a calibration (or a study) may vary: the angles' measurement
 #: noise sd (rad), the velocities' process noise sd per step (rad/s), the velocities'

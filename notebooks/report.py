@@ -89,8 +89,9 @@ display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())
 #
 # Computed from the results below (`armlib.pipeline.summary`): the *default* set-up is
 # `params/`'s, the *calibrated* one has the truth's initial velocities fitted so that our EnKF
-# at 200 members matches the paper's RMSE (its other numbers are then predictions); the scanned set-up is the study's grid. A verdict is *supported*
-# when the whole 95 % interval of the paired mean difference lies on the paper's side of zero.
+# at 200 members matches the paper's RMSE (its other numbers are then predictions); the scanned
+# set-up is the study's grid. A verdict is *supported* when the whole 95 % interval of the
+# paired mean difference lies on the paper's side of zero.
 
 # %%
 display(HTML(summary_html(lines)))

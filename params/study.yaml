@@ -31,5 +31,5 @@ references:
   methods:       {value: [ekf, ukf, baseline], unit: "1", source: "armlib.methods: the extended and unscented Kalman filters and the Savitzky-Golay derivative of the measured angles"}
   ensemble_size: {value: 300, unit: members, source: "assumed: meaningless for these methods; their first guess (mean and covariance) is still drawn from this many members"}
   seeds:         {value: 100, unit: runs, source: "assumed: the Table 1 seeds"}
-  pf_particles:  {value: [300, 1000, 3000], unit: particles, source: "assumed: the particle filter's convergence; Table 1 uses the largest"}
-  pf_seeds:      {value: 20, unit: runs, source: "assumed: the first seeds of Table 1 (the particle filter costs about 10 times an EnKF at 3000 particles)"}
+  pf_particles:  {value: [1000, 3000, 6000], unit: particles, source: "assumed: the particle filter's convergence, in the default and the calibrated set-up (the report tests its plateau from the second-largest count to the largest); Table 1 uses the largest"}
+  pf_seeds:      {value: 10, unit: runs, source: "assumed: the first seeds of Table 1 (the particle filter costs about 20 times an EnKF at 3000 particles, twice that at 6000: fewer seeds keep the build's time)"}

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from armlib.calibration import NEAR_SINGULAR
 from armlib.metrics import mean_interval
 from armlib.pipeline import claims as cl
 from armlib.pipeline.results import (
