@@ -64,7 +64,7 @@ def test_a_monte_carlo_execution_round_trips_with_its_timing(tmp_path):
 
 
 def test_a_study_round_trips(tmp_path):
-    points = [results.StudyPoint(params.Point(r, 0.001, 1.0, 0.01),
+    points = [results.StudyPoint(params.Point(r, 0.001, 1.0, 0.01, 0.4, -1.2, 0.7, 1.5),
                                  results.Cells([_cell(m, n) for m in ("enkf", "enkf_sr")
                                                 for n in (20, 30)]), 100, 20, 1.5)
               for r in (0.001, 0.005)]
@@ -75,6 +75,7 @@ def test_a_study_round_trips(tmp_path):
     back = results.read_studies(tmp_path / "study")
     assert [p.name for p in back] == [p.name for p in points]
     assert back.get(r_sd=0.005).point == points[1].point and back[0].cpu_seconds == 1.5
+    assert back[0].omega0_2 == -1.2 and back[0].theta0_1 == 0.7
     for p, q in zip(back, points, strict=True):
         for c in q.cells:
             _same(p.cells.get(method=c.method, ensemble_size=c.ensemble_size), c)
@@ -82,7 +83,7 @@ def test_a_study_round_trips(tmp_path):
 
 def test_a_calibration_round_trips(tmp_path):
     cells = results.Cells([_cell("enkf", 20), _cell("ekf", 20, seeds=(1000, 1001))])
-    fit = {"names": ["r_sd"], "values": [0.004]}
+    fit = {"names": ["omega0_2"], "values": [-0.96], "condition": 1.5, "near_singular": False}
     cal = results.Calibration(fit, {"method": "enkf", "ensemble_size": 20}, cells)
     results.write_calibration(tmp_path / "cal", cal, fit_seconds=3.0)
     back = results.read_calibration(_finish(tmp_path / "cal"))

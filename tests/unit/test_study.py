@@ -214,3 +214,49 @@ def test_bad_study_value_is_one_clear_line(tmp_path, change, expected):
     message = str(err.value)
     assert "\n" not in message and message.startswith(f"{folder / 'study.yaml'}: ")
     assert expected in message
+
+
+def test_predictions_test_the_papers_numbers_against_ours():
+    found = claims.predictions(Cells(_cells(True)), PAPER, PAIRING, fitted=[("enkf", 200)])
+    cells = [f for f in found if f.kind == "cell"]
+    diffs = [f for f in found if f.kind == "difference"]
+    assert len(cells) == 8 and len(diffs) == 8
+    assert [f.role for f in cells].count("fitted") == 2
+    assert all(f.reproduced and f.paper_in_single_runs for f in cells)
+    assert all(abs(f.deviation) < 0.01 for f in diffs)
+    # 30 % too high everywhere: no cell within 5 %, the differences 30 % off too
+    high = claims.predictions(Cells(_cells(True, scale=1.3)), PAPER, PAIRING)
+    assert not any(f.reproduced for f in high)
+    assert all(abs(f.deviation) == pytest.approx(0.3, abs=0.01) for f in high)
+    html = tables.predictions_table(found)
+    assert "EnKF N = 200, RMSE ω1" in html and "fitted" in html and "predicted" in html
+    line = [s for s in summary({"calibrated": Cells(_cells(True, scale=1.3))}, PAPER, PAIRING,
+                               fitted=[("enkf", 200)])
+            if s.startswith("Calibrated set-up, the paper's predicted Table 1")][0]
+    assert "0 of 6 within 5 % — reproduced: none; not reproduced: EnKF-SR N = 200" in line
+
+
+def test_pf_convergence_plateau():
+    base = _cells(False)[0]
+    flat = Cells([_scaled(base, f, "pf", n) for f, n in ((1.5, 1000), (1.04, 3000),
+                                                         (1.0, 6000))])
+    conv = claims.pf_convergence(flat)
+    assert conv.counts == (1000, 3000, 6000) and conv.plateau
+    assert conv.change["all steps"] == pytest.approx([-1 / 26, -1 / 26])
+    assert "reached its plateau" in tables.pf_convergence_text(conv)
+    steep = Cells([_scaled(base, f, "pf", n) for f, n in ((1.5, 1000), (1.1, 3000))])
+    assert not claims.pf_convergence(steep).plateau
+    assert "NOT converged" in tables.pf_convergence_text(claims.pf_convergence(steep))
+    assert claims.pf_convergence(Cells(_cells(False))) is None
+
+
+def test_fit_diagnosis_says_bound_and_conditioning():
+    fit = {"names": ["omega0_1", "omega0_2"], "at_bound": [False, True], "condition": 350.0,
+           "near_singular": True, "residual": [0.001, -0.2]}
+    text = tables.fit_diagnosis(fit)
+    assert "On a bound" in text and "omega0_2" in text
+    assert "condition number 350: near-singular (above 100)" in text
+    assert "largest residual is 20 % (beyond 5 %)" in text
+    ok = tables.fit_diagnosis(fit | {"at_bound": [False, False], "condition": 2.0,
+                                     "near_singular": False})
+    assert ok.startswith("No parameter ended on a bound.") and "well-conditioned" in ok
