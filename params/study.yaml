@@ -25,7 +25,7 @@ calibration:
   targets:       {value: enkf-200, unit: "1", source: "paper Table 1: the cell of paper.yaml whose RMSE omega1, omega2 the fit must match"}
   method:        {value: enkf, unit: "1", source: "paper Table 1: the method of that cell"}
   ensemble_size: {value: 200, unit: members, source: "paper Table 1"}
-  seeds:         {value: 30, unit: runs, source: "assumed: seeds of every evaluation of the objective (the same each time: a deterministic objective)"}
+  seeds:         {value: 100, unit: runs, source: "assumed: seeds of every evaluation of the objective (the same each time: a deterministic objective), runs.yaml's Table 1 seeds: the fitted cell then matches on the very seeds Table 1 reports"}
   max_evaluations: {value: 40, unit: runs, source: "assumed: Monte Carlo evaluations allowed to least_squares (its max_nfev; the Jacobian's come on top)"}
 references:
   methods:       {value: [ekf, ukf, baseline], unit: "1", source: "armlib.methods: the extended and unscented Kalman filters and the Savitzky-Golay derivative of the measured angles"}
