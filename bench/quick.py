@@ -32,7 +32,7 @@ STUDY = (("study", "ensemble_sizes", [20, 30]),
          ("study", "guess_omega_sd", [1.0]),
          ("study", "dt", [0.01]),
          ("study", "omega0_1", [1.0]),
-         ("study", "omega0_2", [-1.0, -0.5]),
+         ("study", "omega0_2", [-1.0]),
          ("study", "theta0_1", [0.7853981633974483]),
          ("study", "theta0_2", [1.5707963267948966]),
          ("calibration", "ensemble_size", 20),
@@ -46,8 +46,7 @@ STUDY = (("study", "ensemble_sizes", [20, 30]),
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:
     """Copy the params folder ``source`` to ``folder`` (which must not exist) with a few dozen
-    members (20 and 30) and a handful of seeds, a 2 x 2 study (and one other initial velocity)
-    and a short calibration: the
+    members (20 and 30) and a handful of seeds, a 2 x 2 study and a short calibration: the
     whole pipeline in seconds. Returns ``folder``."""
     folder = Path(folder)
     shutil.copytree(source, folder)
