@@ -102,8 +102,8 @@ class Method:
     ensemble, observations, rng, **options) -> Assimilation`` (mean, spread (..., T, n)) for a
     whole run instead; options are assimilate's keyword arguments (keep_ensembles,
     exact_obs_cov, backend); and ``online(transition, H, Q, R, ensemble (N, n), rng)`` ->
-    an ``Online``, the same estimator one observation at a time (``armlib.online``), whose
-    steps the whole run is a loop over; None: it has no per-step form.
+    an ``Online``, the same estimator one observation at a time (``armlib.online``), giving
+    the whole run's numbers step by step; None: it has no per-step form.
     """
 
     name: str

@@ -94,23 +94,26 @@ class SavgolStep:
 
 def causal_savgol(signal: np.ndarray, dt: float, *, window: int = WINDOW, order: int = ORDER,
                   deriv: int = 1) -> tuple[np.ndarray, np.ndarray]:
-    """Causal Savitzky-Golay value (deriv = 0) or derivative (deriv = 1) of signal (..., T, m):
-    ``SavgolStep`` step after step.
+    """Causal Savitzky-Golay value (deriv = 0) or derivative (deriv = 1) of signal (..., T, m).
 
     Returns (estimate (..., T, m), gain (T,)): gain_k = sqrt(sum c_j^2) of the taps used at k,
     the factor from white noise on the signal to noise on the estimate (0 at k = 0 for
-    deriv = 1, where the estimate is 0). Vectorized over the batch; the loops are over time
-    and, for a full window, the batch's channels. (Before the step form, a horizon of exactly
-    ``window`` steps summed its last full window in the opposite order, lfilter's choice for a
-    signal no longer than its taps: that one value may differ in its last bit.)
+    deriv = 1, where the estimate is 0). Vectorized over the batch, the m channels and time
+    (one ``scipy.signal.lfilter`` over the full windows: a whole run is not a Python loop
+    over ``SavgolStep``, which is two hundred times slower); the loop is over the first
+    window - 1 (start-up) steps only, ``SavgolStep``'s. ``SavgolStep``'s full-window sum is
+    the same to the bit (tests/unit/test_online.py), except for a horizon of exactly
+    ``window`` steps, where lfilter sums its last value in the opposite order.
     """
     step = SavgolStep(dt, window=window, order=order, deriv=deriv)
     z = np.asarray(signal, dtype=float)
     steps = z.shape[-2]
-    out = np.empty(z.shape)
-    gain = np.empty(steps)
-    for k in range(steps):
-        out[..., k, :], gain[k] = step(z[..., max(0, k - window + 1):k + 1, :], k)
+    from scipy.signal import lfilter  # see _coefficients
+
+    out = lfilter(step.taps, 1.0, z, axis=-2)
+    gain = np.full(steps, step.gain)
+    for k in range(min(window - 1, steps)):  # start-up: the samples seen so far
+        out[..., k, :], gain[k] = step(z[..., : k + 1, :], k)
     return out, gain
 
 
@@ -163,23 +166,30 @@ def derivative_baseline(
     smooth_angles: bool = False,
 ) -> Assimilation:
     """The no-filter estimate of x = [q, dq/dt] from z = q + v (module docstring):
-    ``BaselineStep`` step after step.
+    ``BaselineStep``'s numbers for every step at once.
 
     H: (m, 2m), must be [I, 0] (the measured components are the first m, their rates the
     last m); R: (m, m); observations (..., T, m); dt: the sampling step (s).
     Returns an Assimilation("baseline"): mean (..., T, 2m), spread (..., T, 2m) (noise part).
     """
+    # BaselineStep checks H and R
     step = BaselineStep(H, R, dt, window=window, order=order, smooth_angles=smooth_angles)
     z = np.asarray(observations, dtype=float)
     m = step.m
     if z.shape[-1] != m:
         raise ValueError(f"observations (..., T, {m}) expected, got {z.shape}")
-    steps = z.shape[-2]
-    mean = np.empty(z.shape[:-1] + (2 * m,))
-    spread = np.empty(mean.shape)
-    for k in range(steps):
-        mean[..., k, :], spread[..., k, :] = step(z[..., max(0, k - window + 1):k + 1, :], k)
-    return Assimilation(method=METHOD, mean=mean, spread=spread)
+    # BaselineStep's formulas over the whole run at once (causal_savgol: vectorized in time)
+    rates, rate_gain = causal_savgol(z, dt, window=window, order=order, deriv=1)
+    if smooth_angles:
+        angles, angle_gain = causal_savgol(z, dt, window=window, order=order, deriv=0)
+    else:
+        angles, angle_gain = z.copy(), np.ones(z.shape[-2])
+    rate_sd = rate_gain[:, None] * step.sigma
+    rate_sd[0] = np.nan
+    spread = np.concatenate([angle_gain[:, None] * step.sigma, rate_sd], axis=-1)
+    mean = np.concatenate([angles, rates], axis=-1)
+    return Assimilation(method=METHOD, mean=mean,
+                        spread=np.array(np.broadcast_to(spread, mean.shape)))
 
 
 def run(transition: Transition, H: np.ndarray, Q: np.ndarray, R: np.ndarray,

@@ -8,7 +8,7 @@ ensemble filters (``armlib.analysis``'s analyses, run step by step by ``filters.
 
 and the references, each a whole-run function with ``assimilate``'s arguments and its per-step
 form (``online``: the same steps one observation at a time, for ``armlib.online``; the whole
-run is a loop over those steps):
+run is a loop over those steps, except the baseline's, vectorized in time to the same bits):
 
 - ``pf``: a bootstrap particle filter (``armlib.particle``), the ensemble size as its particle
   count, with roughening (the arm's process noise is too small to keep resampled particles
