@@ -29,6 +29,8 @@ __all__ = [
     "Scenario",
     "Truth",
     "first_guess",
+    "inverse_dynamics",
+    "joint_plan",
     "make_free",
     "make_reach",
     "minimum_jerk",
@@ -123,6 +125,42 @@ def reach_path(
     return p, v, a
 
 
+def joint_plan(
+    arm: Arm, theta0: Sequence[float], targets: Sequence[Sequence[float]], move_time: float,
+    hold_time: float, t: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The reach's planned joint motion at times t (...,) s: (theta, omega, omega_dot, hand),
+    each (..., 2) (rad, rad/s, rad/s^2, m), from the minimum-jerk hand path of ``reach_path``
+    by inverse kinematics (the elbow branch of theta0) and the hand Jacobian.
+
+    Raises kinematics.UnreachableError if the planned path leaves the workspace or passes
+    through a singular posture.
+    """
+    theta0 = np.asarray(theta0, float)
+    elbow_sign = "positive" if theta0[1] >= 0 else "negative"
+    _, start = kinematics.forward(arm, theta0)
+    p, v, a = reach_path(start, np.asarray(targets, float), move_time, hold_time, t)
+    theta = kinematics.inverse(arm, p, elbow=elbow_sign)
+    jac = kinematics.jacobian(arm, theta)
+    if np.any(np.abs(np.linalg.det(jac)) < 1e-6):
+        raise kinematics.UnreachableError("the planned hand path passes through a singular posture")
+    omega = np.linalg.solve(jac, v[..., None])[..., 0]
+    jdot_omega = kinematics.hand_acceleration(arm, theta, omega, np.zeros_like(omega))
+    omega_d = np.linalg.solve(jac, (a - jdot_omega)[..., None])[..., 0]
+    return theta, omega, omega_d, p
+
+
+def inverse_dynamics(arm: Arm, theta: np.ndarray, omega: np.ndarray, omega_dot: np.ndarray
+                     ) -> np.ndarray:
+    """The torque of eq. 1, tau = M omega_dot + C omega + B omega (..., 2) N m, for theta,
+    omega, omega_dot (..., 2)."""
+    return (
+        np.einsum("...ij,...j->...i", mass_matrix(arm, theta[..., 1]), omega_dot)
+        + np.einsum("...ij,...j->...i", coriolis_matrix(arm, theta[..., 1], omega), omega)
+        + omega @ arm.B_matrix.T
+    )
+
+
 def make_reach(
     arm: Arm,
     theta0: Sequence[float],
@@ -139,25 +177,12 @@ def make_reach(
     Raises kinematics.UnreachableError if the planned path leaves the workspace.
     """
     steps = int(round(duration / dt))
-    theta0 = np.asarray(theta0, float)
-    elbow_sign = "positive" if theta0[1] >= 0 else "negative"
-    _, start = kinematics.forward(arm, theta0)
     t_stage = (np.arange(steps)[:, None] + np.array([0.0, 0.5, 1.0])) * dt   # (steps, 3)
     t_all = np.concatenate([t_stage.ravel(), [0.0]])
-    p, v, a = reach_path(start, np.asarray(targets, float), move_time, hold_time, t_all)
-    theta = kinematics.inverse(arm, p, elbow=elbow_sign)
-    jac = kinematics.jacobian(arm, theta)
-    if np.any(np.abs(np.linalg.det(jac)) < 1e-6):
-        raise kinematics.UnreachableError("the planned hand path passes through a singular posture")
-    omega = np.linalg.solve(jac, v[..., None])[..., 0]
-    jdot_omega = kinematics.hand_acceleration(arm, theta, omega, np.zeros_like(omega))
-    omega_d = np.linalg.solve(jac, (a - jdot_omega)[..., None])[..., 0]
-    tau = (
-        np.einsum("...ij,...j->...i", mass_matrix(arm, theta[..., 1]), omega_d)
-        + np.einsum("...ij,...j->...i", coriolis_matrix(arm, theta[..., 1], omega), omega)
-        + omega @ arm.B_matrix.T
-    )
-    x0 = np.concatenate([theta[-1], omega[-1]])
+    theta, omega, omega_d, p = joint_plan(arm, theta0, targets, move_time, hold_time, t_all)
+    tau = inverse_dynamics(arm, theta, omega, omega_d)
+    x0 = np.concatenate([theta[-1], omega[-1]])                  # t_all[-1] = 0
+    _, start = kinematics.forward(arm, np.asarray(theta0, float))
     desired = np.concatenate([start[None], p[:-1].reshape(steps, 3, 2)[:, 2]])
     return Scenario("reach", arm, float(dt), steps, x0, tau[:-1].reshape(steps, 3, 2), desired)
 
