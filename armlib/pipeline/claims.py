@@ -198,18 +198,13 @@ def evaluate(cells: Cells, c: Comparison, scenario: str = "free", score: str = "
 
 def max_deviation(cells: Cells, paper: Mapping[str, Any], p: Pairing, score: str = "rmse",
                   scenario: str = "free") -> float | None:
-    """The largest relative deviation of our mean RMSE (omega1, omega2 of each of the paper's
-    Table 1 cells, by the cell standing for it) from the paper's; None if a cell is missing."""
-    devs = []
-    for pc in paper_cells(paper):
-        ours = cells.get(method=pc.method, ensemble_size=p.sizes[pc.ensemble_size],
-                         scenario=scenario)
-        if ours is None or score not in ours.scores:
-            return None
-        for state, _ in STATES:
-            devs.append(abs(ours.scores[score][:, state].mean() - pc.rmse(state))
-                        / pc.rmse(state))
-    return float(max(devs))
+    """The largest |Prediction.deviation| of our mean RMSE (omega1, omega2 of each of the
+    paper's Table 1 cells, by the cell standing for it) from the paper's; None if a cell is
+    missing."""
+    found = _cell_predictions(cells, paper, p, (), scenario, score)
+    if len(found) != len(STATES) * len(paper_cells(paper)):
+        return None
+    return float(max(abs(f.deviation) for f in found))
 
 
 def sr_advantage(cells: Cells, p: Pairing, score: str = "rmse") -> bool:
@@ -297,12 +292,11 @@ def _prediction(label: str, kind: str, role: str, paper: float, x: np.ndarray) -
                       float(a), float(b), len(x))
 
 
-def predictions(cells: Cells, paper: Mapping[str, Any], p: Pairing,
-                fitted: Sequence[tuple[str, int]] = (), scenario: str = "free",
-                score: str = "rmse") -> list[Prediction]:
-    """Every number of the paper's Table 1 (each cell's RMSE omega1, omega2) and every RMSE
-    claim's paper difference against ``cells``: "fitted" for the paper's cells (method, N) in
-    ``fitted``, else "predicted". Cells or scores missing are left out."""
+def _cell_predictions(cells: Cells, paper: Mapping[str, Any], p: Pairing,
+                      fitted: Sequence[tuple[str, int]], scenario: str, score: str
+                      ) -> list[Prediction]:
+    """The Predictions of the paper's Table 1 values (each cell's RMSE omega1, omega2) that
+    ``cells`` has."""
     out = []
     for pc in paper_cells(paper):
         ours = cells.get(method=pc.method, ensemble_size=p.sizes[pc.ensemble_size],
@@ -313,6 +307,16 @@ def predictions(cells: Cells, paper: Mapping[str, Any], p: Pairing,
         for state, w in STATES:
             out.append(_prediction(f"{METHOD_LABELS[pc.method]} N = {pc.ensemble_size}, RMSE {w}",
                                    "cell", role, pc.rmse(state), ours.scores[score][:, state]))
+    return out
+
+
+def predictions(cells: Cells, paper: Mapping[str, Any], p: Pairing,
+                fitted: Sequence[tuple[str, int]] = (), scenario: str = "free",
+                score: str = "rmse") -> list[Prediction]:
+    """Every number of the paper's Table 1 (each cell's RMSE omega1, omega2) and every RMSE
+    claim's paper difference against ``cells``: "fitted" for the paper's cells (method, N) in
+    ``fitted``, else "predicted". Cells or scores missing are left out."""
+    out = _cell_predictions(cells, paper, p, fitted, scenario, score)
     for c in comparisons(p, time=False):
         ca = cells.get(method=c.a[0], ensemble_size=c.a[1], scenario=scenario)
         cb = cells.get(method=c.b[0], ensemble_size=c.b[1], scenario=scenario)
@@ -346,12 +350,16 @@ class PfConvergence:
 def pf_convergence(cells: Cells, method: str = "pf", scenario: str = "free"
                    ) -> PfConvergence | None:
     """The particle filter's convergence in its particle count over the cells of ``method``
-    (on the seeds all its counts share); None without such cells."""
+    (on the first seeds, which all its counts must share: SeedMismatch otherwise); None
+    without such cells."""
     chosen = [c for n in cells.sizes(method, scenario)
               if (c := cells.get(method=method, ensemble_size=n, scenario=scenario)) is not None]
     if not chosen:
         return None
     n = min(len(c.seeds) for c in chosen)
+    if any(not np.array_equal(c.seeds[:n], chosen[0].seeds[:n]) for c in chosen):
+        raise SeedMismatch(f"{scenario}: {', '.join(c.name for c in chosen)} were not run on "
+                           "the same first seeds")
     means = {w: np.array([c.scores[sc][:n, 2:].mean(0) for c in chosen])
              for w, sc in WINDOWS.items() if all(sc in c.scores for c in chosen)}
     change = ({w: m[-1] / m[-2] - 1 for w, m in means.items()} if len(chosen) > 1 else None)

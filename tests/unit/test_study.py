@@ -248,6 +248,10 @@ def test_pf_convergence_plateau():
     assert not claims.pf_convergence(steep).plateau
     assert "NOT converged" in tables.pf_convergence_text(claims.pf_convergence(steep))
     assert claims.pf_convergence(Cells(_cells(False))) is None
+    shifted = Cell("pf", 6000, "free", base.seeds + 1, base.scores)
+    with pytest.raises(claims.SeedMismatch, match="free: pf-1000, pf-6000 were not run on the "
+                       "same first seeds"):
+        claims.pf_convergence(Cells([_scaled(base, 1.5, "pf", 1000), shifted]))
 
 
 def test_fit_diagnosis_says_bound_and_conditioning():
