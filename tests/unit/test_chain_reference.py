@@ -69,7 +69,7 @@ def pinocchio_errors(n: int, gravity: float, states: int = 8) -> dict[str, float
 
 
 @pytest.mark.parametrize("gravity", [0.0, 9.81])
-@pytest.mark.parametrize("n", [2, 3, 4, 5, 7, 10, 14, 20])
+@pytest.mark.parametrize("n", range(2, 21))
 def test_the_chain_agrees_with_pinocchio(n, gravity):
     worst = pinocchio_errors(n, gravity)
     assert max(worst.values()) < 1e-10, worst
