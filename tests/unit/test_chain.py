@@ -28,8 +28,8 @@ def state(n: int, rng: np.random.Generator, batch: tuple[int, ...] = (64,)):
             rng.normal(size=batch + (n,)))
 
 
-def close(a, b, tol):
-    """max |a - b| relative to max(1, |b|) (the largest entries' scale)."""
+def close(a, b) -> float:
+    """max |a - b| / max(1, max |b|): absolute for entries up to 1, relative above."""
     return float(np.max(np.abs(np.asarray(a) - b)) / max(1.0, float(np.max(np.abs(b)))))
 
 
@@ -45,7 +45,7 @@ def test_two_links_reproduce_the_closed_form_of_the_paper():
     assert np.max(np.abs(ch.bias_forces(TWO, theta, omega)
                          - np.einsum("...ij,...j->...i", c_ref, omega))) < 1e-12
     assert close(ch.forward_dynamics(TWO, theta, omega, tau),
-                 arm2.omega_dot(ARM, theta, omega, tau), 0) < 1e-12
+                 arm2.omega_dot(ARM, theta, omega, tau)) < 1e-12
     x = np.concatenate([theta, omega], -1)
     assert np.max(np.abs(ch.kinetic_energy(TWO, theta, omega)
                          - arm2.kinetic_energy(ARM, x))) < 1e-12
@@ -80,19 +80,19 @@ def test_rnea_crba_and_the_coriolis_matrix_agree(n):
     h = ch.bias_forces(chain, theta, omega)
     g = ch.gravity_forces(chain, theta)
     tau = ch.inverse_dynamics(chain, theta, omega, wd)
-    assert close(tau, np.einsum("...ij,...j->...i", m, wd) + h, 0) < 1e-13
+    assert close(tau, np.einsum("...ij,...j->...i", m, wd) + h) < 1e-13
     cw = np.einsum("...ij,...j->...i", ch.coriolis_matrix(chain, theta, omega), omega)
-    assert close(cw + g, h, 0) < 1e-13
+    assert close(cw + g, h) < 1e-13
     # M's columns by RNEA at unit accelerations, omega = 0, gravity off
     flat = ch.Chain(chain.m, chain.L, chain.Lg, chain.I, chain.B, 0.0)
     cols = [ch.inverse_dynamics(flat, theta, 0 * omega, np.broadcast_to(e, theta.shape))
             for e in np.eye(n)]
-    assert close(np.stack(cols, -1), m, 0) < 1e-13
+    assert close(np.stack(cols, -1), m) < 1e-13
     # forward dynamics inverts inverse dynamics with B
     wd2 = ch.forward_dynamics(chain, theta, omega, tau + omega @ chain.B_matrix.T)
-    assert close(wd2, wd, 0) < 1e-11
+    assert close(wd2, wd) < 1e-11
     assert close(ch.kinetic_energy(chain, theta, omega),
-                 0.5 * np.einsum("...i,...ij,...j->...", omega, m, omega), 0) < 1e-13
+                 0.5 * np.einsum("...i,...ij,...j->...", omega, m, omega)) < 1e-13
 
 
 @pytest.mark.parametrize("n", [2, 5, 10])
@@ -107,8 +107,8 @@ def test_the_coriolis_matrix_makes_mdot_minus_2c_skew(n):
     c = ch.coriolis_matrix(chain, theta, omega)
     s = mdot - 2.0 * c
     assert np.max(np.abs(mdot)) > 0.1  # a real test: M changes along omega
-    assert close(s, -np.swapaxes(s, -1, -2), 0) < 1e-13
-    assert close(c + np.swapaxes(c, -1, -2), mdot, 0) < 1e-13
+    assert close(s, -np.swapaxes(s, -1, -2)) < 1e-13
+    assert close(c + np.swapaxes(c, -1, -2), mdot) < 1e-13
 
 
 def test_any_batch_shape_and_broadcasting():
@@ -198,7 +198,7 @@ def test_damping_removes_energy_at_omega_b_omega():
         power = np.einsum("...i,...i->...", omega, t) - np.einsum("...i,ij,...j->...", omega, b,
                                                                     omega)
         assert np.max(np.abs(power)) > 1e-3
-        assert close(dTdt, power, 0) < 1e-12
+        assert close(dTdt, power) < 1e-12
 
 
 # --- inverse kinematics ---

@@ -4,18 +4,11 @@ of the 3-link arm with sympy.physics.mechanics, and numba compiling its link-fir
 
 import numpy as np
 import pytest
+from test_chain import random_chain
 
 from armlib import chain as ch
 
 pin = pytest.importorskip("pinocchio")
-
-
-def random_chain(n: int, rng: np.random.Generator, gravity: float = 0.0) -> ch.Chain:
-    """A chain of n links of random constants, B symmetric positive definite."""
-    L = rng.uniform(0.1, 0.5, n)
-    a = rng.normal(size=(n, n))
-    return ch.Chain(m=rng.uniform(0.2, 2.0, n), L=L, Lg=L * rng.uniform(0.0, 1.0, n),
-                    I=rng.uniform(0.001, 0.05, n), B=0.02 * (a @ a.T) / n, gravity=gravity)
 
 
 def pinocchio_model(chain: ch.Chain):
