@@ -80,7 +80,8 @@ class Chain:
     the link's joint (m, 0 <= Lg <= L), ``I`` inertia about the centre of mass (kg m^2);
     ``B`` the n x n joint viscosity (N m s/rad, symmetric positive semi-definite; None: zero);
     ``gravity`` (m/s^2): 0 for the paper's horizontal plane, g > 0 for a vertical plane with
-    gravity along -y. Lists are stored as tuples (a Chain is hashable); ``*_array`` give arrays.
+    gravity along -y. Lists are stored as tuples (a Chain is hashable); ``arrays()`` and
+    ``B_matrix`` give them as arrays.
     """
 
     m: tuple[float, ...]
