@@ -20,13 +20,7 @@ from pathlib import Path
 
 from armlib.pipeline import paths
 
-__all__ = ["LOCK", "PACKAGE", "code_hash", "environment_hash", "imported_modules",
-           "module_closure"]
-
-#: The armlib package folder (the checkout's, for an editable install).
-PACKAGE = paths.PACKAGE
-#: The environment's lock file (the checkout's).
-LOCK = paths.ENVIRONMENT_LOCK
+__all__ = ["code_hash", "environment_hash", "imported_modules", "module_closure"]
 
 
 def _module_file(name: str, package: Path) -> Path | None:
@@ -39,7 +33,7 @@ def _module_file(name: str, package: Path) -> Path | None:
     return None
 
 
-def imported_modules(source: str, package: Path = PACKAGE) -> set[str]:
+def imported_modules(source: str, package: Path = paths.PACKAGE) -> set[str]:
     """Names of the armlib modules that Python ``source`` imports (any depth, any scope)."""
     return set(_imported(source, package))
 
@@ -64,7 +58,7 @@ def _imported(source: str, package: Path) -> frozenset[str]:
     return frozenset(found)
 
 
-def module_closure(sources: Iterable[str], package: Path = PACKAGE) -> list[Path]:
+def module_closure(sources: Iterable[str], package: Path = paths.PACKAGE) -> list[Path]:
     """Every armlib source file reachable from ``sources`` (Python texts), packages' __init__
     files included, sorted."""
     todo = set().union(*(imported_modules(s, package) for s in sources))
@@ -81,10 +75,10 @@ def module_closure(sources: Iterable[str], package: Path = PACKAGE) -> list[Path
 
 
 def environment_hash(lock: Path | None = None) -> str:
-    """SHA-256 (hex) of the environment lock ``lock`` (None: the checkout's ``LOCK``): the
+    """SHA-256 (hex) of the environment lock ``lock`` (None: ``paths.ENVIRONMENT_LOCK``): the
     packages, versions and wheel hashes ``.venv`` is built from. Raises OSError (naming the
     file) if it cannot be read."""
-    path = LOCK if lock is None else Path(lock)
+    path = paths.ENVIRONMENT_LOCK if lock is None else Path(lock)
     try:
         return hashlib.sha256(path.read_bytes()).hexdigest()
     except OSError as err:
@@ -93,7 +87,7 @@ def environment_hash(lock: Path | None = None) -> str:
 
 
 def code_hash(notebook_text: str, *, modules: Iterable[str] = (), data: Iterable[Path] = (),
-              package: Path = PACKAGE, lock: Path | None = None) -> str:
+              package: Path = paths.PACKAGE, lock: Path | None = None) -> str:
     """SHA-256 (hex) of a notebook's text, the armlib code it imports (plus ``modules``, names
     of modules the driver runs for it), the files under the ``data`` folders and the
     environment (``environment_hash(lock)``; None: the checkout's lock)."""

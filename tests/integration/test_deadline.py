@@ -16,7 +16,7 @@ import pytest
 import yaml
 from helpers import DURATION, copy_build, pipeline, tiny_params
 
-from armlib.pipeline import artifacts, driver, params, plan, sources
+from armlib.pipeline import artifacts, driver, params, paths, plan
 from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
 
 TIMEOUT = 40  # s: --execution-timeout of the SIGSTOP build (a tiny execution takes a few)
@@ -150,8 +150,8 @@ def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_faile
 
     # the environment is in every execution's inputs hash: another lock, all stale
     lock = tmp_path / "environment.lock"
-    lock.write_text(sources.LOCK.read_text().replace("numpy==", "numpy===", 1))
-    monkeypatch.setattr(sources, "LOCK", lock)
+    lock.write_text(paths.ENVIRONMENT_LOCK.read_text().replace("numpy==", "numpy===", 1))
+    monkeypatch.setattr(paths, "ENVIRONMENT_LOCK", lock)
     plan.notebook_hash.cache_clear()
     try:
         again = plan.jobs(params.load(folder, duration=DURATION), DURATION)

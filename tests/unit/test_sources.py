@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from armlib.pipeline import sources
+from armlib.pipeline import paths, sources
 
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = ROOT / "notebooks"
@@ -41,7 +41,7 @@ def _edit(path: Path) -> None:
 
 
 def test_the_copy_hashes_like_the_checkout(package):
-    assert _hashes(package) == _hashes(sources.PACKAGE)
+    assert _hashes(package) == _hashes(paths.PACKAGE)
 
 
 @pytest.mark.parametrize("edited", ["filters.py", "analysis.py", "compiled/stepper.py"])
@@ -87,13 +87,13 @@ def test_a_readme_edit_reruns_nothing(package):
 
 def test_the_default_lock_is_the_checkouts(monkeypatch, tmp_path):
     text = (NOTEBOOKS / "estimate.py").read_text()
-    assert sources.LOCK == ROOT / "environment.lock"
+    assert paths.ENVIRONMENT_LOCK == ROOT / "environment.lock"
     assert sources.code_hash(text) == sources.code_hash(text, lock=ROOT / "environment.lock")
     assert sources.environment_hash() == hashlib.sha256(
         (ROOT / "environment.lock").read_bytes()).hexdigest()
     other = tmp_path / "environment.lock"
     other.write_text("numpy==0\n")
-    monkeypatch.setattr(sources, "LOCK", other)
+    monkeypatch.setattr(paths, "ENVIRONMENT_LOCK", other)
     assert sources.environment_hash() == hashlib.sha256(b"numpy==0\n").hexdigest()
 
 
