@@ -39,7 +39,7 @@ KEEP_GOING ?=
 EXECUTION_TIMEOUT ?=
 UV_VERSION := 0.13.14
 
-.PHONY: report test test-fast lint lock lab view view-web clean bench env check python-check
+.PHONY: report test test-fast lint lock lab explore view view-web clean bench env check python-check
 
 env: $(KERNELS_STAMP)
 
@@ -102,6 +102,10 @@ bench: $(KERNELS_STAMP)
 
 lab: $(KERNELS_STAMP)
 	@$(PY) tools/lab.py
+
+# The explorer (notebooks/explore.py) served by Voila on 127.0.0.1 (PORT=..., default 8866).
+explore: $(KERNELS_STAMP)
+	@$(PY) tools/explore.py
 
 view: $(KERNELS_STAMP)
 	@$(PY) tools/view.py native "$(RUN)"

@@ -24,8 +24,8 @@ from armlib.methods import ENSEMBLE_METHODS, METHODS
 from armlib.pipeline.yamlread import ReadError, read_yaml
 
 __all__ = ["MAX_STEPS", "MAX_TARGETS", "N_STATE", "SCENARIOS", "SCHEMA", "Leaf", "ParamsError",
-           "check_duration", "check_horizon", "check_noise", "check_study", "check_timing",
-           "hashable", "read_files", "read_paper", "short"]
+           "check_duration", "check_horizon", "check_leaf", "check_noise", "check_study",
+           "check_timing", "hashable", "read_files", "read_paper", "short"]
 
 SCENARIOS = ("free", "reach")
 #: The state's size: theta1, theta2, omega1, omega2.
@@ -316,15 +316,22 @@ def _walk(path: Path, schema: dict, data: Any, prefix: str, out: dict, table: li
         if not isinstance(source, str) or not source.strip():
             raise ParamsError(f"{path}: key '{name}.source': got {short(source)}; expected a "
                               "non-empty text such as 'paper eq. N' or 'assumed: why'")
-        try:
-            out[key] = spec.check(leaf["value"])
-        except _Bad as bad:
-            unit = "" if spec.unit == "1" else f" in {spec.unit}"
-            raise ParamsError(f"{path}: key '{name}': got {short(leaf['value'])}; "
-                              f"expected {bad}{unit}") from None
+        out[key] = check_leaf(str(path), name, leaf["value"], spec)
         origin = "paper" if source.lower().startswith("paper") else "assumed"
         table.append({"file": path.name, "key": name, "value": short(leaf["value"]),
                       "unit": spec.unit, "origin": origin, "source": source})
+
+
+def check_leaf(where: str, key: str, value: Any, leaf: Leaf) -> Any:
+    """``value`` converted by ``leaf``'s check, or ParamsError in one line naming ``where`` (a
+    file, or e.g. "explorer controls"), the key, the value and what was expected in the leaf's
+    unit."""
+    try:
+        return leaf.check(value)
+    except _Bad as bad:
+        unit = "" if leaf.unit == "1" else f" in {leaf.unit}"
+        raise ParamsError(f"{where}: key '{key}': got {short(value)}; expected {bad}{unit}"
+                          ) from None
 
 
 def hashable(schema: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,342 @@
+"""The explorer's logic (``notebooks/explore.py``, ``make explore``): a set-up from the values
+of its controls, two methods run on it side by side, the figure and the readout.
+
+``Controls`` holds what the page's controls set: the scenario, the two methods, N, the
+measurement noise sd, the velocities' process-noise sd, the velocities' first-guess spread, dt,
+the duration and the seed. ``answer`` checks them (one-line ``ParamsError``s, the messages of
+``params/``'s validation) and runs both methods with ``experiment.run`` on the same seed: the
+same truth, measurements and first guess (common random numbers). ``View`` keeps the figure
+and the last good answer: ``View.update(controls)`` redraws the figure in place and renders
+it, or keeps both and gives the one-line message. No widgets here: the notebook builds them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import html
+import io
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from armlib import experiment
+from armlib.analysis import FilterError
+from armlib.methods import METHODS
+from armlib.pipeline import claims, params, results
+from armlib.pipeline.schema import SCHEMA, Leaf, ParamsError, check_leaf, positive
+
+__all__ = ["LEVELS", "NO_STUDY", "WHERE", "Answer", "Controls", "Pending", "View", "answer",
+           "defaults", "draw", "figure", "load_study", "message_html", "readout_html",
+           "render", "setup_for", "study_note"]
+
+#: Where a bad control value is said to be, as a file is in params/'s messages.
+WHERE = "explorer controls"
+#: The set-up levels the controls set, each checked as study.yaml's levels are (in their units).
+LEVELS: dict[str, Leaf] = {k: Leaf(positive, SCHEMA["study.yaml"]["study"][k].unit)
+                           for k in ("r_sd", "q_sd", "guess_omega_sd", "dt")}
+#: The readout's study line when reports/study has no results.
+NO_STUDY = "no study results: run make report"
+#: The compared states: (state column, symbol).
+OMEGAS = claims.STATES
+
+
+@dataclass(frozen=True)
+class Controls:
+    """The values of the explorer's controls: scenario ('free' or 'reach'), the two methods
+    compared (method_b − method_a), N (members), r_sd (rad), q_sd (rad/s per step),
+    guess_omega_sd (rad/s), dt (s), duration (s) and the seed."""
+
+    scenario: str
+    method_a: str
+    method_b: str
+    ensemble_size: int
+    r_sd: float
+    q_sd: float
+    guess_omega_sd: float
+    dt: float
+    duration: float
+    seed: int
+
+
+def defaults(setup: params.Setup) -> Controls:
+    """The controls at params/'s values: the free scenario, runs.yaml's first two methods at
+    its largest Table 1 size and seed, noise.yaml's levels, scenario.yaml's dt and duration."""
+    d = params.default_point(setup)
+    t1 = setup.table1
+    methods = (*t1.methods, *t1.methods)[:2]
+    return Controls("free", methods[0], methods[1], max(t1.ensemble_sizes), d.r_sd, d.q_sd,
+                    d.guess_omega_sd, d.dt, setup.duration, t1.seed)
+
+
+@functools.lru_cache(maxsize=8)
+def _variant(setup: params.Setup, r_sd: float, q_sd: float, guess_omega_sd: float, dt: float,
+             duration: float) -> params.Setup:
+    """The set-up at these levels (cached: a new seed or N does not rebuild the scenarios)."""
+    return params.variant(dataclasses.replace(setup, duration=duration), r_sd=r_sd, q_sd=q_sd,
+                          guess_omega_sd=guess_omega_sd, dt=dt)
+
+
+def setup_for(setup: params.Setup, c: Controls) -> params.Setup:
+    """``setup`` at the controls' levels, dt and duration, after checking every control:
+    raises ParamsError with params/'s one-line message, naming WHERE and the key."""
+    for key, leaf in LEVELS.items():
+        check_leaf(WHERE, key, getattr(c, key), leaf)
+    params.check_duration(c.duration, c.dt, f"{WHERE}: key 'duration'")
+    for key in ("method_a", "method_b"):
+        if getattr(c, key) not in METHODS:
+            raise ParamsError(f"{WHERE}: key '{key}': got {getattr(c, key)!r}; expected one "
+                              f"of {', '.join(METHODS)}")
+    out = _variant(setup, float(c.r_sd), float(c.q_sd), float(c.guess_omega_sd), float(c.dt),
+                   float(c.duration))
+    params.check_run(out, scenario=c.scenario, method=c.method_a,
+                     ensemble_size=c.ensemble_size, seed=c.seed, duration=c.duration,
+                     where=WHERE)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Answer:
+    """Both methods' runs at some controls: outcomes (method_a's, method_b's), the burn-in
+    (s, study.yaml's, and in steps: 0 when the horizon is not longer than it), the wall time
+    of both runs (s) and the study's line."""
+
+    controls: Controls
+    outcomes: tuple[experiment.Outcome, experiment.Outcome]
+    burn_in: float
+    burn_in_steps: int
+    seconds: float
+    study: str
+
+    def rmse(self, which: int, window: str = "all steps") -> np.ndarray:
+        """RMSE (4,) of outcome ``which`` (0, 1) over ``window`` (claims.WINDOWS), NaN when
+        the horizon has no step after the burn-in."""
+        scores = self.outcomes[which].scores
+        key = claims.WINDOWS[window]
+        return scores[key] if key in scores else np.full(4, np.nan)
+
+    def difference(self, window: str = "all steps") -> np.ndarray:
+        """The paired difference method_b − method_a (4,) of RMSE over ``window``, this seed."""
+        return self.rmse(1, window) - self.rmse(0, window)
+
+
+def answer(setup: params.Setup, c: Controls, points: results.Records | None = None) -> Answer:
+    """Both methods at controls ``c``, on the same seed (``experiment.run``, the same truth,
+    measurements and first guess), scored over every step and after study.yaml's burn-in;
+    points: the study's grid points (``load_study``) for the study line. Raises ParamsError
+    (one line) on a bad control."""
+    vs = setup_for(setup, c)
+    steps = round(c.duration / c.dt)
+    burn_in = setup.study_grid.burn_in
+    burn_in_steps = round(burn_in / c.dt)
+    burn_in_steps = burn_in_steps if 0 < burn_in_steps < steps else 0
+    start = time.perf_counter()
+    outcomes = tuple(experiment.run(vs, c.scenario, m, c.ensemble_size, c.seed,
+                                    duration=c.duration, burn_in_steps=burn_in_steps)
+                     for m in (c.method_a, c.method_b))
+    seconds = time.perf_counter() - start
+    return Answer(c, outcomes, burn_in, burn_in_steps, seconds,  # type: ignore[arg-type]
+                  study_note(setup, c, points))
+
+
+# ----------------------------------------------------------------------------- the study
+def load_study(study_dir: str | Path) -> results.Records | None:
+    """The study's grid points under ``study_dir`` (reports/study), or None if it has none."""
+    study_dir = Path(study_dir)
+    if not study_dir.is_dir() or not any(study_dir.iterdir()):
+        return None
+    points = results.read_studies(study_dir)
+    return points if len(points) else None
+
+
+def _distance(a: Mapping[str, float], b: Mapping[str, float]) -> float:
+    """How far two study points lie apart: decades for the positive levels, plain units for
+    the initial state."""
+    d = 0.0
+    for k in a:
+        if k in LEVELS:
+            d += np.log10(a[k] / b[k]) ** 2
+        else:
+            d += (a[k] - b[k]) ** 2
+    return float(np.sqrt(d))
+
+
+def study_note(setup: params.Setup, c: Controls, points: results.Records | None) -> str:
+    """Where controls ``c`` lie on the report's study maps: the nearest grid point (and its
+    nearest study ensemble size) and the verdicts there of the paper's claim (the modified
+    EnKF's RMSE lower than the EnKF's), in plain text; NO_STUDY without points."""
+    if not points:
+        return NO_STUDY
+    here = params.default_point(setup).as_dict() | {
+        "r_sd": c.r_sd, "q_sd": c.q_sd, "guess_omega_sd": c.guess_omega_sd, "dt": c.dt}
+    nearest = min(points, key=lambda p: _distance(here, p.point.as_dict()))
+    far = _distance(here, nearest.point.as_dict())
+    sizes = sorted(nearest.cells.values("ensemble_size"))
+    size = min(sizes, key=lambda n: abs(np.log(n / c.ensemble_size)))
+    base, mod = setup.study_grid.methods[:2]
+    lab = results.METHOD_LABELS
+    parts = []
+    for window, score in claims.WINDOWS.items():
+        found = []
+        for q, w in OMEGAS:
+            comp = claims.Comparison(f"{lab[mod]} lower RMSE {w}", f"{lab[mod]} − {lab[base]}",
+                                     "method", (mod, size), (base, size), (mod, size),
+                                     (base, size), q, "negative", "rad/s")
+            o = claims.evaluate(nearest.cells, comp, score=score)
+            if o is not None:
+                found.append(f"{w} {o.mean * 1e3:+.2f}e-3 rad/s, {o.verdict}")
+        if found:
+            parts.append(f"{window}: " + "; ".join(found))
+    where = "at the study point" if far < 1e-9 else "nearest study point"
+    scenario = "" if c.scenario == "free" else " (the study maps the free scenario)"
+    return (f"{where} {nearest.name}, N = {size}{scenario}: {lab[mod]} − {lab[base]} over "
+            f"{len(nearest.cells[0].seeds)} seeds, " + " | ".join(parts))
+
+
+# ----------------------------------------------------------------------------- the page
+def figure() -> plt.Figure:
+    """The explorer's figure (2 x 2 axes: omega1, omega2 estimates above, errors below),
+    not shown by pyplot (``draw`` fills it)."""
+    fig, _ = plt.subplots(2, 2, figsize=(10, 5.6), sharex=True, constrained_layout=True)
+    plt.close(fig)
+    return fig
+
+
+def draw(fig: plt.Figure, a: Answer) -> None:
+    """Redraw ``fig`` (from ``figure``) in place for answer ``a``: each velocity's truth and
+    both estimates, then each method's error (estimate − truth) with its +-2 spread band."""
+    c = a.controls
+    t = a.outcomes[0].truth.t[1:]
+    x = a.outcomes[0].truth.x[1:]
+    axes = np.asarray(fig.axes).reshape(2, 2)
+    lab = results.METHOD_LABELS
+    for col, (i, w) in enumerate(OMEGAS):
+        top, low = axes[0, col], axes[1, col]
+        top.clear()
+        low.clear()
+        top.plot(t, x[:, i], color="black", lw=1.2, label="truth")
+        for k, (o, m) in enumerate(zip(a.outcomes, (c.method_a, c.method_b), strict=True)):
+            color = f"C{k}"
+            mean, spread = o.result.mean[:, i], o.result.spread[:, i]
+            name = f"{lab[m]}" + (" (B)" if k and c.method_a == c.method_b else "")
+            top.plot(t, mean, color=color, lw=1.0, label=name)
+            err = mean - x[:, i]
+            low.fill_between(t, -2 * spread, 2 * spread, color=color, alpha=0.2, lw=0)
+            low.plot(t, err, color=color, lw=0.9, label=f"{name} error, ±2 spread")
+        low.axhline(0.0, color="black", lw=0.6)
+        top.set_title(f"{w} (rad/s)", fontsize=10)
+        low.set_xlabel("t (s)")
+        if a.burn_in_steps:
+            low.axvline(a.burn_in, color="0.5", lw=0.8, ls="--")
+        top.legend(loc="upper right", fontsize=7)
+        low.legend(loc="upper right", fontsize=7)
+        span = np.nanmax([np.abs(o.result.mean[a.burn_in_steps:, i] - x[a.burn_in_steps:, i])
+                          .max() + 2 * o.result.spread[a.burn_in_steps:, i].max()
+                          for o in a.outcomes])
+        low.set_ylim(-1.2 * span, 1.2 * span)  # after the burn-in: the start's transient off
+    axes[0, 0].set_ylabel("estimate, truth")
+    axes[1, 0].set_ylabel("error, ±2 spread")
+    fig.suptitle(f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, dt = {c.dt:g} s,"
+                 f" {c.duration:g} s", fontsize=10)
+
+
+def render(fig: plt.Figure, dpi: int = 80) -> bytes:
+    """``fig`` as PNG bytes (what the page shows)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def _f(x: float) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.5f}"
+
+
+def readout_html(a: Answer) -> str:
+    """The readout of answer ``a`` as HTML: RMSE omega1, omega2 per method over every step and
+    after the burn-in, their paired difference on this seed, the filter times, the study."""
+    c = a.controls
+    lab = results.METHOD_LABELS
+    after = f"after {a.burn_in:g} s" if a.burn_in_steps else f"after {a.burn_in:g} s (none)"
+    head = "".join(f"<th>RMSE {w} {win}</th>" for win in ("all steps", after) for _, w in OMEGAS)
+    rows = []
+    for k, m in enumerate((c.method_a, c.method_b)):
+        vals = [a.rmse(k, win)[i] for win in claims.WINDOWS for i, _ in OMEGAS]
+        rows.append(f"<tr><td>{html.escape(lab[m])}</td>"
+                    + "".join(f"<td>{_f(v)}</td>" for v in vals)
+                    + f"<td>{a.outcomes[k].filter_seconds * 1e3:.1f} ms</td></tr>")
+    diff = [a.difference(win)[i] for win in claims.WINDOWS for i, _ in OMEGAS]
+    rows.append(f"<tr><td>{html.escape(lab[c.method_b])} − {html.escape(lab[c.method_a])} "
+                "(this seed)</td>" + "".join(f"<td>{'–' if not np.isfinite(v) else f'{v:+.5f}'}"
+                                              "</td>" for v in diff) + "<td></td></tr>")
+    return ("<div class='explorer-readout'><table><tr><th>method</th>" + head
+            + "<th>filter time</th></tr>" + "".join(rows) + "</table>"
+            f"<p class='explorer-study'>{html.escape(a.study)}</p>"
+            f"<p class='explorer-time'>both runs {a.seconds * 1e3:.0f} ms (rad/s; "
+            f"{round(c.duration / c.dt)} steps)</p></div>")
+
+
+def message_html(message: str) -> str:
+    """A one-line message as the page shows it (empty: no message)."""
+    if not message:
+        return "<div class='explorer-message'></div>"
+    return (f"<div class='explorer-message' style='color:#b00020'>{html.escape(message)} "
+            "(the figure shows the last good values)</div>")
+
+
+class View:
+    """The explorer's page without widgets: the figure, its PNG and the readout of the last
+    good answer, and the message of the last update (empty when it was good)."""
+
+    def __init__(self, setup: params.Setup, points: results.Records | None = None,
+                 dpi: int = 80) -> None:
+        self.setup, self.points, self.dpi = setup, points, dpi
+        self.fig = figure()
+        self.answer: Answer | None = None
+        self.png = b""
+        self.readout = ""
+        self.message = ""
+        self.seconds = 0.0
+
+    def update(self, c: Controls) -> bool:
+        """Run both methods at ``c`` and redraw (True); on a bad value (or any failure of the
+        run) keep the figure and readout and set ``message`` to its one line (False)."""
+        start = time.perf_counter()
+        try:
+            a = answer(self.setup, c, self.points)
+        except (ParamsError, FilterError) as err:
+            self.message = str(err).splitlines()[0] if str(err) else type(err).__name__
+            return False
+        except Exception as err:  # noqa: BLE001 - no traceback reaches the page
+            self.message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+            return False
+        draw(self.fig, a)
+        self.png = render(self.fig, self.dpi)
+        self.answer, self.readout, self.message = a, readout_html(a), ""
+        self.seconds = time.perf_counter() - start
+        return True
+
+
+class Pending:
+    """Changes coalesced: ``submit`` keeps only the latest values and says whether a run must
+    be scheduled (none is pending yet); ``take`` returns them once (None if taken)."""
+
+    def __init__(self) -> None:
+        self._values: Any = None
+        self._waiting = False
+
+    def submit(self, values: Any) -> bool:
+        """Keep ``values`` (the latest wins); True if no run was pending before."""
+        self._values = values
+        first = not self._waiting
+        self._waiting = True
+        return first
+
+    def take(self) -> Any:
+        """The latest values submitted, once; None when nothing is pending."""
+        values, self._values, self._waiting = self._values, None, False
+        return values
