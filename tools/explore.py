@@ -7,6 +7,7 @@ address. It runs in its own process group: Ctrl-C (or SIGTERM, or the end of mak
 server and its kernels, whole, so nothing is left on the port.
 """
 
+import collections
 import os
 import signal
 import subprocess
@@ -54,7 +55,7 @@ def main() -> int:
     port = os.environ.get("PORT", "8866")
     argv = [str(VOILA), str(SCRATCH), "--no-browser", "--Voila.ip=127.0.0.1",
             f"--Voila.port={port}", "--Voila.port_retries=0", "--strip_sources=True",
-            "--VoilaConfiguration.file_allowlist=[]", "--debug=False"]
+            "--VoilaConfiguration.file_allowlist=[]"]
     print(f"[explore] serving {SOURCE.relative_to(ROOT)} (as {SCRATCH.relative_to(ROOT)}): open "
           f"http://127.0.0.1:{port}/  (Ctrl-C stops the server and its kernel)", flush=True)
     proc = subprocess.Popen(argv, cwd=SCRATCH.parent, start_new_session=True,
@@ -64,11 +65,17 @@ def main() -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, stop)
+    log: collections.deque[str] = collections.deque(maxlen=20)
     try:
         for line in proc.stderr:  # Voilà's log: only its errors are shown
-            if "ERROR" in line or "Traceback" in line or "already in use" in line:
+            log.append(line.rstrip())
+            if any(w in line for w in ("ERROR", "Error", "Traceback", "already in use")):
                 print(f"[explore] {line.rstrip()}", flush=True)
-        return proc.wait()
+        code = proc.wait()
+        if code:
+            print("\n".join(f"[explore] {line}" for line in log), flush=True)
+            print(f"[explore] voila exited with code {code}", flush=True)
+        return code
     except KeyboardInterrupt:
         return 0
     finally:

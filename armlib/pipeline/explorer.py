@@ -202,8 +202,9 @@ def study_note(setup: params.Setup, c: Controls, points: results.Records | None)
 def figure() -> plt.Figure:
     """The explorer's figure (2 x 2 axes: omega1, omega2 estimates above, errors below),
     not shown by pyplot (``draw`` fills it)."""
-    fig, _ = plt.subplots(2, 2, figsize=(10, 5.6), sharex=True, constrained_layout=True)
-    plt.close(fig)
+    fig, _ = plt.subplots(2, 2, figsize=(10, 5.6), sharex=True)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.09, top=0.9, wspace=0.18, hspace=0.12)
+    plt.close(fig)  # a fixed layout: constrained layout would draw every update twice
     return fig
 
 
@@ -276,8 +277,8 @@ def readout_html(a: Answer) -> str:
     return ("<div class='explorer-readout'><table><tr><th>method</th>" + head
             + "<th>filter time</th></tr>" + "".join(rows) + "</table>"
             f"<p class='explorer-study'>{html.escape(a.study)}</p>"
-            f"<p class='explorer-time'>both runs {a.seconds * 1e3:.0f} ms (rad/s; "
-            f"{round(c.duration / c.dt)} steps)</p></div>")
+            f"<p class='explorer-time'>RMSE in rad/s; both runs {a.seconds * 1e3:.0f} ms over "
+            f"{round(c.duration / c.dt)} steps</p></div>")
 
 
 def message_html(message: str) -> str:
@@ -290,7 +291,8 @@ def message_html(message: str) -> str:
 
 class View:
     """The explorer's page without widgets: the figure, its PNG and the readout of the last
-    good answer, and the message of the last update (empty when it was good)."""
+    good answer, the message of the last update (empty when it was good), the updates run
+    (``runs``) and the last good one's seconds end to end (checks, runs, drawing, PNG)."""
 
     def __init__(self, setup: params.Setup, points: results.Records | None = None,
                  dpi: int = 80) -> None:
@@ -301,11 +303,13 @@ class View:
         self.readout = ""
         self.message = ""
         self.seconds = 0.0
+        self.runs = 0
 
     def update(self, c: Controls) -> bool:
         """Run both methods at ``c`` and redraw (True); on a bad value (or any failure of the
         run) keep the figure and readout and set ``message`` to its one line (False)."""
         start = time.perf_counter()
+        self.runs += 1
         try:
             a = answer(self.setup, c, self.points)
         except (ParamsError, FilterError) as err:

@@ -10,7 +10,8 @@ import papermill
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-SOURCES = ("estimate.py", "montecarlo.py", "timing.py", "report.py", "study.py", "calibration.py")
+SOURCES = ("estimate.py", "montecarlo.py", "timing.py", "report.py", "study.py", "calibration.py",
+           "explore.py")
 
 
 def test_only_py_sources_are_committed():
