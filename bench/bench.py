@@ -1,7 +1,7 @@
 """Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
-    python bench/bench.py [--quick] [--section single|scaling|batch|dapper|online|pipeline ...]
-                          [--out PATH]
+    python bench/bench.py [--quick] [--out PATH]
+                          [--section single|scaling|batch|dapper|online|explorer|pipeline ...]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
@@ -40,6 +40,11 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            spinning until it; a miss is a step that ends after its tick + 1 ms; after each
            step ``idle()`` draws the next step's noise), its misses. The latency also with
            ``idle()`` between the timed steps (the step without its normal draws).
+- explorer: the explorer's update (``armlib.pipeline.explorer.View.update``, what one change of
+           a control costs in ``make explore``: the controls checked, both methods run on one
+           seed, the figure redrawn and rendered to PNG) end to end, 20 times per control
+           (each a new value, cycling as a slider moved back and forth) from the defaults
+           (the free arm, enkf and enkf_sr, N = 300, 10 s): median and max.
 - pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
            work split into kernel start-up, simulation and filtering, recording, figures and
            report rendering (from the executed notebooks' cell durations), then the same
@@ -84,6 +89,7 @@ TARGET_SPEEDUP = 5.0         # against the plain vectorized numpy baseline
 TARGET_BATCH_US = 20.0       # per run-step, batched
 TARGET_GROWTH = 1.3          # t(1e5) / t(1e3) at most 1.3 x (1e5 / 1e3)
 TARGET_ONLINE_P99_US = 100.0  # the online estimator's step, p99, N = 300, two links
+TARGET_EXPLORER_S = 0.3      # one explorer update end to end, 10 s at N = 300 (median)
 #: N -> the least speed-up over DAPPER's EnKF 'PertObs' (its filter alone).
 TARGET_DAPPER = {300: 10.0, 3000: 5.0}
 
@@ -502,6 +508,77 @@ def section_online(setup, cfg, out):
               f"{idle['max_us']:10.1f}")
 
 
+# ------------------------------------------------------------------------ the explorer
+
+
+def _explorer_values(base, quick):
+    """Per control, the values an update cycles through (a slider moved back and forth)."""
+    d = base.duration
+    return {"scenario": ["reach", "free"],
+            "methods": [("enkf_sr", "enkf"), ("enkf", "enkf_sr")],
+            "ensemble_size": [base.ensemble_size - 20, base.ensemble_size,
+                              base.ensemble_size + 20],
+            "r_sd": [0.004, 0.005, 0.006], "q_sd": [0.0008, 0.001, 0.0012],
+            "guess_omega_sd": [0.8, 1.0, 1.2], "dt": [0.005, 0.01, 0.0125],
+            "duration": [d - 0.1 * (1 + 9 * (not quick)), d, d + 0.1 * (1 + 9 * (not quick))],
+            "seed": list(range(2, 102))}
+
+
+def section_explorer(setup, cfg, out):
+    """The explorer's update end to end (``explorer.View.update``: the controls checked, both
+    methods run on one seed, the figure redrawn and rendered to PNG), per control, from the
+    defaults (the free arm, enkf against enkf_sr, N = 300, 10 s)."""
+    import dataclasses
+
+    from armlib.pipeline import explorer
+
+    base = explorer.defaults(setup)
+    if cfg["explorer_duration"] is not None:
+        base = dataclasses.replace(base, duration=cfg["explorer_duration"],
+                                   ensemble_size=cfg["N"])
+    view = explorer.View(setup)
+    assert view.update(base), view.message  # warm: kernels loaded, the figure drawn once
+    repeats = cfg["explorer_repeats"]
+    rows = {}
+    for control, values in _explorer_values(base, cfg["explorer_duration"] is not None).items():
+        total, cpu, runs = [], [], []
+        for k in range(repeats):
+            v = values[k % len(values)]
+            change = ({"method_a": v[0], "method_b": v[1]} if control == "methods"
+                      else {control: v})
+            c = dataclasses.replace(base, **change)
+            start, cpu_start = time.perf_counter(), time.process_time()
+            ok = view.update(c)
+            total.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - cpu_start)
+            assert ok, view.message
+            runs.append(view.answer.seconds)
+        rows[control] = {"median_s": statistics.median(total), "max_s": max(total),
+                         "cpu_median_s": statistics.median(cpu),
+                         "runs_median_s": statistics.median(runs), "updates": repeats}
+        assert view.update(base)
+    empty = explorer.figure()  # the floor: the same figure with nothing drawn, as PNG
+    floor = []
+    for _ in range(5):
+        start = time.perf_counter()
+        explorer.render(empty)
+        floor.append(time.perf_counter() - start)
+    out["explorer"] = {"N": base.ensemble_size, "duration": base.duration,
+                       "steps": round(base.duration / base.dt), "controls": rows,
+                       "empty_figure_png_s": statistics.median(floor),
+                       "load_avg": os.getloadavg()}
+    print(f"\nexplorer: View.update end to end (checks, both methods, figure, PNG), "
+          f"{repeats} updates per control from N = {base.ensemble_size}, {base.duration:g} s; "
+          f"load average {os.getloadavg()[0]:.2f}")
+    print(f"{'control':18s}{'median':>10s}{'max':>10s}{'CPU median':>12s}{'runs alone':>12s}"
+          "  (s; runs alone: both methods' experiment.run, wall)")
+    for control, r in rows.items():
+        print(f"{control:18s}{r['median_s']:10.3f}{r['max_s']:10.3f}{r['cpu_median_s']:12.3f}"
+              f"{r['runs_median_s']:12.3f}")
+    print(f"{'(the empty figure':18s}{statistics.median(floor):10.3f}  s to PNG: the floor of "
+          "the drawing)")
+
+
 # ------------------------------------------------------------------------ against DAPPER
 
 
@@ -703,6 +780,14 @@ def verdicts(out):
             check(f"online {m} step p99 <= {TARGET_ONLINE_P99_US:g} us with idle() between "
                   "steps", idle["p99_us"] <= TARGET_ONLINE_P99_US,
                   f"{idle['p99_us']:.1f} us (median {idle['median_us']:.1f})")
+    if "explorer" in out:
+        e = out["explorer"]
+        worst = max(e["controls"].items(), key=lambda kv: kv[1]["median_s"])
+        top = max(r["max_s"] for r in e["controls"].values())
+        check(f"explorer update <= {TARGET_EXPLORER_S:g} s end to end (median of each control, "
+              f"N = {e['N']}, {e['duration']:g} s)", worst[1]["median_s"] <= TARGET_EXPLORER_S,
+              f"slowest median {worst[1]['median_s']:.3f} s ({worst[0]}), max {top:.3f} s, "
+              f"load average {e['load_avg'][0]:.2f}")
     if "pipeline" in out:
         p = out["pipeline"]
         check("make report with nothing changed < 2 s", p["noop_seconds"] < 2.0,
@@ -719,6 +804,7 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50,
         "dapper": [(300, 200, True), (3000, 100, False)],
         "online_N": 300, "online_steps": 10_000, "online_loop": 10_000,
+        "explorer_repeats": 20, "explorer_duration": None,
         "pipeline_quick": False}
 QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "scaling": [(100, 10), (1000, 10), (10_000, 5)],
@@ -726,6 +812,7 @@ QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5,
          "dapper": [(30, 10, True)],
          "online_N": 30, "online_steps": 200, "online_loop": 100,
+         "explorer_repeats": 2, "explorer_duration": 0.5,
          "pipeline_quick": True}
 
 
@@ -733,7 +820,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
     ap.add_argument("--section", action="append",
-                    choices=["single", "scaling", "batch", "dapper", "online", "pipeline"],
+                    choices=["single", "scaling", "batch", "dapper", "online", "explorer",
+                             "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
@@ -746,7 +834,8 @@ def main(argv=None) -> int:
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
-    sections = a.section or ["single", "scaling", "batch", "dapper", "online", "pipeline"]
+    sections = a.section or ["single", "scaling", "batch", "dapper", "online", "explorer",
+                             "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
     warm_up(setup)
@@ -762,7 +851,7 @@ def main(argv=None) -> int:
           f"{' (quick)' if a.quick else ''}")
     for name in sections:
         {"single": section_single, "scaling": section_scaling, "batch": section_batch,
-         "dapper": section_dapper, "online": section_online,
+         "dapper": section_dapper, "online": section_online, "explorer": section_explorer,
          "pipeline": section_pipeline}[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start

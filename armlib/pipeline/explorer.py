@@ -200,11 +200,31 @@ def study_note(setup: params.Setup, c: Controls, points: results.Records | None)
 
 # ----------------------------------------------------------------------------- the page
 def figure() -> plt.Figure:
-    """The explorer's figure (2 x 2 axes: omega1, omega2 estimates above, errors below),
-    not shown by pyplot (``draw`` fills it)."""
-    fig, _ = plt.subplots(2, 2, figsize=(10, 5.6), sharex=True)
+    """The explorer's figure, not shown by pyplot: 2 x 2 axes (omega1, omega2), above each
+    velocity's truth and the two estimates, below each method's error with its +-2 spread
+    band; every artist made once (``draw`` updates them in place)."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 5.6), sharex=True)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.09, top=0.9, wspace=0.18, hspace=0.12)
     plt.close(fig)  # a fixed layout: constrained layout would draw every update twice
+    nothing = np.zeros(2)
+    for col, (_, w) in enumerate(OMEGAS):
+        top, low = axes[0, col], axes[1, col]
+        top.plot(nothing, nothing, color="black", lw=1.2, label="truth")
+        for k in range(2):
+            top.plot(nothing, nothing, color=f"C{k}", lw=1.0, label=f"method {'AB'[k]}")
+        for k in range(2):
+            low.fill_between(nothing, nothing, nothing, color=f"C{k}", alpha=0.2, lw=0)
+        for k in range(2):
+            low.plot(nothing, nothing, color=f"C{k}", lw=0.9, label=f"method {'AB'[k]} error")
+        low.axhline(0.0, color="black", lw=0.6)
+        low.axvline(0.0, color="0.5", lw=0.8, ls="--", visible=False)  # the burn-in's end
+        top.set_title(f"{w} (rad/s)", fontsize=10)
+        low.set_xlabel("t (s)")
+        top.legend(loc="upper right", fontsize=7)
+        low.legend(loc="upper right", fontsize=7)
+    axes[0, 0].set_ylabel("estimate, truth")
+    axes[1, 0].set_ylabel("error, ±2 spread")
+    fig.suptitle(" ", fontsize=10)
     return fig
 
 
@@ -216,40 +236,37 @@ def draw(fig: plt.Figure, a: Answer) -> None:
     x = a.outcomes[0].truth.x[1:]
     axes = np.asarray(fig.axes).reshape(2, 2)
     lab = results.METHOD_LABELS
-    for col, (i, w) in enumerate(OMEGAS):
+    names = [lab[c.method_a], lab[c.method_b] + (" (B)" if c.method_a == c.method_b else "")]
+    b = a.burn_in_steps
+    for col, (i, _) in enumerate(OMEGAS):
         top, low = axes[0, col], axes[1, col]
-        top.clear()
-        low.clear()
-        top.plot(t, x[:, i], color="black", lw=1.2, label="truth")
-        for k, (o, m) in enumerate(zip(a.outcomes, (c.method_a, c.method_b), strict=True)):
-            color = f"C{k}"
+        top.lines[0].set_data(t, x[:, i])
+        span = 0.0
+        for k, o in enumerate(a.outcomes):
             mean, spread = o.result.mean[:, i], o.result.spread[:, i]
-            name = f"{lab[m]}" + (" (B)" if k and c.method_a == c.method_b else "")
-            top.plot(t, mean, color=color, lw=1.0, label=name)
             err = mean - x[:, i]
-            low.fill_between(t, -2 * spread, 2 * spread, color=color, alpha=0.2, lw=0)
-            low.plot(t, err, color=color, lw=0.9, label=f"{name} error, ±2 spread")
-        low.axhline(0.0, color="black", lw=0.6)
-        top.set_title(f"{w} (rad/s)", fontsize=10)
-        low.set_xlabel("t (s)")
-        if a.burn_in_steps:
-            low.axvline(a.burn_in, color="0.5", lw=0.8, ls="--")
-        top.legend(loc="upper right", fontsize=7)
-        low.legend(loc="upper right", fontsize=7)
-        span = np.nanmax([np.abs(o.result.mean[a.burn_in_steps:, i] - x[a.burn_in_steps:, i])
-                          .max() + 2 * o.result.spread[a.burn_in_steps:, i].max()
-                          for o in a.outcomes])
+            top.lines[1 + k].set_data(t, mean)
+            low.lines[k].set_data(t, err)
+            low.collections[k].set_data(t, -2 * spread, 2 * spread)
+            top.get_legend().get_texts()[1 + k].set_text(names[k])
+            low.get_legend().get_texts()[k].set_text(f"{names[k]} error, ±2 spread")
+            span = max(span, np.nanmax(np.abs(err[b:])) + 2 * np.nanmax(spread[b:]))
+        low.lines[3].set_xdata([a.burn_in, a.burn_in])
+        low.lines[3].set_visible(bool(b))
+        top.relim()
+        top.autoscale_view()
+        span = span if np.isfinite(span) and span > 0 else 1.0
         low.set_ylim(-1.2 * span, 1.2 * span)  # after the burn-in: the start's transient off
-    axes[0, 0].set_ylabel("estimate, truth")
-    axes[1, 0].set_ylabel("error, ±2 spread")
-    fig.suptitle(f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, dt = {c.dt:g} s,"
-                 f" {c.duration:g} s", fontsize=10)
+    axes[0, 0].set_xlim(0.0, c.duration)
+    fig.texts[0].set_text(f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, "
+                          f"dt = {c.dt:g} s, {c.duration:g} s")
 
 
 def render(fig: plt.Figure, dpi: int = 80) -> bytes:
-    """``fig`` as PNG bytes (what the page shows)."""
+    """``fig`` as PNG bytes (what the page shows; fast compression: it stays on this
+    machine)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
     return buf.getvalue()
 
 
