@@ -65,6 +65,7 @@ def main() -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)  # also when started with SIGINT ignored (a background job)
     log: collections.deque[str] = collections.deque(maxlen=20)
     try:
         for line in proc.stderr:  # Voilà's log: only its errors are shown
