@@ -222,6 +222,8 @@ def figure() -> plt.Figure:
         low.set_xlabel("t (s)")
         top.legend(loc="upper right", fontsize=7)
         low.legend(loc="upper right", fontsize=7)
+        for ax in (top, low):
+            ax.locator_params(nbins=4)  # fewer tick labels: text is most of a redraw's time
     axes[0, 0].set_ylabel("estimate, truth")
     axes[1, 0].set_ylabel("error, ±2 spread")
     fig.suptitle(" ", fontsize=10)
