@@ -256,15 +256,16 @@ def test_make_explore_serves_the_page_to_a_browser_and_stops_whole(setup):
     try:
         line = proc.stdout.readline()
         assert f"open http://127.0.0.1:{port}/" in line, line
-        deadline = time.monotonic() + 60
-        while not _listening(port):
-            assert time.monotonic() < deadline and proc.poll() is None, proc.stdout.read()
-            time.sleep(0.2)
         outside: list[str] = []
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=CHROMIUM, args=VIEWER_ARGS,
-                                         headless=True)
+                                         headless=True)  # while Voila starts
             try:
+                deadline = time.monotonic() + 60
+                while not _listening(port):
+                    assert time.monotonic() < deadline and proc.poll() is None, \
+                        proc.stdout.read()
+                    time.sleep(0.2)
                 page = browser.new_page(viewport={"width": 1300, "height": 1000})
 
                 def route(r):
