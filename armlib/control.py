@@ -254,10 +254,10 @@ def closed_loop(plant: Arm, plan: Plan, gains: Gains, noise: Noise, source: Velo
         bad = live & ~(np.isfinite(omega_hat[:, k + 1]).all(-1) & (error <= bound))
         diverged_at[bad] = k + 1
         live &= ~bad
-        x[~live, k + 1], z[~live, k + 1] = np.nan, np.nan  # a stopped seed stays stopped
-    for s in np.flatnonzero(diverged_at >= 0):
-        k = diverged_at[s]
-        x[s, k:], z[s, k:], omega_hat[s, k:], tau[s, k - 1:] = np.nan, np.nan, np.nan, np.nan
+        # a stopped seed is NaN from its divergence on (what follows from NaN stays NaN)
+        tau[bad, k] = np.nan
+        for a in (x, z, omega_hat):
+            a[~live, k + 1] = np.nan
     return Loop(plan, x, z, omega_hat, tau, diverged_at >= 0, diverged_at)
 
 

@@ -2,6 +2,7 @@
 
 import importlib.util
 import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -64,6 +65,20 @@ def copy_build(built: tuple, folder: Path) -> tuple[Path, Path]:
     shutil.copytree(params_dir, folder / "params")
     shutil.copytree(out, folder / "reports", symlinks=True)
     return folder / "params", folder / "reports"
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def listening(port: int) -> bool:
+    """Whether something accepts connections on 127.0.0.1:port."""
+    with socket.socket() as s:
+        s.settimeout(0.5)
+        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 def arm_problem(setup, scenario: str, n_members: int, seeds: list[int], duration: float):

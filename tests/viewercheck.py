@@ -13,7 +13,6 @@ import contextlib
 import io
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -26,6 +25,7 @@ from urllib.parse import quote
 
 import numpy as np
 from browsercheck import CHROMIUM, CHROMIUM_ARGS, _require_chromium
+from helpers import free_port
 
 #: browsercheck's flags, with 127.0.0.1 exempt from the no-DNS rule and WebGL on ANGLE over
 #: SwiftShader (``--disable-gpu`` would turn WebGL off).
@@ -51,13 +51,6 @@ _CANVAS_JS = """
   return { width: c.width, height: c.height };
 }
 """
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _rerun_cli() -> str:

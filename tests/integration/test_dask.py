@@ -8,7 +8,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,18 +16,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import DURATION, ROOT, copy_build, tiny_params
+from helpers import DURATION, ROOT, copy_build, free_port, tiny_params
 
 from armlib.pipeline import recording
 
 BIN = Path(sys.executable).parent
 TIMINGS = {"filter_seconds", "filter_cpu_seconds", "date", "versions"}
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _start(*argv: str) -> subprocess.Popen:
@@ -46,7 +40,7 @@ def _stop(proc: subprocess.Popen) -> None:
 
 @pytest.fixture
 def cluster():
-    port = _free_port()
+    port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     scheduler = _start("scheduler", "--host", "127.0.0.1", "--port", str(port),
                        "--no-dashboard")
@@ -127,7 +121,7 @@ def test_a_second_build_on_a_dask_cluster_with_a_killed_worker_gives_the_same_nu
 
 def test_an_unreachable_scheduler_is_one_line(tmp_path):
     params_dir = tiny_params(tmp_path / "params")
-    port = _free_port()
+    port = free_port()
     proc = subprocess.run(
         [sys.executable, "-m", "armlib.pipeline", "report", "--params", str(params_dir),
          "--out", str(tmp_path / "r"), "--duration", str(DURATION),

@@ -7,7 +7,6 @@ import dataclasses
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -18,12 +17,12 @@ import nbformat
 import numpy as np
 import psutil
 import pytest
+from helpers import ROOT, free_port, listening
 from nbclient import NotebookClient
 
 from armlib import experiment
 from armlib.pipeline import artifacts, explorer, params, results
 
-ROOT = Path(__file__).resolve().parents[2]
 REQUIRED = os.environ.get("ARMLIB_REQUIRE_BROWSER") == "1"  # set by .ci/run
 SHOT = ROOT / "reports" / "explorer-check.png"
 FONT_AWESOME = "https://cdn.jsdelivr.net/npm/@fortawesome/fontawesome-free@"
@@ -221,16 +220,6 @@ def test_widget_changes_rerun_once_and_give_experiment_run(executed, setup):
 
 
 # ----------------------------------------------------------------------------- the browser
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _listening(port: int) -> bool:
-    with socket.socket() as s:
-        s.settimeout(0.5)
-        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 def _git_status() -> str:
@@ -247,7 +236,7 @@ def test_make_explore_serves_the_page_to_a_browser_and_stops_whole(setup):
     from playwright.sync_api import sync_playwright
     from viewercheck import VIEWER_ARGS
 
-    port, before = _free_port(), _git_status()
+    port, before = free_port(), _git_status()
     proc = subprocess.Popen([sys.executable, str(ROOT / "tools" / "explore.py")],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             cwd=ROOT, env=os.environ | {"PORT": str(port)},
@@ -262,7 +251,7 @@ def test_make_explore_serves_the_page_to_a_browser_and_stops_whole(setup):
                                          headless=True)  # while Voila starts
             try:
                 deadline = time.monotonic() + 60
-                while not _listening(port):
+                while not listening(port):
                     assert time.monotonic() < deadline and proc.poll() is None, \
                         proc.stdout.read()
                     time.sleep(0.2)
@@ -311,7 +300,7 @@ def test_make_explore_serves_the_page_to_a_browser_and_stops_whole(setup):
             os.kill(proc.pid, signal.SIGINT)  # as Ctrl-C in make's terminal
         out, _ = proc.communicate(timeout=60)
     assert "server stopped" in out
-    assert not _listening(port)
+    assert not listening(port)
     assert family and not [p for p in family if psutil.pid_exists(p)
                            and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
     assert SHOT.stat().st_size > 20_000

@@ -12,21 +12,11 @@ import time
 import urllib.request
 
 import pytest
-from helpers import ROOT
+from helpers import ROOT, free_port, listening
 
 TOOLS = ROOT / "tools"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _listening(port: int) -> bool:
-    with socket.socket() as s:
-        s.settimeout(0.5)
-        return s.connect_ex(("127.0.0.1", port)) == 0
 
 
 def _other_address() -> str | None:
@@ -46,7 +36,7 @@ def _git_status() -> str:
 
 
 def test_lab_serves_the_notebooks_on_loopback_with_the_project_kernel(tmp_path):
-    port = _free_port()
+    port = free_port()
     before = _git_status()
     proc = subprocess.Popen([sys.executable, str(TOOLS / "lab.py")], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, cwd=ROOT,
@@ -62,7 +52,7 @@ def test_lab_serves_the_notebooks_on_loopback_with_the_project_kernel(tmp_path):
         assert url, "".join(seen)
         token = url.split("token=")[1]
         api = f"http://127.0.0.1:{port}/api"
-        while not _listening(port):  # the URL is printed a moment before the socket accepts
+        while not listening(port):  # the URL is printed a moment before the socket accepts
             assert time.monotonic() < deadline and proc.poll() is None
             time.sleep(0.2)
         with urllib.request.urlopen(f"{api}/contents/estimate.py?type=notebook&content=1&"
@@ -81,7 +71,7 @@ def test_lab_serves_the_notebooks_on_loopback_with_the_project_kernel(tmp_path):
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=30)
-    assert not _listening(port)
+    assert not listening(port)
     assert _git_status() == before  # exploring changes no tracked file
 
 
@@ -105,7 +95,7 @@ def test_view_without_a_display_points_to_view_web(built):
 
 def test_view_web_serves_on_loopback_and_stops_whole(built):
     _, out, _ = built
-    if _listening(9090) or _listening(9876):
+    if listening(9090) or listening(9876):
         pytest.skip("the viewer's ports are in use by another program")
     proc = subprocess.Popen([sys.executable, str(TOOLS / "view.py"), "web", "free-enkf_sr-30"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -113,7 +103,7 @@ def test_view_web_serves_on_loopback_and_stops_whole(built):
                             env=os.environ | {"ARMLIB_REPORTS": str(out)})
     try:
         deadline = time.monotonic() + 60
-        while not (_listening(9090) and _listening(9876)):
+        while not (listening(9090) and listening(9876)):
             assert time.monotonic() < deadline and proc.poll() is None
             time.sleep(0.5)
         with urllib.request.urlopen("http://127.0.0.1:9090/", timeout=10) as r:
@@ -123,4 +113,4 @@ def test_view_web_serves_on_loopback_and_stops_whole(built):
         out, _ = proc.communicate(timeout=30)
     assert "server stopped" in out
     time.sleep(1)
-    assert not _listening(9090) and not _listening(9876)
+    assert not listening(9090) and not listening(9876)

@@ -146,6 +146,5 @@ def test_bad_input_is_one_line():
         control.Gains([1.0, 1.0], [1.0, -1.0])
     with pytest.raises(ValueError, match="the kd bracket must be 0 < low < high"):
         control.largest_stable_kd(lambda kd: True, 5.0, 1.0)
-    assert control.largest_stable_kd(lambda kd: kd < 10, 20.0, 40.0) == (float("nan"), 20.0) \
-        or np.isnan(control.largest_stable_kd(lambda kd: kd < 10, 20.0, 40.0)[0])
+    assert np.isnan(control.largest_stable_kd(lambda kd: kd < 10, 20.0, 40.0)[0])
     assert control.largest_stable_kd(lambda kd: True, 1.0, 40.0) == (40.0, float("inf"))
