@@ -217,14 +217,15 @@ def _previous_timings(out: Path) -> dict[str, float]:
 
 def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float | None = None,
                  scheduler: str | None = None, *, keep_going: bool = False,
-                 timeout: float | None = None) -> int:
+                 timeout: float | None = None, fresh_kernels: bool = False) -> int:
     """Execute what is missing or stale, then the report. Returns a process exit code.
 
     scheduler: the address of a Dask scheduler; every notebook execution then runs there as a
     task (the report is still built here). None: everything runs on this machine.
     keep_going: after a failure, still run every execution that does not depend on it (else
     nothing new starts). timeout: every execution's deadline in seconds (None: from the last
-    build's times, see ``execution_timeout``).
+    build's times, see ``execution_timeout``). fresh_kernels: a kernel per execution (else each
+    slot keeps its kernel for its next executions, see ``executors``).
     """
     total = time.perf_counter()
     params_dir = Path(params_dir).resolve()  # papermill changes the working folder meanwhile
@@ -257,7 +258,7 @@ def run_pipeline(params_dir: Path, out: Path, n_jobs: int = 2, duration: float |
                 _error(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({err})")
                 return 2
         else:
-            state.executor = LocalExecutor(n_jobs)
+            state.executor = LocalExecutor(n_jobs, reuse=not fresh_kernels)
         return _build(setup, out, duration, state, total, keep_going, timeout)
     except OSError as err:
         _error(f"{getattr(err, 'filename', None) or out}: {err.strerror or err}")
@@ -395,7 +396,13 @@ def _build_report(job: Job, out: Path, state: _State, timeout: float | None = No
         export_html(folder / job.executed_name, folder / "report.html")
 
     start = time.perf_counter()
-    _execute(job, out, state, LocalExecutor(1), finish=export, timeout=timeout)
+    # here, in this process: the executor's kernel of this thread if it is local (the timing's)
+    local = state.executor if isinstance(state.executor, LocalExecutor) else LocalExecutor(1)
+    try:
+        _execute(job, out, state, local, finish=export, timeout=timeout)
+    finally:
+        if local is not state.executor:
+            local.close()
     html = out / job.folder / "report.html"
     tmp = Path(tempfile.mkdtemp(prefix="report-html-", dir=out))
     try:
@@ -426,6 +433,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep-going", action="store_true",
                     help="after a failure, still run every execution that does not depend on "
                          "it; the end lists every failure (the report is not rebuilt)")
+    ap.add_argument("--fresh-kernels", action="store_true",
+                    help="start a kernel for every execution (default: each of the --jobs "
+                         "slots keeps its kernel, reset, for its next executions)")
     ap.add_argument("--execution-timeout", type=_seconds, default=None, metavar="S",
                     help="stop an execution after S seconds (default: ten times its time in "
                          f"the last build, at least {TIMEOUT_FLOOR:g} s; "
@@ -440,7 +450,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.params}: ok")
         return 0
     return run_pipeline(args.params, args.out, args.jobs, args.duration, args.scheduler,
-                        keep_going=args.keep_going, timeout=args.execution_timeout)
+                        keep_going=args.keep_going, timeout=args.execution_timeout,
+                        fresh_kernels=args.fresh_kernels)
 
 
 def _seconds(text: str) -> float:

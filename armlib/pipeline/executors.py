@@ -9,12 +9,21 @@ kernel installed), not a shared file system. A notebook that fails on a worker c
 result, not as an exception (so Dask does not retry a deterministic failure); a worker that dies
 makes Dask run the task again elsewhere.
 
-Locally each execution has its own kernel, started by a kernel manager made for it: the
-executor knows which kernel (process id) runs which execution, marks it (its environment's
-``ARMLIB_EXECUTION`` is the execution's name), and can stop one execution (its deadline) or all
-of them (Ctrl-C, SIGTERM) by killing the kernel and its descendants (psutil). A killed kernel
-makes papermill raise at once (nbclient polls the kernel's process); a stopped (SIGSTOP) one
-still dies from SIGKILL.
+Locally each slot (a thread of the driver's pool) keeps one kernel and runs its executions in
+it one after the other: a kernel's start and its imports (numpy, matplotlib, numba's cached
+kernels: about 4 s of the 5-7 s of a small execution) are paid once per slot, not once per
+execution. Before each execution but a kernel's first, a prelude resets it: a new IPython session
+(an empty namespace, execution counts from 1 again), the figures closed, the working folder set.
+The numbers cannot depend on what ran before: every notebook builds its problem from its
+parameters and its own seeded Generators. A kernel in which an execution failed, or that was
+stopped, is discarded; the slot's next execution starts a new one. ``reuse=False`` (``python -m
+armlib.pipeline report --fresh-kernels``) gives every execution a kernel of its own.
+
+The executor knows which kernel (process id) runs which execution, marks each kernel (its
+environment's ``ARMLIB_EXECUTION`` names the execution it was started for), and can stop one
+execution (its deadline) or all of them (Ctrl-C, SIGTERM) by killing the kernel and its
+descendants (psutil). A killed kernel makes papermill raise at once (nbclient polls the
+kernel's process); a stopped (SIGSTOP) one still dies from SIGKILL.
 """
 
 from __future__ import annotations
@@ -59,6 +68,53 @@ def _papermill(notebook: Any, output: Path, parameters: dict[str, Any], cwd: Pat
                                cwd=str(cwd), progress_bar=False, log_output=False, **engine)
 
 
+#: Run in a reused kernel before its next execution (not stored in the executed notebook).
+PRELUDE = """\
+get_ipython().reset(new_session=True)
+import os as _os, matplotlib.pyplot as _plt
+_plt.close("all")
+_os.chdir({cwd!r})
+del _os, _plt
+"""
+
+
+def _start_kernel(name: str, cwd: Path) -> Any:
+    """A started kernel (an AsyncKernelManager) marked as execution ``name``'s."""
+    from jupyter_client.manager import AsyncKernelManager
+    from jupyter_core.utils import run_sync
+
+    km = AsyncKernelManager(kernel_name=KERNEL)
+    run_sync(km.start_kernel)(env={**os.environ, EXECUTION_VARIABLE: name}, cwd=str(cwd))
+    return km
+
+
+def _prelude(km: Any, cwd: Path) -> None:
+    """Reset a used kernel for its next execution (``PRELUDE``); RuntimeError if it fails."""
+    kc = km.blocking_client()
+    kc.start_channels()
+    try:
+        kc.wait_for_ready(timeout=60)
+        reply = kc.execute_interactive(PRELUDE.format(cwd=str(cwd)), store_history=False,
+                                       allow_stdin=False, timeout=60,
+                                       output_hook=lambda msg: None)
+    finally:
+        kc.stop_channels()
+    if reply["content"]["status"] != "ok":
+        raise RuntimeError(f"the kernel's reset failed: {reply['content'].get('evalue')}")
+
+
+def _shutdown(km: Any) -> None:
+    """Kill a kernel and its descendants, reap it and remove its connection file."""
+    from jupyter_core.utils import run_sync
+
+    if km.provisioner is not None:
+        kill_tree(km.provisioner.pid)
+    try:
+        run_sync(km.shutdown_kernel)(now=True)
+    except Exception:  # noqa: BLE001 - killed already; what is left to clean does not matter
+        pass
+
+
 def kill_tree(pid: int) -> None:
     """SIGKILL process ``pid`` and every descendant of it (children first listed, so none is
     orphaned unseen); processes already gone are skipped."""
@@ -75,40 +131,53 @@ def kill_tree(pid: int) -> None:
 
 
 class LocalExecutor:
-    """Executions in this process, ``slots`` at a time, each in its own kernel."""
+    """Executions in this process, ``slots`` at a time: each thread that calls ``execute``
+    keeps its kernel for its next executions (``reuse``; else a kernel per execution)."""
 
-    def __init__(self, slots: int):
+    def __init__(self, slots: int, reuse: bool = True):
         self.slots = max(1, slots)
+        self.reuse = reuse
         self.overheads: list[float] = []
         self._lock = threading.Lock()
         self._kernels: dict[str, int] = {}  # execution name -> its kernel's process id
         self._stopped: set[str] = set()     # executions to stop (their kernels killed)
         self._cancelled = False
+        self._kept: dict[int, Any] = {}     # thread id -> its kernel (a kernel manager)
+        self._used: set[int] = set()        # the thread ids whose kernel has run an execution
 
     def describe(self) -> str:
         return f"{self.slots} side by side"
 
-    def _kernel_manager(self, name: str) -> type:
-        """A kernel manager class whose kernels are execution ``name``'s: marked in their
-        environment and registered here when started (killed at once if already stopped)."""
-        from jupyter_client.manager import AsyncKernelManager
-
-        executor = self
-
-        class ExecutionKernelManager(AsyncKernelManager):
-            async def start_kernel(self, **kw: Any) -> None:
-                kw["env"] = {**(kw.get("env") or os.environ), EXECUTION_VARIABLE: name}
-                await AsyncKernelManager.start_kernel(self, **kw)
-                executor._started(name, self.provisioner.pid)
-
-        return ExecutionKernelManager
-
-    def _started(self, name: str, pid: int) -> None:
+    def _kernel(self, name: str, cwd: Path) -> Any:
+        """This thread's kernel, reset for execution ``name`` (a new one if it has none)."""
+        thread = threading.get_ident()
         with self._lock:
-            self._kernels[name] = pid
+            km = self._kept.get(thread)
+        if km is not None and thread in self._used:
+            try:
+                _prelude(km, cwd)
+            except Exception:  # noqa: BLE001 - a kernel that cannot be reset is replaced
+                self._discard(thread)
+                km = None
+        if km is None:
+            km = _start_kernel(name, cwd)
+            with self._lock:
+                self._kept[thread] = km
+                self._used.discard(thread)
+        with self._lock:
+            self._kernels[name] = km.provisioner.pid
+            self._used.add(thread)
             kill = name in self._stopped or self._cancelled
         if kill:
-            kill_tree(pid)
+            kill_tree(km.provisioner.pid)
+        return km
+
+    def _discard(self, thread: int) -> None:
+        with self._lock:
+            km = self._kept.pop(thread, None)
+            self._used.discard(thread)
+        if km is not None:
+            _shutdown(km)
 
     def stop(self, name: str) -> None:
         """Stop execution ``name``: kill its kernel (now, or as soon as it has started)."""
@@ -133,9 +202,11 @@ class LocalExecutor:
             timer = threading.Timer(timeout, self.stop, (name,))
             timer.daemon = True
             timer.start()
+        ok = False
         try:
-            _papermill(notebook, output, parameters, cwd,
-                       kernel_manager_class=self._kernel_manager(name))
+            km = self._kernel(name, cwd)
+            _papermill(notebook, output, parameters, cwd, km=km)
+            ok = True
         except BaseException as err:
             with self._lock:
                 timed_out = name in self._stopped and not self._cancelled
@@ -148,6 +219,8 @@ class LocalExecutor:
             with self._lock:
                 self._kernels.pop(name, None)
                 self._stopped.discard(name)
+            if not (ok and self.reuse):
+                self._discard(threading.get_ident())
 
     def cancel(self) -> None:
         """Kill every running execution's kernel (and any that starts from now on)."""
@@ -158,7 +231,12 @@ class LocalExecutor:
             kill_tree(pid)
 
     def close(self) -> None:
-        pass
+        """Shut down the kernels kept for later executions."""
+        with self._lock:
+            kept, self._kept = list(self._kept.values()), {}
+            self._used.clear()
+        for km in kept:
+            _shutdown(km)
 
 
 def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[str, Any],
