@@ -28,6 +28,7 @@ kernel's process); a stopped (SIGSTOP) one still dies from SIGKILL.
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import socket
@@ -88,15 +89,35 @@ def _start_kernel(name: str, cwd: Path) -> Any:
     return km
 
 
-def _prelude(km: Any, cwd: Path) -> None:
-    """Reset a used kernel for its next execution (``PRELUDE``); RuntimeError if it fails."""
+def _alive(km: Any) -> bool:
+    """Whether a kernel's process is still running."""
+    process = getattr(km.provisioner, "process", None)
+    return process is not None and process.poll() is None
+
+
+def _prelude(km: Any, cwd: Path, timeout: float = 60.0) -> None:
+    """Reset a used kernel for its next execution (``PRELUDE``). RuntimeError if it fails, if
+    the kernel dies meanwhile (as soon as it does: a killed kernel is not waited for) or does
+    not answer within ``timeout`` seconds."""
+    import queue
+
     kc = km.blocking_client()
     kc.start_channels()
     try:
-        kc.wait_for_ready(timeout=60)
-        reply = kc.execute_interactive(PRELUDE.format(cwd=str(cwd)), store_history=False,
-                                       allow_stdin=False, timeout=60,
-                                       output_hook=lambda msg: None)
+        msg_id = kc.execute(PRELUDE.format(cwd=str(cwd)), store_history=False,
+                            allow_stdin=False)
+        end = time.monotonic() + timeout
+        while True:
+            if not _alive(km):
+                raise RuntimeError("the kernel died")
+            if time.monotonic() > end:
+                raise RuntimeError(f"the kernel did not answer within {timeout:g} s")
+            try:
+                reply = kc.get_shell_msg(timeout=0.2)
+            except queue.Empty:
+                continue
+            if reply["parent_header"].get("msg_id") == msg_id:
+                break
     finally:
         kc.stop_channels()
     if reply["content"]["status"] != "ok":
@@ -149,28 +170,37 @@ class LocalExecutor:
         return f"{self.slots} side by side"
 
     def _kernel(self, name: str, cwd: Path) -> Any:
-        """This thread's kernel, reset for execution ``name`` (a new one if it has none)."""
+        """This thread's kernel, reset for execution ``name`` (a new one if it has none or
+        its reset fails), registered as ``name``'s (killed at once if that is stopped)."""
         thread = threading.get_ident()
         with self._lock:
             km = self._kept.get(thread)
-        if km is not None and thread in self._used:
+            used = thread in self._used
+        if km is not None and used:
+            self._register(name, km)
             try:
                 _prelude(km, cwd)
             except Exception:  # noqa: BLE001 - a kernel that cannot be reset is replaced
                 self._discard(thread)
                 km = None
         if km is None:
+            with self._lock:
+                if self._cancelled or name in self._stopped:
+                    raise RuntimeError(f"execution {name} was stopped")
             km = _start_kernel(name, cwd)
             with self._lock:
                 self._kept[thread] = km
-                self._used.discard(thread)
+            self._register(name, km)
+        with self._lock:
+            self._used.add(thread)
+        return km
+
+    def _register(self, name: str, km: Any) -> None:
         with self._lock:
             self._kernels[name] = km.provisioner.pid
-            self._used.add(thread)
             kill = name in self._stopped or self._cancelled
         if kill:
             kill_tree(km.provisioner.pid)
-        return km
 
     def _discard(self, thread: int) -> None:
         with self._lock:
@@ -239,11 +269,26 @@ class LocalExecutor:
             _shutdown(km)
 
 
+_WORKER: LocalExecutor | None = None  # a Dask worker's kernels, kept for its next tasks
+_WORKER_LOCK = threading.Lock()
+
+
+def _worker_executor() -> LocalExecutor:
+    """This process's executor for Dask tasks: each worker thread keeps its kernel (which ends
+    with the worker: a kernel exits when its parent process is gone)."""
+    global _WORKER
+    with _WORKER_LOCK:
+        if _WORKER is None:
+            _WORKER = LocalExecutor(1)
+            atexit.register(_WORKER.close)
+        return _WORKER
+
+
 def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[str, Any],
                      params_files: dict[str, bytes]) -> dict[str, Any]:
-    """The Dask task: run a notebook in a temporary folder on the worker and return
-    ``{"error": None or papermill's message, "files": {relative path: bytes}, "seconds": the
-    notebook's own time on the worker}``."""
+    """The Dask task: run a notebook in a temporary folder on the worker (in the worker
+    thread's kernel, reset, as locally) and return ``{"error": None or papermill's message,
+    "files": {relative path: bytes}, "seconds": the notebook's own time on the worker}``."""
     import nbformat
     import papermill
 
@@ -257,8 +302,9 @@ def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[st
         parameters = parameters | {"params_dir": str(root / "params"), "output_dir": str(out)}
         error, start = None, time.perf_counter()
         try:
-            _papermill(nbformat.reads(notebook_json, as_version=4), out / executed_name,
-                       parameters, root)
+            _worker_executor().execute(nbformat.reads(notebook_json, as_version=4),
+                                       out / executed_name, parameters, root,
+                                       name=executed_name)
         except papermill.PapermillExecutionError as err:
             error = str(err)
         seconds = time.perf_counter() - start
