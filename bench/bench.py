@@ -231,6 +231,8 @@ def floor_us(setup, n_members, repeats, exact):
     of the members alone (the compiled rows kernel), the step's normal draws alone (the whole
     run's compiled draws, a chunk at a time) and each method's analysis (with the mean, spread
     and finiteness checks) alone."""
+    from numba import typeof, types
+
     from armlib.compiled import stepper, whole_run
     from armlib.compiled.arm import RK4_SIG, cached_parameters, rk4_rows
     from armlib.compiled.jit import compiled as compile_once
@@ -243,15 +245,20 @@ def floor_us(setup, n_members, repeats, exact):
     r = filters.noise_factor(noise.R).shape[1]
     v = rng.standard_normal((n_members, r)) @ filters.noise_factor(noise.R).T
     z, H, R = x0[0, :2] + 0.01, np.array(noise.H, float), np.array(noise.R, float)
+    # each kernel in the signature the library calls it with (arrays of layout 'A'), so that
+    # the cache serves it: a call from here with C-contiguous arrays would compile it again
     rk4 = compile_once(rk4_rows, RK4_SIG)
-    x, mean, spread, flags = x0.copy(), np.empty(4), np.empty(4), np.zeros(3, np.int64)
+    step = compile_once(stepper._step, stepper._STEP_SIG)
+    x, mean, spread = x0.copy(), np.empty(4), np.empty(4)
     draw_w, draw_v = np.empty((filters.NOISE_CHUNK, n_members, q)), np.empty(
         (filters.NOISE_CHUNK, n_members, r))
     g = np.random.default_rng(1)
+    draw = compile_once(whole_run._draw, (typeof(g), types.Array(types.float64, 3, "A"),
+                                          types.int64))  # as run_member calls it
     reps = max(1, 20_000 // n_members)
 
     def best(fn, per_call_steps):
-        fn()  # compiles the draws (a Generator argument) on first use
+        fn()  # the first call: buffers touched, kernels loaded
         out = []
         for _ in range(repeats):
             start = time.perf_counter()
@@ -265,14 +272,17 @@ def floor_us(setup, n_members, repeats, exact):
 
     def draws_only():
         for _ in range(max(1, reps // filters.NOISE_CHUNK)):
-            whole_run._draw(g, draw_w, filters.NOISE_CHUNK)
-            whole_run._draw(g, draw_v, filters.NOISE_CHUNK)
+            draw(g, draw_w, filters.NOISE_CHUNK)
+            draw(g, draw_v, filters.NOISE_CHUNK)
+
+    x3, w3, v3, z2 = x[None], w[None], v[None], z[None]  # a batch of one ensemble
+    mean2, spread2 = mean[None], spread[None]
 
     def analysis_only(sr):
         for _ in range(reps):
             np.copyto(x, x0)
-            stepper.one_ensemble(x, w, v, z, H, R, tau, prm, sc.dt, stepper.NO_FORECAST, sr,
-                                 exact, mean, spread, flags)
+            step(x3, w3, v3, z2, H, R, tau, prm, sc.dt, stepper.NO_FORECAST, sr, exact, mean2,
+                 spread2)
 
     def copy_only():
         for _ in range(reps):

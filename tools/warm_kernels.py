@@ -3,7 +3,9 @@
 Every later process (a notebook's kernel, the tests, the bench) loads them from the cache in a
 fraction of a second instead of compiling them inside its first run, so no run's timing ever
 includes compilation. A short run of each method through each scenario (free: tau = 0; reach:
-a driven torque), single and batched, reaches every kernel.
+a driven torque), single and batched, whole and one compiled call a step, and a few steps of
+the online estimator, reaches every kernel (and each argument layout they are called with:
+numba compiles a kernel again for C-contiguous arrays where the whole run passes views).
 
 The problem is built here in code, never read from params/: the environment does not depend
 on the user's parameters, and a mistake in them is reported by `make report` (in one line, from
@@ -14,9 +16,10 @@ compiled for argument types, not values, so these numbers serve every set-up.
 import time
 from dataclasses import dataclass, field
 
-from armlib import experiment
+from armlib import experiment, filters
 from armlib.arm import Arm
-from armlib.scenario import Noise, Scenario, make_free, make_reach
+from armlib.online import Estimator
+from armlib.scenario import Noise, Scenario, first_guess, make_free, make_reach, simulate
 
 #: A two-link arm and a time step like the shipped params/ (any would do: see above).
 ARM = Arm(m1=1.4, m2=1.0, L1=0.30, L2=0.33, Lg1=0.11, Lg2=0.16, I1=0.00806, I2=0.0194)
@@ -50,10 +53,21 @@ def main() -> None:
     """Run each method through each scenario once alone and once batched."""
     start = time.perf_counter()
     setup = WarmUpSetup()
+    noise = setup.noise
     for scenario in ("free", "reach"):
+        sc = setup.scenario(scenario)
+        truth_rng, filter_rng = experiment.generators(0)
+        truth = simulate(sc, noise, truth_rng, backend="numba")
         for method in ("enkf", "enkf_sr"):
             experiment.run(setup, scenario, method, 20, 0)
             experiment.run_batch(setup, scenario, method, 20, [0, 1])
+            ensemble = first_guess(truth.z[0], noise, 20, filter_rng)
+            filters.assimilate(method, sc.transition, noise.H, noise.Q, noise.R, ensemble,
+                               truth.z[1:], filter_rng, backend="numba", whole_run=False)
+            online = Estimator(method, sc.transition, noise, 20, filter_rng, truth.z[0],
+                               backend="numba")
+            for z in truth.z[1:4]:
+                online.step(z)
     print(f"[env]   kernels ready in {time.perf_counter() - start:.1f} s")
 
 
