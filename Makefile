@@ -81,13 +81,13 @@ report: $(KERNELS_STAMP)
 check: $(KERNELS_STAMP)
 	@$(PY) -m armlib.pipeline check
 
-# Two pytest-xdist workers for the unit tests (make test-fast; the groups are in tests/conftest.py).
+# Two pytest-xdist workers (make test, make test-fast; the groups are in tests/conftest.py).
 XDIST := -n 2 --dist loadgroup
 
-# make test stays one process: beside a second xdist worker the web viewer's check showed its
-# recording empty (a port picked by two processes at once, most likely), 2 runs in 3.
+# make test: the whole suite on two xdist workers, each integration module on one of them
+# and the session's tiny build shared (tests/conftest.py).
 test: $(KERNELS_STAMP) lint
-	@$(PY) -m pytest -q
+	@$(PY) -m pytest -q $(XDIST)
 
 # The unit tests alone (seconds): the edit-run loop.
 test-fast: $(KERNELS_STAMP)

@@ -1,3 +1,7 @@
+import fcntl
+import json
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -26,25 +30,35 @@ def arm() -> Arm:
 
 
 @pytest.fixture(scope="session")
-def built(tmp_path_factory):
-    """The real pipeline on tiny settings, once per session: (params, reports, process)."""
-    base = tmp_path_factory.mktemp("pipeline")
-    params_dir = tiny_params(base / "params")
-    out = base / "reports"
-    proc = pipeline(params_dir, out)
-    return params_dir, out, proc
+def built(tmp_path_factory: pytest.TempPathFactory, worker_id: str):
+    """The real pipeline on tiny settings, once per test run: (params, reports, process).
+
+    Shared by the xdist workers of ``make test``: the first to need it builds it (under a file
+    lock) while the other waits, then both read the same folder. Read only: a test that changes
+    or damages a build works on a copy (``helpers.copy_build``)."""
+    root = tmp_path_factory.getbasetemp()
+    if worker_id != "master":  # the workers' base folders lie side by side in the run's
+        root = root.parent
+    base, record = root / "pipeline", root / "pipeline.json"
+    with open(root / "pipeline.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not record.exists():
+            shutil.rmtree(base, ignore_errors=True)
+            base.mkdir()
+            proc = pipeline(tiny_params(base / "params"), base / "reports")
+            record.write_text(json.dumps([proc.args, proc.returncode, proc.stdout,
+                                          proc.stderr]))
+    args, returncode, stdout, stderr = json.loads(record.read_text())
+    return (base / "params", base / "reports",
+            subprocess.CompletedProcess(args, returncode, stdout, stderr))
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The xdist groups of `pytest -n 2 --dist loadgroup` (make test). Every test of the
-    session's build runs on one worker: the build is made once and its tests run one after the
-    other (each pipeline they start runs 2 executions side by side already), while the other
-    worker takes the rest. Each other integration module stays on one worker too (its
-    module-scoped fixture made once, its tests in their order); the unit tests go wherever a
-    worker is free."""
+    """The xdist groups of ``pytest -n 2 --dist loadgroup`` (make test): each integration
+    module stays on one worker (its module-scoped fixtures made once, its tests in their
+    order); the modules and the unit tests go wherever a worker is free. The session's build
+    (``built``) is shared by both workers."""
     for item in items:
-        if "built" in getattr(item, "fixturenames", ()):
-            item.add_marker(pytest.mark.xdist_group("build"))
-        elif item.path.parent.name == "integration":
+        if item.path.parent.name == "integration":
             item.add_marker(pytest.mark.xdist_group(item.path.stem))

@@ -120,18 +120,21 @@ def _pixels(png: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int16)
 
 
-def _changed(a: bytes, b: bytes) -> float:
-    """Fraction of pixels that differ between two screenshots of the same size."""
-    pa, pb = _pixels(a), _pixels(b)
-    if pa.shape != pb.shape:
-        return 1.0
-    return float(np.mean(np.abs(pa - pb).sum(axis=-1) > 0))
-
-
-#: The fraction of non-background pixels of a rendered recording (lines, points and text): the
-#: wait below goes on until the page shows at least this much and stops changing (a busy
-#: machine can pause mid-render between two identical screenshots), and the test asserts it.
+#: The fraction of non-background pixels of a rendered recording (lines, points and text); the
+#: test asserts it (the viewer's empty layout, panels without data, already reaches it).
 MIN_INK = 0.02
+#: The fraction of coloured pixels once the recording's data is drawn: the plots' red, blue and
+#: purple lines and the ensembles' points (about 0.023 at 960 x 600 for the test's run). The
+#: viewer's own layout is grey: its panels without data show under 0.002, the sources list
+#: with its blue selection 0.008. The wait below ends once the data shows and stops growing;
+#: the test asserts it.
+DATA_INK = 0.015
+
+
+def _data_ink(png: bytes) -> float:
+    """Fraction of clearly coloured pixels (channels apart by more than 60 of 255)."""
+    px = _pixels(png)
+    return float(np.mean(px.max(axis=-1) - px.min(axis=-1) > 60))
 
 
 def _ink(png: bytes) -> float:
@@ -146,16 +149,18 @@ def screenshot_recording(
     recording: str | os.PathLike[str],
     screenshot_path: str | os.PathLike[str],
     *,
-    viewport: tuple[int, int] = (1600, 1000),
-    timeout_s: float = 90.0,
-    settle_s: float = 3.0,
+    viewport: tuple[int, int] = (960, 600),
+    timeout_s: float = 120.0,
+    settle_s: float = 2.0,
 ) -> dict[str, Any]:
     """Open ``recording`` in the rerun web viewer, wait for it to render, save a PNG.
 
-    Waits for a ``<canvas>``, then takes screenshots until two in a row ``settle_s`` apart
-    differ in fewer than 0.1 % of their pixels while showing something (or ``timeout_s`` has
-    passed) and saves the last one. Returns ``url``,
-    ``canvas`` (its width and height, or None), ``ink`` (fraction of non-background pixels),
+    Waits for a ``<canvas>``, then takes screenshots ``settle_s`` apart until the data shows
+    (``DATA_INK``) and has stopped growing (two in a row within 5 % of each other; the viewer
+    never stops repainting, so whole screenshots never agree), or ``timeout_s`` has passed,
+    and saves the last one. Software WebGL is slow (each screenshot takes seconds): the
+    viewport is small. Returns ``url``, ``canvas`` (its width and height, or None), ``ink``
+    (fraction of non-background pixels), ``data_ink`` (of coloured ones),
     ``external_requests`` (aborted), ``console_errors``, ``screenshot`` and ``seconds``.
     Raises RuntimeError if ``/usr/bin/chromium`` is missing; the server is stopped in any case.
     """
@@ -189,12 +194,13 @@ def screenshot_recording(
             page.goto(url, wait_until="load", timeout=timeout_s * 1000)
             page.wait_for_selector("canvas", state="attached", timeout=timeout_s * 1000)
             deadline = started + timeout_s
-            previous = b""
             png = page.screenshot()
+            data = _data_ink(png)
             while time.monotonic() < deadline:
                 time.sleep(settle_s)
-                previous, png = png, page.screenshot()
-                if _changed(png, previous) < 0.001 and _ink(png) > MIN_INK:
+                png, before = page.screenshot(), data
+                data = _data_ink(png)
+                if data > DATA_INK and abs(data - before) <= 0.05 * data:
                     break
             shot.write_bytes(png)
             canvas = page.evaluate(_CANVAS_JS)
@@ -205,6 +211,7 @@ def screenshot_recording(
         "url": url,
         "canvas": canvas,
         "ink": _ink(png),
+        "data_ink": _data_ink(png),
         "external_requests": external,
         "console_errors": console_errors,
         "screenshot": str(shot),

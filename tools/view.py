@@ -15,6 +15,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import psutil
+
 from armlib.pipeline.paths import REPORTS
 
 #: The reports folder (ARMLIB_REPORTS overrides it, as the pipeline's --out does).
@@ -66,15 +68,36 @@ def main(mode: str, run: str) -> int:
     except KeyboardInterrupt:
         return 0
     finally:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(timeout=5)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
+        _stop_whole(proc)
         print("[view-web] server stopped")
+
+
+def _stop_whole(proc: subprocess.Popen) -> None:
+    """SIGTERM the server's process group; after 5 s SIGKILL whatever of it is left, and any
+    descendant that left the group (none may keep the ports, or this process's output, open)."""
+    try:
+        descendants = psutil.Process(proc.pid).children(recursive=True)
+    except psutil.Error:
+        descendants = []
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:
+        pass
+    try:
+        proc.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        pass
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    for child in descendants:
+        try:
+            child.kill()
+        except psutil.Error:
+            pass
+    proc.wait()
+    psutil.wait_procs(descendants, timeout=5)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ from html.parser import HTMLParser
 
 import numpy as np
 import pytest
-from helpers import STEPS, pipeline, tiny_params
+from helpers import STEPS, copy_build, pipeline, tiny_params
 
 from armlib import metrics
 from armlib.pipeline import recording
@@ -125,8 +125,8 @@ def test_report_holds_every_run_and_no_outside_url(built):
     assert set(verdicts) <= {"supported", "contradicted", "not resolved at this number of seeds"}
 
 
-def test_second_report_does_no_work(built):
-    params_dir, out, _ = built
+def test_second_report_does_no_work(built, tmp_path):
+    params_dir, out = copy_build(built, tmp_path)  # the session's build stays read only
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     proc = pipeline(params_dir, out)
     assert "executing" not in proc.stdout

@@ -38,7 +38,7 @@ def viewed(tmp_path_factory: pytest.TempPathFactory) -> dict:
     # processes choosing free ports at once). A second server on fresh ports, once.
     for _ in range(2):
         viewed = viewercheck.screenshot_recording(path, SHOT)
-        if viewed["ink"] > viewercheck.MIN_INK:
+        if viewed["data_ink"] > viewercheck.DATA_INK:
             break
     return viewed
 
@@ -48,6 +48,7 @@ def test_viewer_rendered_the_recording(viewed: dict) -> None:
     import viewercheck
 
     assert viewed["ink"] > viewercheck.MIN_INK  # not a blank page: lines, points, text drawn
+    assert viewed["data_ink"] > viewercheck.DATA_INK  # and the recording's data among them
     shot = Path(viewed["screenshot"])
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 50_000
 
