@@ -151,10 +151,12 @@ def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one
 
     # 3. finished Monte Carlo cells damaged meanwhile (a file gone, cut, edited; a manifest
     # that is not JSON): the next build executes what is missing and what is damaged, says
-    # which file is wrong, and not the runs that had finished
+    # which file is wrong, and not the runs that had finished. It starts a kernel for every
+    # execution (--fresh-kernels): the cells come out bit for bit as the session's build made
+    # them in its slots' reused kernels.
     for name, (file, damage, _) in DAMAGES.items():
         damage(out / "mc" / name / file)
-    again = pipeline(params_dir, out)
+    again = pipeline(params_dir, out, "--fresh-kernels")
     todo = 22 - second + len(DAMAGES)
     assert f"{todo} of 22 executions to run ({22 - todo} up to date)" in again.stdout
     for name, (file, _, says) in DAMAGES.items():
@@ -163,6 +165,13 @@ def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one
         assert artifacts.check_manifest(out / "mc" / name) is None
     with np.load(artifacts.verified(out / "mc" / "enkf-20", "mc.npz")) as a:
         assert a["free/rmse"].shape == (5, 4)
+    for name in DAMAGES:
+        with np.load(out / "mc" / name / "mc.npz") as a, \
+                np.load(built[1] / "mc" / name / "mc.npz") as b:
+            assert sorted(a.files) == sorted(b.files)
+            for key in a.files:
+                if not key.endswith("seconds"):
+                    assert a[key].tobytes() == b[key].tobytes(), (name, key)
     executed = set(re.findall(r"\[pipeline\] (\S+): executing ", again.stdout))
     runs = set(_run_seeds(out))
     assert executed == (runs - done) | {f"mc-{name}" for name in DAMAGES} | {"report"}
