@@ -128,8 +128,12 @@ class Online(Protocol):
     ``state = online.start()`` is its state before step 0 (a tuple of arrays that no step
     changes in place); ``state, mean, spread = online(state, transition, k, z)`` is step k with
     z (m,), mean and spread (n,) (what its whole run gives at step k); ``members(state)`` its
-    ensemble (N, n) (particles) or None. A step may draw from the estimator's Generator.
+    ensemble (N, n) (particles) or None. A step may draw from the estimator's Generator if
+    ``draws`` is True (the estimator then saves the Generator's state before each step, to
+    restore it if the step fails); an Online without the attribute is taken to draw.
     """
+
+    draws: bool
 
     def start(self) -> tuple: ...
 
@@ -227,22 +231,24 @@ class NoiseStream:
     ``NoiseStream(rngs, batch, n_members, q_factor, r_factor, steps).at(k)`` -> (w (..., N, n),
     v (..., N, m)) of step k. Each batch member draws only from its own Generator, in a fixed
     order (per chunk of ``chunk_size(start)`` steps: its (k, N, q) process normals, then its
-    (k, N, r) observation normals), so a batch gives exactly the numbers of the single runs
-    with the same Generators. This order is the one definition of the ensemble filters' noise:
-    ``filters.assimilate``'s per-step path, armlib.compiled's whole run and
-    ``armlib.online.Estimator`` all draw it.
+    (k, N, r) observation normals, one row of k N (q + r) normals, ``_fill``), so a batch gives
+    exactly the numbers of the single runs with the same Generators. This order is the one
+    definition of the ensemble filters' noise: ``filters.assimilate``'s per-step path,
+    armlib.compiled's whole run and ``armlib.online.Estimator`` all draw it.
 
     steps: the horizon T, the last chunk is cut to it (min(NOISE_CHUNK, T - start) steps);
     None for a stream of unknown length, chunks of NOISE_CHUNK forever (the same draws as a
     horizon T whenever T is a multiple of NOISE_CHUNK).
 
     ahead: when the draws happen, never what they are. False (``assimilate``): a chunk is
-    drawn whole at its first step. True (the online estimator, for an even latency per step):
-    the first chunk is drawn now, and each step of a chunk draws its share of the next chunk's
-    normals (the Generators' streams in the same order, in pieces), and w and v are scaled for
-    that step alone; the Generators then run up to one chunk ahead of the steps taken.
-    ``draw_ahead(k)`` draws step k's share before ``at(k)`` (between steps); ``checkpoint``
-    and ``rewind`` put a stream (and its Generators) back as it was before a step.
+    drawn whole at its first step, and scaled whole. True (the online estimator, for an even
+    latency per step): the first chunk is drawn now, and each step of a chunk draws its share
+    of the next chunk's normals (the Generators' streams in the same order, in pieces) once it
+    is done (``done(k)``; or before it, between steps: ``draw_ahead(k)``); the Generators then
+    run up to one chunk ahead of the steps taken. An ahead stream's ``normals(k)`` are step k's
+    raw normals and ``at(k)`` them scaled for that step alone; neither draws nor changes the
+    stream, so a step that fails before its ``done`` leaves the stream and its Generators as
+    they were.
     """
 
     def __init__(self, rngs: Sequence[np.random.Generator], batch: tuple[int, ...],
@@ -252,15 +258,15 @@ class NoiseStream:
         self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
         self.ahead = ahead
         self.start, self.w, self.v = 0, None, None
-        self._buffers = None
+        self._buffers, self._cur = None, None
         if ahead:
             n, m = q_factor.shape[0], r_factor.shape[0]
             self._out = (np.empty((len(rngs), n_members, n)),
                          np.empty((len(rngs), n_members, m)))
-            self._raw, self._shared = None, -1
-            self._next = self._empty_chunk(0)
-            self._fill(self._next, self._next[1].shape[1])
-            self._swap()
+            self._shared = -1
+            first = self._chunk(0, len(rngs))
+            self._fill(first, first[1].shape[1], rngs)
+            self._make_current(first)
 
     def chunk_size(self, start: int) -> int:
         """The number of steps of the chunk that starts at step ``start`` (0: past the horizon)."""
@@ -268,112 +274,105 @@ class NoiseStream:
             return NOISE_CHUNK
         return max(0, min(NOISE_CHUNK, self.steps - start))
 
+    # ------------------------------------------------------------ the one draw path
+    def _chunk(self, start: int, rows: int, reuse: np.ndarray | None = None) -> list:
+        """[start, raw normals (rows, L), how many of each row are drawn]: a chunk to fill, its
+        L = k N (q + r) normals per Generator in the order drawn (the k N q process normals
+        first). ``reuse``: a buffer whose normals are no longer needed, used if it fits."""
+        size = (self.chunk_size(start) * self.n_members
+                * (self.q_factor.shape[1] + self.r_factor.shape[1]))
+        if reuse is None or reuse.shape != (rows, size):
+            reuse = np.empty((rows, size))
+        return [start, reuse, 0]
+
+    @staticmethod
+    def _fill(chunk: list, count: int, rngs: Sequence[np.random.Generator]) -> None:
+        """Draw the next ``count`` normals of each row of ``chunk`` (row i from rngs[i]; fewer
+        if it is complete)."""
+        _, raw, done = chunk
+        stop = min(raw.shape[1], done + count)
+        if stop > done:
+            for row, g in zip(raw, rngs, strict=True):  # a loop over seeds, never over members
+                g.standard_normal(out=row[done:stop])
+            chunk[2] = stop
+
+    def _split(self, raw: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """A chunk's raw normals (rows, L) as (rows, k, N, q) process and (rows, k, N, r)
+        observation normals (views)."""
+        q, r = self.q_factor.shape[1], self.r_factor.shape[1]
+        split = k * self.n_members * q
+        return (raw[:, :split].reshape(len(raw), k, self.n_members, q),
+                raw[:, split:].reshape(len(raw), k, self.n_members, r))
+
     def _draw(self, start: int) -> None:
         # The buffers are reused chunk after chunk (a large ensemble's chunk is hundreds of
         # MB: fresh ones cost more in page faults than the draws). Same draws, same order.
         k = self.chunk_size(start)
         n, m = self.q_factor.shape[0], self.r_factor.shape[0]
         if self._buffers is None or self._buffers[0].shape[1] != k:
-            self._buffers = (
-                np.empty((len(self.rngs), k, self.n_members, n)),
-                np.empty((len(self.rngs), k, self.n_members, m)),
-                np.empty((k, self.n_members, self.q_factor.shape[1])),
-                np.empty((k, self.n_members, self.r_factor.shape[1])),
-            )
-        w, v, draw_w, draw_v = self._buffers
+            self._buffers = (np.empty((len(self.rngs), k, self.n_members, n)),
+                             np.empty((len(self.rngs), k, self.n_members, m)))
+        w, v = self._buffers
         for b, g in enumerate(self.rngs):  # a loop over seeds, never over members
-            np.matmul(g.standard_normal(out=draw_w), self.q_factor.T, out=w[b])
-            np.matmul(g.standard_normal(out=draw_v), self.r_factor.T, out=v[b])
+            self._cur = chunk = self._chunk(start, 1, None if self._cur is None else self._cur[1])
+            self._fill(chunk, chunk[1].shape[1], (g,))
+            draw_w, draw_v = self._split(chunk[1], k)
+            np.matmul(draw_w[0], self.q_factor.T, out=w[b])
+            np.matmul(draw_v[0], self.r_factor.T, out=v[b])
         self.start = start
         self.w = w.reshape(self.batch + (k, self.n_members, n))
         self.v = v.reshape(self.batch + (k, self.n_members, m))
 
     # ---------------------------------------------------------------- drawing ahead
-    def _empty_chunk(self, start: int, reuse: np.ndarray | None = None) -> list:
-        """[start, raw normals (B, L), how many of each row are drawn]: a chunk to fill, its
-        L = k N (q + r) normals in the order drawn (the k N q process normals first). ``reuse``:
-        a buffer of the right size whose normals are no longer needed."""
+    def _make_current(self, chunk: list, reuse: np.ndarray | None = None) -> None:
+        """Make the (complete) ``chunk`` the current one, and start an empty next one (in
+        ``reuse``, the buffer of the chunk before: steps come in order, its normals are never
+        used again)."""
+        self._cur = chunk
+        start, raw, _ = chunk
         k = self.chunk_size(start)
-        size = k * self.n_members * (self.q_factor.shape[1] + self.r_factor.shape[1])
-        if reuse is None or reuse.shape[1] != size:
-            reuse = np.empty((len(self.rngs), size))
-        return [start, reuse, 0]
-
-    def _fill(self, chunk: list, count: int) -> None:
-        """Draw the next ``count`` normals of ``chunk`` (fewer if it is complete)."""
-        _, raw, done = chunk
-        stop = min(raw.shape[1], done + count)
-        if stop > done:
-            for b, g in enumerate(self.rngs):
-                g.standard_normal(out=raw[b, done:stop])
-            chunk[2] = stop
-
-    def _swap(self) -> None:
-        """Make the (complete) next chunk the current one, and start an empty next one in the
-        buffer of the current one (steps come in order: its normals are never used again)."""
-        start, raw, _ = self._next
-        k = self.chunk_size(start)
-        q, r = self.q_factor.shape[1], self.r_factor.shape[1]
-        split = k * self.n_members * q
-        old, self._raw = self._raw, raw
-        self._raw_w = raw[:, :split].reshape(len(self.rngs), k, self.n_members, q)
-        self._raw_v = raw[:, split:].reshape(len(self.rngs), k, self.n_members, r)
         self.start, self._size = start, k
-        self._next = self._empty_chunk(start + k, old)
+        self._raw_w, self._raw_v = self._split(raw, k)
+        self._next = self._chunk(start + k, len(self.rngs), reuse)
         self._share = -(-self._next[1].shape[1] // k) if k else 0  # ceil: done in k steps
 
-    def _advance(self, step: int) -> None:
-        """To ``step``: the next chunk made current at its first step, and ``step``'s share of
-        the chunk after drawn (once)."""
-        if not self.start <= step < self._next[0] + self.chunk_size(self._next[0]):
+    def normals(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """An ahead stream's raw normals of ``step`` (the current one): (B, N, q) process and
+        (B, N, r) observation normals (views; B = the number of Generators). Draws nothing."""
+        i = step - self.start
+        if not 0 <= i < self._size:
             raise ValueError(f"the noise stream is at step {self.start} .. "
                              f"{self.start + self._size - 1} (horizon {self.steps}), not {step}")
-        if step >= self._next[0]:
-            if step > self._next[0]:
-                raise ValueError(f"the noise stream's steps come in order: {step} skips "
-                                 f"{self._next[0]}")
-            self._fill(self._next, self._next[1].shape[1])  # complete already
-            self._swap()
-        if self._shared != step:
-            self._fill(self._next, self._share)
-            self._shared = step
+        return self._raw_w[:, i], self._raw_v[:, i]
 
     def draw_ahead(self, step: int) -> None:
-        """Draw ``step``'s share of the normals now, before ``at(step)`` (an ahead stream; in a
-        control loop's idle time between steps): the same normals in the same order, and
-        ``at(step)`` then only scales them."""
-        if self.ahead:
-            self._advance(step)
+        """Draw ``step``'s share of the next chunk's normals now, before ``step`` is done (an
+        ahead stream; in a control loop's idle time between steps): the same normals in the
+        same order, and ``done(step)`` then draws nothing. Drawn once per step."""
+        if self.ahead and self._shared != step:
+            self._fill(self._next, self._share, self.rngs)
+            self._shared = step
+
+    def done(self, step: int) -> None:
+        """Step ``step`` (the current one) is done: its share drawn (if ``draw_ahead`` has not)
+        and, after a chunk's last step, the next chunk (complete by then) made current."""
+        self.draw_ahead(step)
+        if step + 1 == self.start + self._size:
+            self._fill(self._next, self._next[1].shape[1], self.rngs)  # complete already
+            self._make_current(self._next, self._cur[1])
 
     def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:
-        self._advance(step)
-        i = step - self.start
+        raw_w, raw_v = self.normals(step)
         w, v = self._out
         for b in range(len(self.rngs)):  # a loop over seeds, never over members
-            np.matmul(self._raw_w[b, i], self.q_factor.T, out=w[b])
-            np.matmul(self._raw_v[b, i], self.r_factor.T, out=v[b])
+            np.matmul(raw_w[b], self.q_factor.T, out=w[b])
+            np.matmul(raw_v[b], self.r_factor.T, out=v[b])
         shape = self.batch + (self.n_members,)
         return w.reshape(shape + w.shape[-1:]), v.reshape(shape + v.shape[-1:])
 
-    def checkpoint(self, step: int) -> tuple:
-        """The stream's position before ``at(step)``, for ``rewind`` (ahead streams), with its
-        Generators' states if that call will draw (not once ``draw_ahead(step)`` has)."""
-        states = None if self._shared == step else [g.bit_generator.state for g in self.rngs]
-        return (states, self.start, self._size,
-                self._raw, self._raw_w, self._raw_v, self._next, self._next[2], self._share,
-                self._shared)
-
-    def rewind(self, mark: tuple) -> None:
-        """Back to a ``checkpoint``: the same draws come again. Steps still come in order:
-        only the normals of the steps at or after the checkpoint's step are used again."""
-        states, self.start, self._size, self._raw, self._raw_w, self._raw_v, nxt, done, \
-            self._share, self._shared = mark
-        for g, state in zip(self.rngs, states or (), strict=states is not None):
-            g.bit_generator.state = state
-        self._next, nxt[2] = nxt, done
-
     def at(self, step: int) -> tuple[np.ndarray, np.ndarray]:
-        """The noise (w (..., N, n), v (..., N, m)) of ``step`` (steps come in order).
+        """The noise (w (..., N, n), v (..., N, m)) of ``step`` (steps come in order; an ahead
+        stream's: the current step, drawing nothing).
 
         An ahead stream's arrays are buffers that the next call overwrites."""
         if self.ahead:

@@ -13,6 +13,8 @@ What a name gives:
 - ``whole_run``: the backend's whole-run function, or None if it has none (numpy): all T steps
   in one call, the per-step path's noise and numbers (armlib.compiled's ``assimilate_whole``,
   for the arm's transition);
+- ``online_step``: the backend's fused step of the online estimator, or None (numpy: the
+  per-step path's step with the noise scaled in numpy); armlib.compiled's for the arm;
 - ``rk4``: the arm's RK4 over a batch (``arm.rk4_arm``; armlib.compiled's ``rk4_arm``);
 - ``prepare``: compile (or load from the cache) the backend's kernels now.
 """
@@ -25,7 +27,8 @@ from types import ModuleType
 from armlib.arm import ArmRK4, rk4_arm
 from armlib.assimilation import NumpyStep
 
-__all__ = ["BACKENDS", "check", "compiled", "prepare", "rk4", "step_factory", "whole_run"]
+__all__ = ["BACKENDS", "check", "compiled", "online_step", "prepare", "rk4", "step_factory",
+           "whole_run"]
 
 #: The backends' names.
 BACKENDS = ("numpy", "numba")
@@ -73,6 +76,18 @@ def whole_run(backend: str) -> Callable[..., tuple | None] | None:
     if check(backend) == "numpy":
         return None
     return compiled().assimilate_whole
+
+
+def online_step(backend: str) -> Callable[..., Callable | None] | None:
+    """The backend's fused online step factory, or None for a backend without one ("numpy").
+
+    ``(method, transition, H, R, q_factor, r_factor, *, exact_obs_cov) -> step or None``
+    (None where it does not apply to the problem); ``step(x, out, raw_w, raw_v, z, tau,
+    stats, k)`` is one step from the step's raw normals (armlib.compiled's ``OnlineStep``).
+    """
+    if check(backend) == "numpy":
+        return None
+    return compiled().fused_online_step
 
 
 def rk4(backend: str) -> ArmRK4:

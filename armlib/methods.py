@@ -64,6 +64,8 @@ def _baseline(transition, H, Q, R, ensemble, observations, rng: Generators,
 class _ParticlesOnline:
     """pf one observation at a time: ``particle.ParticleStep`` as ``_pf`` runs it."""
 
+    draws = True  # roughening and resampling
+
     def __init__(self, transition, H, Q, R, ensemble, rng: np.random.Generator):
         self.particles = np.array(ensemble, dtype=float)[None]        # (1, P, n)
         self.step = particle.ParticleStep(np.asarray(H, dtype=float), np.asarray(Q, float),
@@ -86,6 +88,8 @@ class _KalmanOnline:
     ``kalman.UnscentedStep``) from the first guess's mean and covariance, as ``_ekf`` and
     ``_ukf`` run it."""
 
+    draws = False
+
     def __init__(self, step, transition, H, Q, R, ensemble, rng=None):
         H, Q, R = (np.asarray(a, dtype=float) for a in (H, Q, R))
         self.step = step(H, Q, R)
@@ -105,6 +109,8 @@ class _KalmanOnline:
 class _BaselineOnline:
     """baseline one measurement at a time: ``baseline.BaselineStep`` on the last window of
     measurements, as ``_baseline`` runs it (dt: the transition's)."""
+
+    draws = False
 
     def __init__(self, transition, H, Q, R, ensemble, rng=None):
         dt = getattr(transition, "dt", None)

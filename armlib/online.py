@@ -23,11 +23,15 @@ over any first 64 * floor(T / 64) steps; the last partial chunk of a T that is n
 The references draw no chunks: for them the horizon only bounds the steps.
 
 Latency. The first chunk is drawn when the estimator is made (and at ``reset``); each step
-draws its share of the next chunk (``NoiseStream(ahead=True)``: the same normals in the same
-order, spread evenly over the steps), so no step pays for a whole chunk. The Generator hence
-runs up to a chunk ahead of ``assimilate``'s at the same step. A control loop can take even
-those draws off the step: ``idle()`` after a step (in the time left until the next
-measurement) draws the next step's share, and the next step only scales it.
+draws its share of the next chunk once it has succeeded (``NoiseStream(ahead=True)``: the
+same normals in the same order, spread evenly over the steps), so no step pays for a whole
+chunk. The Generator hence runs up to a chunk ahead of ``assimilate``'s at the same step. A
+control loop can take even those draws off the step: ``idle()`` after a step (in the time
+left until the next measurement) draws the next step's share. With backend "numba" and the
+arm (an ``arm.ArmTransition`` of two links, diagonal Q and R) the rest of a step is one
+compiled call (armlib.compiled's ``fused_online_step``: the step's normals scaled, the RK4
+forecast, the analysis, mean and spread, the whole run's functions); otherwise the
+backend's step with the noise scaled in numpy.
 
 The torque. ``step(z, tau)`` hands tau to the arm's transition for that one step: shape
 (n_joints,) held over the interval (zero-order hold, what a controller applies), or
@@ -38,7 +42,10 @@ The torque. ``step(z, tau)`` hands tau to the arm's transition for that one step
 Bad input (z not finite or not (m,), tau not finite or of a wrong shape, a step past the
 horizon) is a one-line ValueError raised before anything changes; a FilterError inside a step
 (or any other exception) leaves the estimator as it was before the call: the ensemble (or the
-filter's state), the step count and the noise stream with its Generator.
+filter's state), the step count and the noise stream with its Generator. No step changes
+anything before it has succeeded (the ensemble filters' analysis goes to a second buffer,
+their next chunk's share is drawn after it); a reference that draws (``Online.draws``: pf)
+has its Generator's state put back.
 """
 
 from __future__ import annotations
@@ -123,14 +130,20 @@ class Estimator:
         self._torqued = isinstance(transition, ArmTransition)
         self._schedule = transition.tau_stages if self._torqued else None
         self.n_joints = self.n // 2
+        self._fused = None
         if self.spec.analysis is not None:
             problem = checked_problem(ensemble, np.empty((0, self.m)), H, noise.Q, noise.R,
                                       rng)
             self._problem = problem
             self._step = backends.step_factory(backend)(
                 self.spec, transition, problem.H, problem.R, exact_obs_cov=exact_obs_cov)
+            fused = backends.online_step(backend)
+            self._fused = None if fused is None else fused(
+                self.spec, transition, problem.H, problem.R, problem.q_factor,
+                problem.r_factor, exact_obs_cov=exact_obs_cov)
         elif self.spec.online is not None:
             self._online = self.spec.online(transition, H, noise.Q, noise.R, ensemble, rng)
+            self._online_draws = getattr(self._online, "draws", True)  # Online.draws
         else:
             raise ValueError(f"method {self.spec.name!r} has no per-step form: it cannot run "
                              "online")
@@ -146,6 +159,7 @@ class Estimator:
         if self.spec.analysis is not None:
             p = self._problem
             self._x = self.first_guess.copy()
+            self._spare = np.empty_like(self._x)  # the fused step's out: swapped on success
             self._noise = NoiseStream(p.rngs, (), self.first_guess.shape[0], p.q_factor,
                                       p.r_factor, self.horizon, ahead=True)
         else:
@@ -186,7 +200,7 @@ class Estimator:
         values = z.tolist()
         if not all(map(math.isfinite, values)):  # m numbers: cheaper than numpy's isfinite
             raise ValueError(f"z must be finite, got {values}")
-        return z
+        return z if z.flags.writeable else z.copy()  # the compiled step takes writeable ones
 
     def _stage_torques(self, tau: object, k: int) -> np.ndarray | None:
         """The (3, n_joints) stage torques of step k, or None (the transition's own)."""
@@ -225,25 +239,32 @@ class Estimator:
             raise ValueError(f"the estimator's horizon of {self.horizon} steps is used up; "
                              "reset() it, or make it with horizon=None")
         z = self._checked_z(z)
-        stages = self._stage_torques(tau, k)
+        stages = None if tau is None and self._schedule is None else self._stage_torques(tau, k)
+        # Whatever fails below leaves the state as it was: a step changes nothing before it
+        # succeeds (the noise stream draws its share of the next chunk in ``done``, after it).
+        if self._fused is not None:  # one compiled call; the analysed ensemble into _spare
+            raw_w, raw_v = self._noise.normals(k)
+            stats = np.empty((2, self.n))
+            self._fused(self._x, self._spare, raw_w[0], raw_v[0], z, stages, stats, k)
+            self._x, self._spare = self._spare, self._x
+            self._noise.done(k)
+            self._k = k + 1
+            return Estimate(stats[0], stats[1])
         if self.spec.analysis is not None:
-            mark = self._noise.checkpoint(k)
-            try:
-                w, v = self._noise.at(k)
-                x, mean, spread = self._step(self._x, k, w, v, z, tau=stages)
-            except BaseException:
-                self._noise.rewind(mark)
-                raise
+            w, v = self._noise.at(k)
+            x, mean, spread = self._step(self._x, k, w, v, z, tau=stages)
             np.copyto(self._x, x)
             out = Estimate(mean.copy(), spread.copy())
+            self._noise.done(k)
         else:
             f = self.transition if stages is None else functools.partial(self.transition,
                                                                          tau=stages)
-            state = self.rng.bit_generator.state
+            state = self.rng.bit_generator.state if self._online_draws else None
             try:
                 self._state, mean, spread = self._online(self._state, f, k, z)
             except BaseException:
-                self.rng.bit_generator.state = state
+                if state is not None:
+                    self.rng.bit_generator.state = state
                 raise
             out = Estimate(np.array(mean), np.array(spread))
         self._k = k + 1

@@ -26,8 +26,8 @@ from armlib.compiled.arm import RK4_SIG, arm_parameters, rk4_rows
 from armlib.compiled.jit import compiled
 from armlib.methods import METHODS
 
-__all__ = ["KERNELS", "RK4_FORECAST", "Stepper", "analysis_enkf", "analysis_enkf_sr",
-           "compiled_method", "one_ensemble", "owned", "prepare"]
+__all__ = ["CHECK_FORECAST", "KERNELS", "RK4_FORECAST", "Stepper", "analysis_enkf",
+           "analysis_enkf_sr", "compiled_method", "one_ensemble", "one_status", "owned", "prepare"]
 
 # Forecast modes of the step kernel.
 NO_FORECAST, CHECK_FORECAST, RK4_FORECAST = 0, 1, 2
@@ -59,6 +59,13 @@ def one_ensemble(x, w, v, z, H, R, tau, prm, dt, forecast, sr, exact, mean, spre
         finite = analysis.mean_spread(x, mean, spread)
     if not finite:
         flags[2] = 1
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def one_status(flags):
+    """The status of one ensemble's step from ``one_ensemble``'s flags (3,): the first failing
+    check in the numpy path's order (OK if none)."""
+    return FORECAST if flags[0] else flags[1] if flags[1] != OK else ANALYSED if flags[2] else OK
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

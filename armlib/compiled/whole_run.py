@@ -31,14 +31,21 @@ from armlib.analysis import FilterError
 from armlib.arm import ArmTransition
 from armlib.assimilation import NOISE_CHUNK, Method
 from armlib.compiled import analysis, threads
-from armlib.compiled.analysis import ANALYSED, FORECAST, OK
+from armlib.compiled.analysis import OK
 from armlib.compiled.arm import cached_parameters
 from armlib.compiled.jit import compiled
-from armlib.compiled.stepper import KERNELS, RK4_FORECAST, compiled_method, one_ensemble, owned
+from armlib.compiled.stepper import (
+    KERNELS,
+    RK4_FORECAST,
+    compiled_method,
+    one_ensemble,
+    one_status,
+    owned,
+)
 from armlib.compiled.stepper import prepare as prepare_stepper
 
 __all__ = ["RUN_SIG", "assimilate_whole", "exact_product", "prepare", "run_member",
-           "sparse_rows"]
+           "scaled_noise", "sparse_rows"]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -51,7 +58,7 @@ def _draw(g, out, k):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _scaled(d, column, scale, out):
+def scaled_noise(d, column, scale, out):
     """out (N, n) <- d (N, q) @ factor.T for an exact-product factor (n, q), given as the
     column of each row's one non-zero (-1: none) and its value: ``0.0 + d * value``, the
     bits of the full sum from 0.0 (the other terms are zeros)."""
@@ -81,13 +88,12 @@ def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, d
         _draw(g, draw_v, k)
         for i in range(k):
             step = start + i
-            _scaled(draw_w[i], q_column, q_scale, w)
-            _scaled(draw_v[i], r_column, r_scale, v)
+            scaled_noise(draw_w[i], q_column, q_scale, w)
+            scaled_noise(draw_v[i], r_column, r_scale, v)
             tau = taus[step] if taus.shape[0] == steps else taus[0]
             one_ensemble(x, w, v, z[step], H, R, tau, prm, dt, RK4_FORECAST, sr, exact,
                          mean[step], spread[step], flags)
-            status = FORECAST if flags[0] else flags[1] if flags[1] != OK else \
-                ANALYSED if flags[2] else OK
+            status = one_status(flags)
             if status != OK:
                 fault[0] = step
                 return status

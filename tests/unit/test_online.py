@@ -1,6 +1,8 @@
 """armlib.online.Estimator: the same numbers as filters.assimilate, bit for bit, one step at a
 time; bad input refused without a trace; reset starts over."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -221,3 +223,32 @@ def test_the_ensemble_is_a_copy_and_the_choices_are_checked(setup):
     ens = first_guess(truth.z[0], n_, N, _rng(state))
     own = Estimator("enkf", sc.transition, n_, N, _rng(state), ensemble=ens)
     _same_bits(own.ensemble, ens)
+
+
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+@pytest.mark.parametrize("full_q", [False, True])
+def test_the_unfused_numba_step_is_assimilate_to_the_bit(setup, method, full_q):
+    # The fused online step (armlib.compiled.online_step) takes the arm with diagonal Q and R;
+    # a transition of another kind, or a Q whose factor is not an exact product, runs the
+    # backend's Stepper with the noise scaled in numpy: the same numbers as assimilate's too.
+    sc, truth, state = _problem(setup, "reach", 70)
+    n_ = setup.noise
+    if full_q:
+        q = np.diag([1e-6, 2e-6, 3e-6, 4e-6])
+        q[0, 1] = q[1, 0] = 5e-7
+        n_ = dataclasses.replace(n_, Q=q)
+        transition = sc.transition
+    else:
+        def transition(x, k, tau=None):
+            return sc.transition(x, k) if tau is None else sc.transition(x, k, tau=tau)
+    g = _rng(state)
+    ens = first_guess(truth.z[0], n_, N, g)
+    ref = filters.assimilate(method, transition, n_.H, n_.Q, n_.R, ens, truth.z[1:], g,
+                             backend="numba")
+    est = Estimator(method, transition, n_, N, _rng(state), truth.z[0], backend="numba",
+                    horizon=70)
+    assert est._fused is None
+    mean, spread = _run(est, truth)
+    _same_bits(mean, ref.mean)
+    _same_bits(spread, ref.spread)
+    assert est.rng.bit_generator.state == g.bit_generator.state
