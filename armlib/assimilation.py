@@ -249,12 +249,18 @@ class NoiseStream:
     raw normals and ``at(k)`` them scaled for that step alone; neither draws nor changes the
     stream, so a step that fails before its ``done`` leaves the stream and its Generators as
     they were.
+
+    draws: one function per Generator, ``draw(out=...)`` filling a 1-D array with its next
+    standard normals exactly as ``g.standard_normal(out=...)`` does (armlib.compiled's
+    ``Normals``: the same numbers, faster); None: ``g.standard_normal`` itself.
     """
 
     def __init__(self, rngs: Sequence[np.random.Generator], batch: tuple[int, ...],
                  n_members: int, q_factor: np.ndarray, r_factor: np.ndarray,
-                 steps: int | None, *, ahead: bool = False):
+                 steps: int | None, *, ahead: bool = False,
+                 draws: Sequence[Callable[..., object]] | None = None):
         self.rngs, self.batch, self.n_members = rngs, batch, n_members
+        self._draws = [g.standard_normal for g in rngs] if draws is None else list(draws)
         self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
         self.ahead = ahead
         self.start, self.w, self.v = 0, None, None
@@ -265,7 +271,7 @@ class NoiseStream:
                          np.empty((len(rngs), n_members, m)))
             self._shared = -1
             first = self._chunk(0, len(rngs))
-            self._fill(first, first[1].shape[1], rngs)
+            self._fill(first, first[1].shape[1], self._draws)
             self._make_current(first)
 
     def chunk_size(self, start: int) -> int:
@@ -286,14 +292,14 @@ class NoiseStream:
         return [start, reuse, 0]
 
     @staticmethod
-    def _fill(chunk: list, count: int, rngs: Sequence[np.random.Generator]) -> None:
-        """Draw the next ``count`` normals of each row of ``chunk`` (row i from rngs[i]; fewer
-        if it is complete)."""
+    def _fill(chunk: list, count: int, draws: Sequence[Callable[..., object]]) -> None:
+        """Draw the next ``count`` normals of each row of ``chunk`` (row i with draws[i], its
+        Generator's; fewer if it is complete)."""
         _, raw, done = chunk
         stop = min(raw.shape[1], done + count)
         if stop > done:
-            for row, g in zip(raw, rngs, strict=True):  # a loop over seeds, never over members
-                g.standard_normal(out=row[done:stop])
+            for row, draw in zip(raw, draws, strict=True):  # over seeds, never over members
+                draw(out=row[done:stop])
             chunk[2] = stop
 
     def _split(self, raw: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -313,9 +319,9 @@ class NoiseStream:
             self._buffers = (np.empty((len(self.rngs), k, self.n_members, n)),
                              np.empty((len(self.rngs), k, self.n_members, m)))
         w, v = self._buffers
-        for b, g in enumerate(self.rngs):  # a loop over seeds, never over members
+        for b, draw in enumerate(self._draws):  # a loop over seeds, never over members
             self._cur = chunk = self._chunk(start, 1, None if self._cur is None else self._cur[1])
-            self._fill(chunk, chunk[1].shape[1], (g,))
+            self._fill(chunk, chunk[1].shape[1], (draw,))
             draw_w, draw_v = self._split(chunk[1], k)
             np.matmul(draw_w[0], self.q_factor.T, out=w[b])
             np.matmul(draw_v[0], self.r_factor.T, out=v[b])
@@ -350,7 +356,7 @@ class NoiseStream:
         ahead stream; in a control loop's idle time between steps): the same normals in the
         same order, and ``done(step)`` then draws nothing. Drawn once per step."""
         if self.ahead and self._shared != step:
-            self._fill(self._next, self._share, self.rngs)
+            self._fill(self._next, self._share, self._draws)
             self._shared = step
 
     def done(self, step: int) -> None:
@@ -358,7 +364,7 @@ class NoiseStream:
         and, after a chunk's last step, the next chunk (complete by then) made current."""
         self.draw_ahead(step)
         if step + 1 == self.start + self._size:
-            self._fill(self._next, self._next[1].shape[1], self.rngs)  # complete already
+            self._fill(self._next, self._next[1].shape[1], self._draws)  # complete already
             self._make_current(self._next, self._cur[1])
 
     def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:

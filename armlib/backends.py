@@ -15,6 +15,8 @@ What a name gives:
   for the arm's transition);
 - ``online_step``: the backend's fused step of the online estimator, or None (numpy: the
   per-step path's step with the noise scaled in numpy); armlib.compiled's for the arm;
+- ``normals``: ``(g) -> draw``, a Generator's standard normals as the backend draws them
+  (``draw(out=...)``, ``g.standard_normal``'s numbers), or None (numpy's own);
 - ``rk4``: the arm's RK4 over a batch (``arm.rk4_arm``; armlib.compiled's ``rk4_arm``);
 - ``prepare``: compile (or load from the cache) the backend's kernels now.
 """
@@ -27,8 +29,8 @@ from types import ModuleType
 from armlib.arm import ArmRK4, rk4_arm
 from armlib.assimilation import NumpyStep
 
-__all__ = ["BACKENDS", "check", "compiled", "online_step", "prepare", "rk4", "step_factory",
-           "whole_run"]
+__all__ = ["BACKENDS", "check", "compiled", "normals", "online_step", "prepare", "rk4",
+           "step_factory", "whole_run"]
 
 #: The backends' names.
 BACKENDS = ("numpy", "numba")
@@ -88,6 +90,15 @@ def online_step(backend: str) -> Callable[..., Callable | None] | None:
     if check(backend) == "numpy":
         return None
     return compiled().fused_online_step
+
+
+def normals(backend: str) -> Callable[..., Callable] | None:
+    """The backend's standard normals of a Generator, ``(g) -> draw`` with ``draw(out=...)``
+    filling a 1-D array exactly as ``g.standard_normal(out=...)`` does; None for numpy (use
+    ``g.standard_normal``)."""
+    if check(backend) == "numpy":
+        return None
+    return compiled().Normals
 
 
 def rk4(backend: str) -> ArmRK4:

@@ -27,11 +27,12 @@ draws its share of the next chunk once it has succeeded (``NoiseStream(ahead=Tru
 same normals in the same order, spread evenly over the steps), so no step pays for a whole
 chunk. The Generator hence runs up to a chunk ahead of ``assimilate``'s at the same step. A
 control loop can take even those draws off the step: ``idle()`` after a step (in the time
-left until the next measurement) draws the next step's share. With backend "numba" and the
-arm (an ``arm.ArmTransition`` of two links, diagonal Q and R) the rest of a step is one
-compiled call (armlib.compiled's ``fused_online_step``: the step's normals scaled, the RK4
-forecast, the analysis, mean and spread, the whole run's functions); otherwise the
-backend's step with the noise scaled in numpy.
+left until the next measurement) draws the next step's share. With backend "numba" the
+normals are drawn in compiled code (armlib.compiled's ``Normals``: numpy's numbers, at about
+half the cost), and for the arm (an ``arm.ArmTransition`` of two links, diagonal Q and R)
+the rest of a step is one compiled call (armlib.compiled's ``fused_online_step``: the step's
+normals scaled, the RK4 forecast, the analysis, mean and spread, the whole run's functions);
+otherwise the backend's step runs with the noise scaled in numpy.
 
 The torque. ``step(z, tau)`` hands tau to the arm's transition for that one step: shape
 (n_joints,) held over the interval (zero-order hold, what a controller applies), or
@@ -137,6 +138,8 @@ class Estimator:
             self._problem = problem
             self._step = backends.step_factory(backend)(
                 self.spec, transition, problem.H, problem.R, exact_obs_cov=exact_obs_cov)
+            normals = backends.normals(backend)  # numpy's normals, drawn faster in numba
+            self._draws = None if normals is None else [normals(g) for g in problem.rngs]
             fused = backends.online_step(backend)
             self._fused = None if fused is None else fused(
                 self.spec, transition, problem.H, problem.R, problem.q_factor,
@@ -161,7 +164,7 @@ class Estimator:
             self._x = self.first_guess.copy()
             self._spare = np.empty_like(self._x)  # the fused step's out: swapped on success
             self._noise = NoiseStream(p.rngs, (), self.first_guess.shape[0], p.q_factor,
-                                      p.r_factor, self.horizon, ahead=True)
+                                      p.r_factor, self.horizon, ahead=True, draws=self._draws)
         else:
             self._state = self._online.start()
 

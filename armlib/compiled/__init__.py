@@ -3,8 +3,8 @@
 ``backend="numba"`` of ``filters.assimilate``, ``scenario.simulate`` and armlib.experiment's
 runs is this package: ``armlib.backends`` imports it on first use and takes from it the fused
 step (``Stepper``), the arm's whole run (``assimilate_whole``), the online estimator's fused
-step (``fused_online_step``) and the arm's RK4 (``rk4_arm``). Importing it registers nothing
-anywhere. Modules:
+step (``fused_online_step``) and its draws (``Normals``), and the arm's RK4 (``rk4_arm``).
+Importing it registers nothing anywhere. Modules:
 
 - ``trig``: fdlibm's sin and cos, which vectorize, and libm's fallback;
 - ``jit``: the library's scalar-form maths (armlib.arm, armlib.algebra, armlib.analysis'
@@ -15,7 +15,8 @@ anywhere. Modules:
 - ``analysis`` (and ``unrolled``, its n = 4, m = 2 member passes): both analyses' passes;
 - ``stepper``: the fused step and the drop-in compiled analyses;
 - ``whole_run``: the arm's whole assimilation, noise drawn inside, one call per batch member;
-- ``online_step``: one step of the arm's assimilation in one call (armlib.online's latency).
+- ``online_step``: one step of the arm's assimilation in one call (armlib.online's latency);
+- ``normals``: a Generator's standard normals in compiled code, numpy's bit for bit.
 """
 
 from __future__ import annotations
@@ -26,11 +27,12 @@ from numba.core.errors import NumbaIRAssumptionWarning
 
 from armlib.compiled import threads
 from armlib.compiled.arm import arm_parameters, rk4_arm
+from armlib.compiled.normals import Normals
 from armlib.compiled.online_step import fused_online_step, prepare
 from armlib.compiled.stepper import Stepper, analysis_enkf, analysis_enkf_sr
 from armlib.compiled.whole_run import assimilate_whole
 
-__all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters",
+__all__ = ["Normals", "Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters",
            "assimilate_whole", "fused_online_step", "prepare", "rk4_arm", "threads"]
 
 # numba's internal "pedantic check" about the inlined maths' loop variables: harmless, and

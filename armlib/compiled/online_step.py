@@ -26,6 +26,7 @@ from armlib.assimilation import Method
 from armlib.compiled import analysis
 from armlib.compiled.arm import cached_parameters, rk4_rows
 from armlib.compiled.jit import compiled
+from armlib.compiled.normals import prepare as prepare_normals
 from armlib.compiled.stepper import CHECK_FORECAST, KERNELS, one_ensemble, one_status, owned
 from armlib.compiled.whole_run import exact_product, scaled_noise, sparse_rows
 from armlib.compiled.whole_run import prepare as prepare_whole_run
@@ -108,6 +109,8 @@ def fused_online_step(method: Method, transition, H: np.ndarray, R: np.ndarray,
 
 def prepare() -> None:
     """Compile (or load from the on-disk cache) every kernel now, so that no timed region
-    ever includes it: the online step's, the whole run's, the fused step's, the RK4's."""
+    ever includes it: the online step's and its draws', the whole run's, the fused step's,
+    the RK4's."""
     prepare_whole_run()
+    prepare_normals()
     compiled(online_kernel, ONLINE_SIG)
