@@ -281,21 +281,27 @@ class NoiseStream:
         return max(0, min(NOISE_CHUNK, self.steps - start))
 
     # ------------------------------------------------------------ the one draw path
-    def _chunk(self, start: int, rows: int, reuse: np.ndarray | None = None) -> list:
-        """[start, raw normals (rows, L), how many of each row are drawn]: a chunk to fill, its
-        L = k N (q + r) normals per Generator in the order drawn (the k N q process normals
-        first). ``reuse``: a buffer whose normals are no longer needed, used if it fits."""
-        size = (self.chunk_size(start) * self.n_members
-                * (self.q_factor.shape[1] + self.r_factor.shape[1]))
-        if reuse is None or reuse.shape != (rows, size):
-            reuse = np.empty((rows, size))
-        return [start, reuse, 0]
+    def _chunk(self, start: int, rows: int, reuse: list | None = None) -> list:
+        """[start, raw normals (rows, L), how many of each row are drawn, its steps' views]: a
+        chunk to fill, its L = k N (q + r) normals per Generator in the order drawn (the k N q
+        process normals first); an ahead stream's views are ``_split``'s per step, [(w (rows,
+        N, q), v (rows, N, r))] * k, made once per buffer. ``reuse``: a chunk whose normals are
+        no longer needed, its buffer (and views) used if it fits."""
+        k = self.chunk_size(start)
+        size = k * self.n_members * (self.q_factor.shape[1] + self.r_factor.shape[1])
+        if reuse is not None and reuse[1].shape == (rows, size):
+            return [start, reuse[1], 0, reuse[3]]
+        raw, views = np.empty((rows, size)), None
+        if self.ahead:
+            w, v = self._split(raw, k)
+            views = [(w[:, i], v[:, i]) for i in range(k)]
+        return [start, raw, 0, views]
 
     @staticmethod
     def _fill(chunk: list, count: int, draws: Sequence[Callable[..., object]]) -> None:
         """Draw the next ``count`` normals of each row of ``chunk`` (row i with draws[i], its
         Generator's; fewer if it is complete)."""
-        _, raw, done = chunk
+        _, raw, done, _ = chunk
         stop = min(raw.shape[1], done + count)
         if stop > done:
             for row, draw in zip(raw, draws, strict=True):  # over seeds, never over members
@@ -320,7 +326,7 @@ class NoiseStream:
                              np.empty((len(self.rngs), k, self.n_members, m)))
         w, v = self._buffers
         for b, draw in enumerate(self._draws):  # a loop over seeds, never over members
-            self._cur = chunk = self._chunk(start, 1, None if self._cur is None else self._cur[1])
+            self._cur = chunk = self._chunk(start, 1, self._cur)
             self._fill(chunk, chunk[1].shape[1], (draw,))
             draw_w, draw_v = self._split(chunk[1], k)
             np.matmul(draw_w[0], self.q_factor.T, out=w[b])
@@ -330,15 +336,12 @@ class NoiseStream:
         self.v = v.reshape(self.batch + (k, self.n_members, m))
 
     # ---------------------------------------------------------------- drawing ahead
-    def _make_current(self, chunk: list, reuse: np.ndarray | None = None) -> None:
+    def _make_current(self, chunk: list, reuse: list | None = None) -> None:
         """Make the (complete) ``chunk`` the current one, and start an empty next one (in
-        ``reuse``, the buffer of the chunk before: steps come in order, its normals are never
-        used again)."""
+        ``reuse``, the chunk before: steps come in order, its normals are never used again)."""
         self._cur = chunk
-        start, raw, _ = chunk
-        k = self.chunk_size(start)
-        self.start, self._size = start, k
-        self._raw_w, self._raw_v = self._split(raw, k)
+        start, k = chunk[0], self.chunk_size(chunk[0])
+        self.start, self._size, self._views = start, k, chunk[3]
         self._next = self._chunk(start + k, len(self.rngs), reuse)
         self._share = -(-self._next[1].shape[1] // k) if k else 0  # ceil: done in k steps
 
@@ -349,7 +352,7 @@ class NoiseStream:
         if not 0 <= i < self._size:
             raise ValueError(f"the noise stream is at step {self.start} .. "
                              f"{self.start + self._size - 1} (horizon {self.steps}), not {step}")
-        return self._raw_w[:, i], self._raw_v[:, i]
+        return self._views[i]
 
     def draw_ahead(self, step: int) -> None:
         """Draw ``step``'s share of the next chunk's normals now, before ``step`` is done (an
@@ -365,7 +368,7 @@ class NoiseStream:
         self.draw_ahead(step)
         if step + 1 == self.start + self._size:
             self._fill(self._next, self._next[1].shape[1], self._draws)  # complete already
-            self._make_current(self._next, self._cur[1])
+            self._make_current(self._next, self._cur)
 
     def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:
         raw_w, raw_v = self.normals(step)
