@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
@@ -225,6 +226,11 @@ def checked_problem(ensemble: np.ndarray, observations: np.ndarray, H: np.ndarra
     return Problem(ensemble, observations, H, Q, R, rngs, noise_factor(Q), noise_factor(R))
 
 
+def _standard_normals(g: np.random.Generator, out: np.ndarray) -> None:
+    """out (L,) <- g's next L standard normals (``NoiseStream``'s draw of numpy)."""
+    g.standard_normal(out=out)
+
+
 class NoiseStream:
     """Process and observation noise for every batch member, drawn NOISE_CHUNK steps at a time.
 
@@ -250,17 +256,18 @@ class NoiseStream:
     stream, so a step that fails before its ``done`` leaves the stream and its Generators as
     they were.
 
-    draws: one function per Generator, ``draw(out=...)`` filling a 1-D array with its next
-    standard normals exactly as ``g.standard_normal(out=...)`` does (armlib.compiled's
-    ``Normals``: the same numbers, faster); None: ``g.standard_normal`` itself.
+    draws: one function per Generator, ``draw(out)`` filling a 1-D array with its next
+    standard normals exactly as ``g.standard_normal(out=out)`` does (armlib.compiled's
+    ``normal_draws``: the same numbers, faster); None: ``g.standard_normal`` itself.
     """
 
     def __init__(self, rngs: Sequence[np.random.Generator], batch: tuple[int, ...],
                  n_members: int, q_factor: np.ndarray, r_factor: np.ndarray,
                  steps: int | None, *, ahead: bool = False,
-                 draws: Sequence[Callable[..., object]] | None = None):
+                 draws: Sequence[Callable[[np.ndarray], object]] | None = None):
         self.rngs, self.batch, self.n_members = rngs, batch, n_members
-        self._draws = [g.standard_normal for g in rngs] if draws is None else list(draws)
+        self._draws = ([functools.partial(_standard_normals, g) for g in rngs] if draws is None
+                       else list(draws))
         self.q_factor, self.r_factor, self.steps = q_factor, r_factor, steps
         self.ahead = ahead
         self.start, self.w, self.v = 0, None, None
@@ -298,14 +305,14 @@ class NoiseStream:
         return [start, raw, 0, views]
 
     @staticmethod
-    def _fill(chunk: list, count: int, draws: Sequence[Callable[..., object]]) -> None:
+    def _fill(chunk: list, count: int, draws: Sequence[Callable[[np.ndarray], object]]) -> None:
         """Draw the next ``count`` normals of each row of ``chunk`` (row i with draws[i], its
         Generator's; fewer if it is complete)."""
-        _, raw, done, _ = chunk
+        raw, done = chunk[1], chunk[2]
         stop = min(raw.shape[1], done + count)
         if stop > done:
-            for row, draw in zip(raw, draws, strict=True):  # over seeds, never over members
-                draw(out=row[done:stop])
+            for b, draw in enumerate(draws):  # a loop over seeds, never over members
+                draw(raw[b, done:stop])
             chunk[2] = stop
 
     def _split(self, raw: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ What a name gives:
 - ``online_step``: the backend's fused step of the online estimator, or None (numpy: the
   per-step path's step with the noise scaled in numpy); armlib.compiled's for the arm;
 - ``normals``: ``(g) -> draw``, a Generator's standard normals as the backend draws them
-  (``draw(out=...)``, ``g.standard_normal``'s numbers), or None (numpy's own);
+  (``draw(out)``, ``g.standard_normal(out=out)``'s numbers), or None (numpy's own);
 - ``rk4``: the arm's RK4 over a batch (``arm.rk4_arm``; armlib.compiled's ``rk4_arm``);
 - ``prepare``: compile (or load from the cache) the backend's kernels now.
 """
@@ -93,12 +93,12 @@ def online_step(backend: str) -> Callable[..., Callable | None] | None:
 
 
 def normals(backend: str) -> Callable[..., Callable] | None:
-    """The backend's standard normals of a Generator, ``(g) -> draw`` with ``draw(out=...)``
-    filling a 1-D array exactly as ``g.standard_normal(out=...)`` does; None for numpy (use
-    ``g.standard_normal``)."""
+    """The backend's standard normals of a Generator, ``(g) -> draw`` with ``draw(out)``
+    filling a 1-D array exactly as ``g.standard_normal(out=out)`` does; None for numpy
+    (``g.standard_normal`` itself)."""
     if check(backend) == "numpy":
         return None
-    return compiled().Normals
+    return compiled().normal_draws
 
 
 def rk4(backend: str) -> ArmRK4:

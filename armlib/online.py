@@ -28,8 +28,8 @@ same normals in the same order, spread evenly over the steps), so no step pays f
 chunk. The Generator hence runs up to a chunk ahead of ``assimilate``'s at the same step. A
 control loop can take even those draws off the step: ``idle()`` after a step (in the time
 left until the next measurement) draws the next step's share. With backend "numba" the
-normals are drawn in compiled code (armlib.compiled's ``Normals``: numpy's numbers, at about
-half the cost), and for the arm (an ``arm.ArmTransition`` of two links, diagonal Q and R)
+normals are drawn in compiled code (armlib.compiled's ``normal_draws``: numpy's numbers, at
+about half the cost), and for the arm (an ``arm.ArmTransition`` of two links, diagonal Q and R)
 the rest of a step is one compiled call (armlib.compiled's ``fused_online_step``: the step's
 normals scaled, the RK4 forecast, the analysis, mean and spread, the whole run's functions);
 otherwise the backend's step runs with the noise scaled in numpy.

@@ -3,7 +3,7 @@
 ``backend="numba"`` of ``filters.assimilate``, ``scenario.simulate`` and armlib.experiment's
 runs is this package: ``armlib.backends`` imports it on first use and takes from it the fused
 step (``Stepper``), the arm's whole run (``assimilate_whole``), the online estimator's fused
-step (``fused_online_step``) and its draws (``Normals``), and the arm's RK4 (``rk4_arm``).
+step (``fused_online_step``) and its draws (``normal_draws``), and the arm's RK4 (``rk4_arm``).
 Importing it registers nothing anywhere. Modules:
 
 - ``trig``: fdlibm's sin and cos, which vectorize, and libm's fallback;
@@ -27,13 +27,14 @@ from numba.core.errors import NumbaIRAssumptionWarning
 
 from armlib.compiled import threads
 from armlib.compiled.arm import arm_parameters, rk4_arm
-from armlib.compiled.normals import Normals
+from armlib.compiled.normals import normal_draws
 from armlib.compiled.online_step import fused_online_step, prepare
 from armlib.compiled.stepper import Stepper, analysis_enkf, analysis_enkf_sr
 from armlib.compiled.whole_run import assimilate_whole
 
-__all__ = ["Normals", "Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters",
-           "assimilate_whole", "fused_online_step", "prepare", "rk4_arm", "threads"]
+__all__ = ["Stepper", "analysis_enkf", "analysis_enkf_sr", "arm_parameters",
+           "assimilate_whole", "fused_online_step", "normal_draws", "prepare", "rk4_arm",
+           "threads"]
 
 # numba's internal "pedantic check" about the inlined maths' loop variables: harmless, and
 # it would bury the first run's output under a page of text.

@@ -2,19 +2,20 @@
 
 numba's ``Generator.standard_normal`` is numpy's ziggurat (``whole_run`` draws with it), but
 a Generator handed to a kernel costs ~10-20 us per call: numba reads the bit generator's ctypes
-interface again each time (three ``ctypes.cast``). ``Normals(g)`` reads it once, so that
-``Normals(g)(out)`` fills out with exactly what ``g.standard_normal(out=out)`` gives, and
-advances g's state just as that does, at ~1 us a call and a third of numpy's time per normal
-(the online estimator draws a step's share of the noise with it).
+interface again each time (three ``ctypes.cast``). ``normal_draws(g)`` reads it once, so that
+``normal_draws(g)(out)`` fills out with exactly what ``g.standard_normal(out=out)`` gives,
+and advances g's state just as that does, at ~1 us a call and about half numpy's time per
+normal (the online estimator draws a step's share of the noise with it).
 
-``g`` is used through its state's address: keep the Generator (``Normals`` holds it) and do not
-use it from two threads at once (numpy's lock is not taken, as in ``whole_run``).
+``g`` is used through its state's address (the draw function holds g), without numpy's lock,
+as in ``whole_run``: do not draw from one Generator in two threads at once.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit, types
@@ -24,7 +25,7 @@ from numba.np.random.distributions import random_standard_normal
 
 from armlib.compiled.jit import compiled
 
-__all__ = ["NORMALS_SIG", "Normals", "fill_normals"]
+__all__ = ["NORMALS_SIG", "fill_normals", "normal_draws"]
 
 _BIT_GENERATOR = types.NumPyRandomBitGeneratorType("bit_generator")
 
@@ -65,19 +66,16 @@ def _address(fn) -> int:
     return ctypes.cast(fn, ctypes.c_void_p).value
 
 
-class Normals:
-    """``Normals(g)(out)``: out (1-D float64, writeable) filled as ``g.standard_normal(out=out)``
-    fills it (the same numbers; g's state advanced the same)."""
+def normal_draws(g: np.random.Generator) -> Callable[[np.ndarray], None]:
+    """``draw = normal_draws(g)``; ``draw(out)`` fills out (1-D float64, writeable) as
+    ``g.standard_normal(out=out)`` fills it: the same numbers, g's state advanced the same.
 
-    def __init__(self, g: np.random.Generator):
-        self.generator = g
-        c = g.bit_generator.ctypes
-        self._fill = functools.partial(compiled(fill_normals, NORMALS_SIG), c.state_address,
-                                       _address(c.next_uint64), _address(c.next_double))
-
-    def __call__(self, out: np.ndarray) -> None:
-        """Fill out (L,) with the Generator's next L standard normals."""
-        self._fill(out)
+    The kernel with g's addresses bound (a partial, which holds g as ``draw.generator``)."""
+    c = g.bit_generator.ctypes
+    draw = functools.partial(compiled(fill_normals, NORMALS_SIG), c.state_address,
+                             _address(c.next_uint64), _address(c.next_double))
+    draw.generator = g  # the addresses point into g: keep it alive
+    return draw
 
 
 def prepare() -> None:

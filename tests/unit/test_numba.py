@@ -210,3 +210,31 @@ def test_run_faults_match_numpy(setup, method):
         args = (method, sc.transition, n_.H, Q, R, e, obs)
         assert _message(assimilate_numba, *args, rngs()) == _message(filters.assimilate, *args,
                                                                      rngs())
+
+
+# ------------------------------------------------------------------------------- the draws
+
+
+def _same_state(a, b):
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_state(a[k], b[k]) for k in a)
+    return np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.Philox, np.random.SFC64,
+                                           np.random.MT19937])
+def test_normal_draws_are_numpys_to_the_bit(bit_generator):
+    g, h = np.random.Generator(bit_generator(7)), np.random.Generator(bit_generator(7))
+    draw = compiled.normal_draws(h)
+    for n in (0, 1, 5, 1200, 20_000):  # the ziggurat's rare branches within 20000
+        a, b = np.empty(n), np.empty(n)
+        g.standard_normal(out=a)
+        draw(b)
+        assert a.tobytes() == b.tobytes()
+        assert _same_state(g.bit_generator.state, h.bit_generator.state)
+    g.random(3), h.random(3)  # mixed with numpy's own use of the Generator
+    a, b = np.empty(99), np.empty(99)
+    g.standard_normal(out=a)
+    draw(b[:])
+    assert a.tobytes() == b.tobytes()
+    assert _same_state(g.bit_generator.state, h.bit_generator.state)
