@@ -352,30 +352,39 @@ class NoiseStream:
         self._next = self._chunk(start + k, len(self.rngs), reuse)
         self._share = -(-self._next[1].shape[1] // k) if k else 0  # ceil: done in k steps
 
-    def normals(self, step: int) -> tuple[np.ndarray, np.ndarray]:
-        """An ahead stream's raw normals of ``step`` (the current one): (B, N, q) process and
-        (B, N, r) observation normals (views; B = the number of Generators). Draws nothing."""
+    def _current(self, step: int) -> int:
+        """``step``'s index in the current chunk; at the first step of the next chunk (complete
+        once the steps before are done) that chunk is made current first. Draws nothing."""
         i = step - self.start
+        if i == self._size and self._next[2] == self._next[1].shape[1]:
+            self._make_current(self._next, self._cur)  # steps come in order: the old is done
+            i = 0
         if not 0 <= i < self._size:
             raise ValueError(f"the noise stream is at step {self.start} .. "
                              f"{self.start + self._size - 1} (horizon {self.steps}), not {step}")
+        return i
+
+    def normals(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """An ahead stream's raw normals of ``step`` (the current one, or the first of the
+        next chunk): (B, N, q) process and (B, N, r) observation normals (views; B = the
+        number of Generators). Draws nothing."""
+        i = self._current(step)  # first: it may swap the chunks (and so the views)
         return self._views[i]
 
     def draw_ahead(self, step: int) -> None:
         """Draw ``step``'s share of the next chunk's normals now, before ``step`` is done (an
-        ahead stream; in a control loop's idle time between steps): the same normals in the
-        same order, and ``done(step)`` then draws nothing. Drawn once per step."""
+        ahead stream; in a control loop's idle time between steps, where the swap to a new
+        chunk happens too): the same normals in the same order, and ``done(step)`` then draws
+        nothing. Drawn once per step."""
         if self.ahead and self._shared != step:
+            self._current(step)
             self._fill(self._next, self._share, self._draws)
             self._shared = step
 
     def done(self, step: int) -> None:
-        """Step ``step`` (the current one) is done: its share drawn (if ``draw_ahead`` has not)
-        and, after a chunk's last step, the next chunk (complete by then) made current."""
+        """Step ``step`` (the current one) is done: its share drawn (if ``draw_ahead`` has not;
+        after a chunk's last step the next chunk is complete, made current at its first)."""
         self.draw_ahead(step)
-        if step + 1 == self.start + self._size:
-            self._fill(self._next, self._next[1].shape[1], self._draws)  # complete already
-            self._make_current(self._next, self._cur)
 
     def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:
         raw_w, raw_v = self.normals(step)
