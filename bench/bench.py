@@ -39,7 +39,9 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            simulated 1 kHz control loop (each step starts at its 1 ms tick, sleeping then
            spinning until it; a miss is a step that ends after its tick + 1 ms; after each
            step ``idle()`` draws the next step's noise), its misses. The latency also with
-           ``idle()`` between the timed steps (the step without its normal draws).
+           ``idle()`` between the timed steps (the step without its normal draws), and the
+           step's own CPU time (``time.thread_time_ns``, which stops while the process is
+           preempted: on a loaded machine, what the latency would be on a free core).
 - explorer: the explorer's update (``armlib.pipeline.explorer.View.update``, what one change of
            a control costs in ``make explore``: the controls checked, both methods run on one
            seed, the figure redrawn and rendered to PNG) end to end, 20 times per control
@@ -458,11 +460,13 @@ def section_online(setup, cfg, out):
         for k in range(min(200, steps)):  # warm: kernels loaded, buffers touched
             est.step(z[k])
         est.reset()
-        lat = np.empty(steps)
+        lat, cpu = np.empty(steps), np.empty(steps)
         for k in range(steps):
+            cpu_start = time.thread_time_ns()  # this thread's CPU time: not while preempted
             start = time.perf_counter_ns()
             est.step(z[k])
             lat[k] = (time.perf_counter_ns() - start) / 1e3
+            cpu[k] = (time.thread_time_ns() - cpu_start) / 1e3
         est.reset()
         lat_idle = np.empty(steps)  # the same with idle() between the steps (not timed)
         for k in range(steps):
@@ -487,6 +491,9 @@ def section_online(setup, cfg, out):
                         "p99_us": float(np.percentile(lat, 99)),
                         "max_us": float(lat.max()), "mean_us": float(lat.mean()),
                         "steps": steps,
+                        "cpu": {"median_us": float(np.median(cpu)),
+                                "p99_us": float(np.percentile(cpu, 99)),
+                                "max_us": float(cpu.max())},
                         "with_idle": {"median_us": float(np.median(lat_idle)),
                                       "p99_us": float(np.percentile(lat_idle, 99)),
                                       "max_us": float(lat_idle.max())},
@@ -497,13 +504,15 @@ def section_online(setup, cfg, out):
                      "load_avg": os.getloadavg()}
     print(f"\nonline estimator, Estimator(backend='numba').step(z), two links, N = {n_members}: "
           f"latency per step over {steps} steps (us), and a simulated 1 kHz loop of "
-          f"{loop_steps} steps; load average {os.getloadavg()[0]:.2f}")
-    print(f"{'method':22s}{'median':>9s}{'p99':>9s}{'max':>10s}   1 kHz loop (with idle())")
+          f"{loop_steps} steps; load average {os.getloadavg()[0]:.2f} (cpu: the step's own CPU "
+          "time, what a preempted step's latency would be on a free core)")
+    print(f"{'method':22s}{'median':>9s}{'p99':>9s}{'max':>10s}{'cpu p99':>9s}   "
+          "1 kHz loop (with idle())")
     for method, r in rows.items():
         lp, idle = r["loop"], r["with_idle"]
         print(f"{method + ' step':22s}{r['median_us']:9.1f}{r['p99_us']:9.1f}{r['max_us']:10.1f}"
-              f"   {lp['misses']} of {lp['steps']} deadlines missed, worst finish "
-              f"{lp['worst_finish_after_tick_us']:.0f} us after its tick")
+              f"{r['cpu']['p99_us']:9.1f}   {lp['misses']} of {lp['steps']} deadlines missed, "
+              f"worst finish {lp['worst_finish_after_tick_us']:.0f} us after its tick")
         print(f"{method + ' step after idle()':22s}{idle['median_us']:9.1f}{idle['p99_us']:9.1f}"
               f"{idle['max_us']:10.1f}")
 
