@@ -244,7 +244,8 @@ class Estimator:
         z = self._checked_z(z)
         stages = None if tau is None and self._schedule is None else self._stage_torques(tau, k)
         # Whatever fails below leaves the state as it was: a step changes nothing before it
-        # succeeds (the noise stream draws its share of the next chunk in ``done``, after it).
+        # succeeds (the noise stream draws its share of the next chunk in ``done``, after it;
+        # ``normals`` may make the next chunk current, which its steps would do anyway).
         if self._fused is not None:  # one compiled call; the analysed ensemble into _spare
             raw_w, raw_v = self._noise.normals(k)
             stats = np.empty((2, self.n))
