@@ -381,9 +381,24 @@ class NoiseStream:
             self._fill(self._next, self._share, self._draws)
             self._shared = step
 
-    def done(self, step: int) -> None:
+    def share(self, step: int) -> tuple[np.ndarray, int, int]:
+        """Where ``step``'s share of the next chunk's normals goes, for a caller that draws it
+        itself (a stream of one Generator; then ``done(step, drawn=True)``): (the chunk's
+        normals (L,), lo, hi), to be filled in [lo, hi) with the Generator's next normals, as
+        ``draws[0]`` would; lo == hi once ``draw_ahead`` has drawn them."""
+        self._current(step)
+        chunk = self._next
+        lo = chunk[2]
+        hi = lo if self._shared == step else min(chunk[1].shape[1], lo + self._share)
+        return chunk[1][0], lo, hi
+
+    def done(self, step: int, drawn: bool = False) -> None:
         """Step ``step`` (the current one) is done: its share drawn (if ``draw_ahead`` has not;
-        after a chunk's last step the next chunk is complete, made current at its first)."""
+        drawn: the caller has, as ``share`` says; after a chunk's last step the next chunk is
+        complete, made current at its first)."""
+        if drawn and self._shared != step:  # share(step)'s [lo, hi) is drawn
+            chunk = self._next
+            chunk[2], self._shared = min(chunk[1].shape[1], chunk[2] + self._share), step
         self.draw_ahead(step)
 
     def _at_ahead(self, step: int) -> tuple[np.ndarray, np.ndarray]:

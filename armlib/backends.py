@@ -83,9 +83,10 @@ def whole_run(backend: str) -> Callable[..., tuple | None] | None:
 def online_step(backend: str) -> Callable[..., Callable | None] | None:
     """The backend's fused online step factory, or None for a backend without one ("numpy").
 
-    ``(method, transition, H, R, q_factor, r_factor, *, exact_obs_cov) -> step or None``
+    ``(method, transition, H, R, q_factor, r_factor, rng, *, exact_obs_cov) -> step or None``
     (None where it does not apply to the problem); ``step(x, out, raw_w, raw_v, z, tau,
-    stats, k)`` is one step from the step's raw normals (armlib.compiled's ``OnlineStep``).
+    stats, k, share, lo, hi)`` is one step from the step's raw normals, which then draws its
+    share of the next chunk from rng (armlib.compiled's ``OnlineStep``).
     """
     if check(backend) == "numpy":
         return None

@@ -143,7 +143,7 @@ class Estimator:
             fused = backends.online_step(backend)
             self._fused = None if fused is None else fused(
                 self.spec, transition, problem.H, problem.R, problem.q_factor,
-                problem.r_factor, exact_obs_cov=exact_obs_cov)
+                problem.r_factor, rng, exact_obs_cov=exact_obs_cov)
         elif self.spec.online is not None:
             self._online = self.spec.online(transition, H, noise.Q, noise.R, ensemble, rng)
             self._online_draws = getattr(self._online, "draws", True)  # Online.draws
@@ -246,12 +246,14 @@ class Estimator:
         # Whatever fails below leaves the state as it was: a step changes nothing before it
         # succeeds (the noise stream draws its share of the next chunk in ``done``, after it;
         # ``normals`` may make the next chunk current, which its steps would do anyway).
-        if self._fused is not None:  # one compiled call; the analysed ensemble into _spare
-            raw_w, raw_v = self._noise.normals(k)
+        if self._fused is not None:  # one compiled call: the analysed ensemble into _spare,
+            noise = self._noise      # then (if it succeeds) the share of the next chunk drawn
+            raw_w, raw_v = noise.normals(k)
             stats = np.empty((2, self.n))
-            self._fused(self._x, self._spare, raw_w[0], raw_v[0], z, stages, stats, k)
+            self._fused(self._x, self._spare, raw_w[0], raw_v[0], z, stages, stats, k,
+                        *noise.share(k))
             self._x, self._spare = self._spare, self._x
-            self._noise.done(k)
+            noise.done(k, drawn=True)
             self._k = k + 1
             return Estimate(stats[0], stats[1])
         if self.spec.analysis is not None:

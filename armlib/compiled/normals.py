@@ -25,7 +25,8 @@ from numba.np.random.distributions import random_standard_normal
 
 from armlib.compiled.jit import compiled
 
-__all__ = ["NORMALS_SIG", "fill_normals", "normal_draws"]
+__all__ = ["NORMALS_SIG", "draw_normals", "fill_normals", "generator_addresses",
+           "normal_draws"]
 
 _BIT_GENERATOR = types.NumPyRandomBitGeneratorType("bit_generator")
 
@@ -50,12 +51,19 @@ def _bit_generator(typingctx, state, next_uint64, next_double):
     return sig, codegen
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def draw_normals(state, next_uint64, next_double, out, lo, hi):
+    """out[lo:hi] <- the next hi - lo standard normals of the bit generator at these addresses
+    (a numpy BitGenerator's ctypes interface: ``generator_addresses``), in order."""
+    bitgen = _bit_generator(state, next_uint64, next_double)
+    for i in range(lo, hi):
+        out[i] = random_standard_normal(bitgen)
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def fill_normals(state, next_uint64, next_double, out):
     """out (L,) <- L standard normals of the bit generator at these addresses, in order."""
-    bitgen = _bit_generator(state, next_uint64, next_double)
-    for i in range(out.shape[0]):
-        out[i] = random_standard_normal(bitgen)
+    draw_normals(state, next_uint64, next_double, out, 0, out.shape[0])
 
 
 # int64 addresses: a Python int is typed int64, so a call needs no conversion (found fast).
@@ -66,14 +74,19 @@ def _address(fn) -> int:
     return ctypes.cast(fn, ctypes.c_void_p).value
 
 
+def generator_addresses(g: np.random.Generator) -> tuple[int, int, int]:
+    """(state, next_uint64, next_double): the addresses ``draw_normals`` draws g's normals
+    with (valid while g lives)."""
+    c = g.bit_generator.ctypes
+    return c.state_address, _address(c.next_uint64), _address(c.next_double)
+
+
 def normal_draws(g: np.random.Generator) -> Callable[[np.ndarray], None]:
     """``draw = normal_draws(g)``; ``draw(out)`` fills out (1-D float64, writeable) as
     ``g.standard_normal(out=out)`` fills it: the same numbers, g's state advanced the same.
 
     The kernel with g's addresses bound (a partial, which holds g as ``draw.generator``)."""
-    c = g.bit_generator.ctypes
-    draw = functools.partial(compiled(fill_normals, NORMALS_SIG), c.state_address,
-                             _address(c.next_uint64), _address(c.next_double))
+    draw = functools.partial(compiled(fill_normals, NORMALS_SIG), *generator_addresses(g))
     draw.generator = g  # the addresses point into g: keep it alive
     return draw
 
