@@ -30,9 +30,9 @@ control loop can take even those draws off the step: ``idle()`` after a step (in
 left until the next measurement) draws the next step's share. With backend "numba" the
 normals are drawn in compiled code (armlib.compiled's ``normal_draws``: numpy's numbers, at
 about half the cost), and for the arm (an ``arm.ArmTransition`` of two links, diagonal Q and R)
-the rest of a step is one compiled call (armlib.compiled's ``fused_online_step``: the step's
-normals scaled, the RK4 forecast, the analysis, mean and spread, the whole run's functions);
-otherwise the backend's step runs with the noise scaled in numpy.
+a step is one compiled call (armlib.compiled's ``fused_online_step``: the step's normals
+scaled, the RK4 forecast, the analysis, mean and spread, the whole run's functions, then the
+share's draws); otherwise the backend's step runs with the noise scaled in numpy.
 
 The torque. ``step(z, tau)`` hands tau to the arm's transition for that one step: shape
 (n_joints,) held over the interval (zero-order hold, what a controller applies), or
