@@ -252,9 +252,11 @@ class NoiseStream:
     of the next chunk's normals (the Generators' streams in the same order, in pieces) once it
     is done (``done(k)``; or before it, between steps: ``draw_ahead(k)``); the Generators then
     run up to one chunk ahead of the steps taken. An ahead stream's ``normals(k)`` are step k's
-    raw normals and ``at(k)`` them scaled for that step alone; neither draws nor changes the
-    stream, so a step that fails before its ``done`` leaves the stream and its Generators as
-    they were.
+    raw normals and ``at(k)`` them scaled for that step alone; neither draws (at a chunk's
+    first step they make the next chunk current, as any step would), so a step that fails
+    before its ``done`` leaves the stream and its Generators as they were. A caller may draw
+    a step's share itself where ``share(k)`` says, then ``done(k, drawn=True)`` (the compiled
+    online step does, after the step has succeeded).
 
     draws: one function per Generator, ``draw(out)`` filling a 1-D array with its next
     standard normals exactly as ``g.standard_normal(out=out)`` does (armlib.compiled's
