@@ -542,6 +542,7 @@ def section_explorer(setup, cfg, out):
     rows = {}
     for control, values in _explorer_values(base, cfg["explorer_duration"] is not None).items():
         total, cpu, runs = [], [], []
+        full_before = view.plot.full_draws
         for k in range(repeats):
             v = values[k % len(values)]
             change = ({"method_a": v[0], "method_b": v[1]} if control == "methods"
@@ -555,28 +556,32 @@ def section_explorer(setup, cfg, out):
             runs.append(view.answer.seconds)
         rows[control] = {"median_s": statistics.median(total), "max_s": max(total),
                          "cpu_median_s": statistics.median(cpu),
-                         "runs_median_s": statistics.median(runs), "updates": repeats}
+                         "runs_median_s": statistics.median(runs), "updates": repeats,
+                         "full_draws": view.plot.full_draws - full_before}
         assert view.update(base)
-    empty = explorer.figure()  # the floor: the same figure with nothing drawn, as PNG
-    floor = []
-    for _ in range(5):
-        start = time.perf_counter()
-        explorer.render(empty)
-        floor.append(time.perf_counter() - start)
+    drawing = {}  # the drawing alone (the last answer's data set, rendered to PNG)
+    for name, full in (("blit_png_s", False), ("full_draw_png_s", True)):
+        times = []
+        for _ in range(5):
+            start = time.perf_counter()
+            view.plot.draw(view.answer)
+            view.plot.render(full=full)
+            times.append(time.perf_counter() - start)
+        drawing[name] = statistics.median(times)
     out["explorer"] = {"N": base.ensemble_size, "duration": base.duration,
-                       "steps": round(base.duration / base.dt), "controls": rows,
-                       "empty_figure_png_s": statistics.median(floor),
+                       "steps": round(base.duration / base.dt), "controls": rows, **drawing,
                        "load_avg": os.getloadavg()}
     print(f"\nexplorer: View.update end to end (checks, both methods, figure, PNG), "
           f"{repeats} updates per control from N = {base.ensemble_size}, {base.duration:g} s; "
           f"load average {os.getloadavg()[0]:.2f}")
     print(f"{'control':18s}{'median':>10s}{'max':>10s}{'CPU median':>12s}{'runs alone':>12s}"
-          "  (s; runs alone: both methods' experiment.run, wall)")
+          f"{'full draws':>12s}  (s; runs alone: both methods' experiment.run, wall; full "
+          "draws: updates that drew the axes anew)")
     for control, r in rows.items():
         print(f"{control:18s}{r['median_s']:10.3f}{r['max_s']:10.3f}{r['cpu_median_s']:12.3f}"
-              f"{r['runs_median_s']:12.3f}")
-    print(f"{'(the empty figure':18s}{statistics.median(floor):10.3f}  s to PNG: the floor of "
-          "the drawing)")
+              f"{r['runs_median_s']:12.3f}{r['full_draws']:7d} of {r['updates']}")
+    print(f"the drawing alone to PNG: {drawing['blit_png_s']:.3f} s over a kept background, "
+          f"{drawing['full_draw_png_s']:.3f} s drawn in full (new axis limits)")
 
 
 # ------------------------------------------------------------------------ against DAPPER

@@ -17,13 +17,18 @@ import functools
 import html
 import io
 import time
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
+from PIL import Image
 
 from armlib import experiment
 from armlib.analysis import FilterError
@@ -31,9 +36,9 @@ from armlib.methods import METHODS
 from armlib.pipeline import claims, params, results
 from armlib.pipeline.schema import SCHEMA, Leaf, ParamsError, check_leaf, positive
 
-__all__ = ["LEVELS", "NO_STUDY", "WHERE", "Answer", "Controls", "Pending", "View", "answer",
-           "defaults", "draw", "figure", "load_study", "message_html", "readout_html",
-           "render", "setup_for", "study_note"]
+__all__ = ["BACKGROUNDS", "KEEP", "LEVELS", "NICE", "NO_STUDY", "WHERE", "Answer", "Controls",
+           "Pending", "Plot", "View", "answer", "defaults", "load_study", "message_html",
+           "nice_limits", "nice_up", "readout_html", "setup_for", "study_note"]
 
 #: Where a bad control value is said to be, as a file is in params/'s messages.
 WHERE = "explorer controls"
@@ -199,77 +204,155 @@ def study_note(setup: params.Setup, c: Controls, points: results.Records | None)
 
 
 # ----------------------------------------------------------------------------- the page
-def figure() -> plt.Figure:
-    """The explorer's figure, not shown by pyplot: 2 x 2 axes (omega1, omega2), above each
-    velocity's truth and the two estimates, below each method's error with its +-2 spread
-    band; every artist made once (``draw`` updates them in place)."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 5.6), sharex=True)
-    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.09, top=0.9, wspace=0.18, hspace=0.12)
-    plt.close(fig)  # a fixed layout: constrained layout would draw every update twice
-    nothing = np.zeros(2)
-    for col, (_, w) in enumerate(OMEGAS):
-        top, low = axes[0, col], axes[1, col]
-        top.plot(nothing, nothing, color="black", lw=1.2, label="truth")
-        for k in range(2):
-            top.plot(nothing, nothing, color=f"C{k}", lw=1.0, label=f"method {'AB'[k]}")
-        for k in range(2):
-            low.fill_between(nothing, nothing, nothing, color=f"C{k}", alpha=0.2, lw=0)
-        for k in range(2):
-            low.plot(nothing, nothing, color=f"C{k}", lw=0.9, label=f"method {'AB'[k]} error")
-        low.axhline(0.0, color="black", lw=0.6)
-        low.axvline(0.0, color="0.5", lw=0.8, ls="--", visible=False)  # the burn-in's end
-        top.set_title(f"{w} (rad/s)", fontsize=10)
-        low.set_xlabel("t (s)")
-        top.legend(loc="upper right", fontsize=7)
-        low.legend(loc="upper right", fontsize=7)
-        for ax in (top, low):
-            ax.locator_params(nbins=4)  # fewer tick labels: text is most of a redraw's time
-    axes[0, 0].set_ylabel("estimate, truth")
-    axes[1, 0].set_ylabel("error, ±2 spread")
-    fig.suptitle(" ", fontsize=10)
-    return fig
+#: The mantissas axis limits are rounded out to: nearby answers share their axes, so the drawn
+#: background (frames, ticks, labels, legend) is reused and only the data is drawn again.
+NICE = (1.0, 1.2, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0)
+#: Backgrounds kept (one per set of axis limits and method names; 800 x 448 RGBA: 1.4 MB each).
+BACKGROUNDS = 16
+#: The least share of the current axis limits new data must fill for the limits to be kept.
+KEEP = 0.4
 
 
-def draw(fig: plt.Figure, a: Answer) -> None:
-    """Redraw ``fig`` (from ``figure``) in place for answer ``a``: each velocity's truth and
-    both estimates, then each method's error (estimate − truth) with its +-2 spread band."""
-    c = a.controls
-    t = a.outcomes[0].truth.t[1:]
-    x = a.outcomes[0].truth.x[1:]
-    axes = np.asarray(fig.axes).reshape(2, 2)
-    lab = results.METHOD_LABELS
-    names = [lab[c.method_a], lab[c.method_b] + (" (B)" if c.method_a == c.method_b else "")]
-    b = a.burn_in_steps
-    for col, (i, _) in enumerate(OMEGAS):
-        top, low = axes[0, col], axes[1, col]
-        top.lines[0].set_data(t, x[:, i])
-        span = 0.0
-        for k, o in enumerate(a.outcomes):
-            mean, spread = o.result.mean[:, i], o.result.spread[:, i]
-            err = mean - x[:, i]
-            top.lines[1 + k].set_data(t, mean)
-            low.lines[k].set_data(t, err)
-            low.collections[k].set_data(t, -2 * spread, 2 * spread)
-            top.get_legend().get_texts()[1 + k].set_text(names[k])
-            low.get_legend().get_texts()[k].set_text(f"{names[k]} error, ±2 spread")
-            span = max(span, np.nanmax(np.abs(err[b:])) + 2 * np.nanmax(spread[b:]))
-        low.lines[3].set_xdata([a.burn_in, a.burn_in])
-        low.lines[3].set_visible(bool(b))
-        top.relim()
-        top.autoscale_view()
-        span = span if np.isfinite(span) and span > 0 else 1.0
-        low.set_ylim(-1.2 * span, 1.2 * span)  # after the burn-in: the start's transient off
-    axes[0, 0].set_xlim(0.0, c.duration)
-    fig.texts[0].set_text(f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, "
-                          f"dt = {c.dt:g} s, {c.duration:g} s")
+def nice_up(x: float) -> float:
+    """The smallest m * 10**k >= x with m in NICE (x > 0 and finite; otherwise 1.0)."""
+    if not (np.isfinite(x) and x > 0):
+        return 1.0
+    k = np.floor(np.log10(x))
+    m = x / 10.0**k
+    return float(next(n for n in NICE if n >= m * (1 - 1e-12)) * 10.0**k)
 
 
-def render(fig: plt.Figure, dpi: int = 80) -> bytes:
-    """``fig`` as PNG bytes (what the page shows; fast compression: it stays on this
-    machine)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
-    return buf.getvalue()
+def nice_limits(lo: float, hi: float, now: tuple[float, float] | None = None
+                ) -> tuple[float, float]:
+    """Axis limits for data in [lo, hi]: ``now`` (the current limits) while the data fit in
+    them and fill at least KEEP of them (a slider moved: the axes stay), else [lo, hi] padded
+    by 5 % and rounded out to multiples of a nice step (a fifth of the padded range rounded up
+    to NICE); (-1, 1) when nothing finite is given."""
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return (-1.0, 1.0)
+    if now is not None and now[0] <= lo and hi <= now[1] and hi - lo >= KEEP * (now[1] - now[0]):
+        return now
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+    lo, hi = lo - pad, hi + pad
+    step = nice_up((hi - lo) / 5)
+    return (float(np.floor(lo / step) * step), float(np.ceil(hi / step) * step))
+
+
+class Plot:
+    """The explorer's figure (2 x 2 axes: omega1, omega2; above each velocity's truth and the
+    two estimates, below each method's error with its +-2 spread band) on its own Agg canvas,
+    drawn by blitting: the static part (frames, ticks, labels, the legend) is drawn in full
+    only for axis limits and method names not seen lately, and kept (``BACKGROUNDS``); an
+    update sets the data of the artists made once and draws only them over it."""
+
+    def __init__(self, dpi: int = 80) -> None:
+        self.fig = Figure(figsize=(10, 5.6), dpi=dpi)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.fig.subplots_adjust(left=0.09, right=0.98, bottom=0.09, top=0.88, wspace=0.18,
+                                 hspace=0.12)  # a fixed layout: no layout pass per update
+        self.axes = self.fig.subplots(2, 2, sharex=True)
+        self.full_draws = 0  # updates that drew the static part (a new background)
+        self.drawn = False  # an answer's data set (the y limits are its)
+        self._backgrounds: OrderedDict[tuple, Any] = OrderedDict()
+        nothing = np.zeros(2)
+        self._dynamic: list[list[Any]] = []
+        for col, (_, w) in enumerate(OMEGAS):
+            top, low = self.axes[0, col], self.axes[1, col]
+            top.plot(nothing, nothing, color="black", lw=1.2)
+            for k in range(2):
+                top.plot(nothing, nothing, color=f"C{k}", lw=1.0)
+            bands = [low.fill_between(nothing, nothing, nothing, color=f"C{k}", alpha=0.2, lw=0)
+                     for k in range(2)]
+            for k in range(2):
+                low.plot(nothing, nothing, color=f"C{k}", lw=0.9)
+            low.axhline(0.0, color="black", lw=0.6)
+            low.axvline(0.0, color="0.5", lw=0.8, ls="--", visible=False)  # the burn-in's end
+            top.set_title(f"{w} (rad/s)", fontsize=10, y=1.0)  # placed: no layout per draw
+            low.set_xlabel("t (s)")
+            low.xaxis.set_label_coords(0.5, -0.14)
+            for ax in (top, low):
+                ax.locator_params(nbins=4)  # fewer tick labels: text is most of a full draw
+            self._dynamic += [top.lines[:3], [*bands, *low.lines[:2], low.lines[3]]]
+        self.axes[0, 0].set_ylabel("estimate, truth")
+        self.axes[1, 0].set_ylabel("error, ±2 spread")
+        for ax in self.axes[:, 0]:
+            ax.yaxis.set_label_coords(-0.125, 0.5)
+        handles = [Line2D([], [], color="black", lw=1.2), Line2D([], [], color="C0", lw=1.0),
+                   Line2D([], [], color="C1", lw=1.0), Patch(color="0.5", alpha=0.3, lw=0)]
+        self.legend = self.fig.legend(handles, ["truth", "method A", "method B", "±2 spread"],
+                                      loc="upper right", ncol=4, fontsize=8, frameon=False,
+                                      bbox_to_anchor=(0.985, 0.995))
+        self.title = self.fig.text(0.09, 0.955, " ", fontsize=10, va="center")
+        self._dynamic[0].append(self.title)
+        for artist in (a for group in self._dynamic for a in group):
+            artist.set_animated(True)  # not in the static part: drawn over it
+
+    def draw(self, a: Answer) -> None:
+        """Set the figure's data for answer ``a``: each velocity's truth and both estimates,
+        each method's error (estimate − truth) and its +-2 spread band. The y limits
+        (``nice_limits``: kept while the data fill them) hold the truth and, after the
+        burn-in (the start's transient off), the estimates, errors and bands."""
+        c = a.controls
+        t = a.outcomes[0].truth.t[1:]
+        x = a.outcomes[0].truth.x[1:]
+        lab = results.METHOD_LABELS
+        names = [lab[c.method_a], lab[c.method_b] + (" (B)" if c.method_a == c.method_b else "")]
+        b = a.burn_in_steps
+        for col, (i, _) in enumerate(OMEGAS):
+            top, low = self.axes[0, col], self.axes[1, col]
+            top.lines[0].set_data(t, x[:, i])
+            span, lo, hi = 0.0, np.nanmin(x[:, i]), np.nanmax(x[:, i])
+            for k, o in enumerate(a.outcomes):
+                mean, spread = o.result.mean[:, i], o.result.spread[:, i]
+                err = mean - x[:, i]
+                top.lines[1 + k].set_data(t, mean)
+                low.lines[k].set_data(t, err)
+                low.collections[k].set_data(t, -2 * spread, 2 * spread)
+                span = max(span, np.nanmax(np.abs(err[b:])) + 2 * np.nanmax(spread[b:]))
+                lo, hi = min(lo, np.nanmin(mean[b:])), max(hi, np.nanmax(mean[b:]))
+            low.lines[3].set_xdata([a.burn_in, a.burn_in])
+            low.lines[3].set_visible(bool(b))
+            top.set_ylim(*nice_limits(lo, hi, self._now(top)))
+            low.set_ylim(*nice_limits(-span, span, self._now(low)))
+        self.axes[0, 0].set_xlim(0.0, c.duration)
+        for text, name in zip(self.legend.get_texts()[1:3], names, strict=True):
+            text.set_text(name)
+        self.title.set_text(f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, "
+                            f"dt = {c.dt:g} s, {c.duration:g} s")
+        self.drawn = True
+
+    def _now(self, ax: Any) -> tuple[float, float] | None:
+        """``ax``'s y limits once an answer was drawn (before: None)."""
+        return ax.get_ylim() if self.drawn else None
+
+    def _key(self) -> tuple:
+        """What the static part depends on: every axes' limits, the legend's names."""
+        return (tuple((*ax.get_xlim(), *ax.get_ylim()) for ax in self.fig.axes),
+                tuple(t.get_text() for t in self.legend.get_texts()))
+
+    def render(self, full: bool = False) -> bytes:
+        """The figure as PNG bytes: its static part restored (or drawn in full and kept; full:
+        always, as for new limits), the data drawn over it, encoded with fast compression (it
+        stays on this machine)."""
+        key = self._key()
+        background = None if full else self._backgrounds.get(key)
+        if background is None:
+            self.canvas.draw()  # the static part only: the data's artists are animated
+            self._backgrounds[key] = self.canvas.copy_from_bbox(self.fig.bbox)
+            while len(self._backgrounds) > BACKGROUNDS:
+                self._backgrounds.popitem(last=False)
+            self.full_draws += 1
+        else:
+            self.canvas.restore_region(background)
+            self._backgrounds.move_to_end(key)
+        renderer = self.canvas.get_renderer()
+        for artist in (a for group in self._dynamic for a in group):
+            artist.draw(renderer)
+        w, h = self.canvas.get_width_height()
+        image = Image.frombuffer("RGBA", (w, h), self.canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+        buf = io.BytesIO()
+        image.convert("RGB").save(buf, format="png", compress_level=1)
+        return buf.getvalue()
 
 
 def _f(x: float) -> str:
@@ -315,8 +398,9 @@ class View:
 
     def __init__(self, setup: params.Setup, points: results.Records | None = None,
                  dpi: int = 80) -> None:
-        self.setup, self.points, self.dpi = setup, points, dpi
-        self.fig = figure()
+        self.setup, self.points = setup, points
+        self.plot = Plot(dpi)
+        self.fig = self.plot.fig
         self.answer: Answer | None = None
         self.png = b""
         self.readout = ""
@@ -337,8 +421,8 @@ class View:
         except Exception as err:  # noqa: BLE001 - no traceback reaches the page
             self.message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
             return False
-        draw(self.fig, a)
-        self.png = render(self.fig, self.dpi)
+        self.plot.draw(a)
+        self.png = self.plot.render()
         self.answer, self.readout, self.message = a, readout_html(a), ""
         self.seconds = time.perf_counter() - start
         return True
