@@ -30,7 +30,6 @@ study_dir = None           # None: reports/study (the study's results, if make r
 debounce = 0.15            # s: changes arriving within this time make one update
 
 # %%
-# %matplotlib inline
 import asyncio
 from pathlib import Path
 

@@ -248,7 +248,7 @@ class Plot:
     def __init__(self, dpi: int = 80) -> None:
         self.fig = Figure(figsize=(10, 5.6), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
-        self.fig.subplots_adjust(left=0.09, right=0.98, bottom=0.09, top=0.88, wspace=0.18,
+        self.fig.subplots_adjust(left=0.09, right=0.98, bottom=0.09, top=0.9, wspace=0.18,
                                  hspace=0.12)  # a fixed layout: no layout pass per update
         self.axes = self.fig.subplots(2, 2, sharex=True)
         self.full_draws = 0  # updates that drew the static part (a new background)
@@ -280,10 +280,8 @@ class Plot:
         handles = [Line2D([], [], color="black", lw=1.2), Line2D([], [], color="C0", lw=1.0),
                    Line2D([], [], color="C1", lw=1.0), Patch(color="0.5", alpha=0.3, lw=0)]
         self.legend = self.fig.legend(handles, ["truth", "method A", "method B", "±2 spread"],
-                                      loc="upper right", ncol=4, fontsize=8, frameon=False,
-                                      bbox_to_anchor=(0.985, 0.995))
-        self.title = self.fig.text(0.09, 0.955, " ", fontsize=10, va="center")
-        self._dynamic[0].append(self.title)
+                                      loc="upper left", ncol=4, fontsize=8, frameon=False,
+                                      bbox_to_anchor=(0.08, 0.995))
         for artist in (a for group in self._dynamic for a in group):
             artist.set_animated(True)  # not in the static part: drawn over it
 
@@ -317,8 +315,6 @@ class Plot:
         self.axes[0, 0].set_xlim(0.0, c.duration)
         for text, name in zip(self.legend.get_texts()[1:3], names, strict=True):
             text.set_text(name)
-        self.title.set_text(f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, "
-                            f"dt = {c.dt:g} s, {c.duration:g} s")
         self.drawn = True
 
     def _now(self, ax: Any) -> tuple[float, float] | None:
@@ -360,8 +356,9 @@ def _f(x: float) -> str:
 
 
 def readout_html(a: Answer) -> str:
-    """The readout of answer ``a`` as HTML: RMSE omega1, omega2 per method over every step and
-    after the burn-in, their paired difference on this seed, the filter times, the study."""
+    """The readout of answer ``a`` as HTML: the set-up drawn (scenario, N, seed, dt, duration),
+    RMSE omega1, omega2 per method over every step and after the burn-in, their paired
+    difference on this seed, the filter times, the study."""
     c = a.controls
     lab = results.METHOD_LABELS
     after = f"after {a.burn_in:g} s" if a.burn_in_steps else f"after {a.burn_in:g} s (none)"
@@ -376,7 +373,10 @@ def readout_html(a: Answer) -> str:
     rows.append(f"<tr><td>{html.escape(lab[c.method_b])} − {html.escape(lab[c.method_a])} "
                 "(this seed)</td>" + "".join(f"<td>{'–' if not np.isfinite(v) else f'{v:+.5f}'}"
                                               "</td>" for v in diff) + "<td></td></tr>")
-    return ("<div class='explorer-readout'><table><tr><th>method</th>" + head
+    where = (f"{c.scenario} scenario, N = {c.ensemble_size}, seed {c.seed}, dt = {c.dt:g} s, "
+             f"{c.duration:g} s")
+    return (f"<div class='explorer-readout'><p class='explorer-setup'>{html.escape(where)}</p>"
+            "<table><tr><th>method</th>" + head
             + "<th>filter time</th></tr>" + "".join(rows) + "</table>"
             f"<p class='explorer-study'>{html.escape(a.study)}</p>"
             f"<p class='explorer-time'>RMSE in rad/s; both runs {a.seconds * 1e3:.0f} ms over "
