@@ -145,6 +145,34 @@ def test_the_readout_names_the_nearest_study_point_and_its_verdict(setup, tmp_pa
     exact = explorer.study_note(setup, at, found)
     assert exact.startswith(f"at the study point {points[0].name}, N = 20:")
 
+def test_an_update_draws_over_a_kept_background_the_picture_of_a_full_draw(setup):
+    view = explorer.View(setup)
+    assert view.update(_short(setup)) and view.plot.full_draws == 1
+    assert view.update(_short(setup, seed=6))  # the axes held: only the data drawn again
+    assert view.plot.full_draws == 1
+    assert view.png == view.plot.render(full=True) and view.plot.full_draws == 2
+    for ax in view.fig.axes:  # the data drawn lie within the limits kept
+        lo, hi = ax.get_ylim()
+        for line in ax.lines[:2]:
+            y = np.asarray(line.get_ydata())[round(setup.study_grid.burn_in / 0.02):]
+            assert lo <= y.min() and y.max() <= hi
+    assert view.update(_short(setup, method_b="enkf_sr", method_a="enkf_sr"))  # new names
+    assert view.plot.full_draws == 3
+    assert [t.get_text() for t in view.plot.legend.get_texts()][1:3] == ["EnKF-SR",
+                                                                        "EnKF-SR (B)"]
+
+
+def test_nice_limits_round_out_and_hold_while_the_data_fill_them():
+    assert explorer.nice_up(0.013) == pytest.approx(0.015)
+    assert explorer.nice_up(3e-5) == pytest.approx(3e-5) and explorer.nice_up(0.0) == 1.0
+    lo, hi = explorer.nice_limits(-0.07, 1.0)
+    assert (lo, hi) == pytest.approx((-0.25, 1.25))  # padded, in steps of 0.25
+    assert explorer.nice_limits(0.0, 0.8, (lo, hi)) == (lo, hi)  # 0.8 of 1.5: held
+    assert explorer.nice_limits(0.0, 0.3, (lo, hi)) != (lo, hi)  # too little of them
+    assert explorer.nice_limits(0.0, 1.3, (lo, hi)) != (lo, hi)  # outside
+    assert explorer.nice_limits(np.nan, 1.0) == (-1.0, 1.0)
+
+
 
 def test_pending_changes_coalesce_into_one_update():
     pending = explorer.Pending()
