@@ -19,6 +19,7 @@ import io
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from PIL import Image
 
-from armlib import experiment
+from armlib import backends, experiment
 from armlib.analysis import FilterError
 from armlib.methods import METHODS
 from armlib.pipeline import claims, params, results
@@ -130,9 +131,16 @@ class Answer:
         return self.rmse(1, window) - self.rmse(0, window)
 
 
+@functools.cache
+def _pool() -> ThreadPoolExecutor:
+    """Two threads: the two methods' runs at once (the compiled filter releases the GIL)."""
+    return ThreadPoolExecutor(2, thread_name_prefix="explorer")
+
+
 def answer(setup: params.Setup, c: Controls, points: results.Records | None = None) -> Answer:
     """Both methods at controls ``c``, on the same seed (``experiment.run``, the same truth,
-    measurements and first guess), scored over every step and after study.yaml's burn-in;
+    measurements and first guess, the two side by side in two threads), scored over every
+    step and after study.yaml's burn-in;
     points: the study's grid points (``load_study``) for the study line. Raises ParamsError
     (one line) on a bad control."""
     vs = setup_for(setup, c)
@@ -140,10 +148,14 @@ def answer(setup: params.Setup, c: Controls, points: results.Records | None = No
     burn_in = setup.study_grid.burn_in
     burn_in_steps = round(burn_in / c.dt)
     burn_in_steps = burn_in_steps if 0 < burn_in_steps < steps else 0
+    # the kernels loaded here first: two threads' first use at once can fail ("compilation
+    # disabled": armlib.compiled.jit.compiled checks and disables without a lock)
+    backends.prepare(experiment.BACKEND)
     start = time.perf_counter()
-    outcomes = tuple(experiment.run(vs, c.scenario, m, c.ensemble_size, c.seed,
-                                    duration=c.duration, burn_in_steps=burn_in_steps)
-                     for m in (c.method_a, c.method_b))
+    runs = [_pool().submit(experiment.run, vs, c.scenario, m, c.ensemble_size, c.seed,
+                           duration=c.duration, burn_in_steps=burn_in_steps)
+            for m in (c.method_a, c.method_b)]
+    outcomes = tuple(r.result() for r in runs)
     seconds = time.perf_counter() - start
     return Answer(c, outcomes, burn_in, burn_in_steps, seconds,  # type: ignore[arg-type]
                   study_note(setup, c, points))
