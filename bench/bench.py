@@ -44,7 +44,9 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            a control costs in ``make explore``: the controls checked, both methods run on one
            seed, the figure redrawn and rendered to PNG) end to end, 20 times per control
            (each a new value, cycling as a slider moved back and forth) from the defaults
-           (the free arm, enkf and enkf_sr, N = 300, 10 s): median and max.
+           (the free arm, enkf and enkf_sr, N = 300, 10 s): median and max, and how many
+           updates drew the axes anew (new limits or names; the others drew only the data
+           over a kept background); then the drawing alone to PNG, both ways.
 - pipeline: a full `make report` from a warm environment into a fresh folder (full params), its
            work split into kernel start-up, simulation and filtering, recording, figures and
            report rendering (from the executed notebooks' cell durations), then the same

@@ -5,9 +5,11 @@ of its controls, two methods run on it side by side, the figure and the readout.
 measurement noise sd, the velocities' process-noise sd, the velocities' first-guess spread, dt,
 the duration and the seed. ``answer`` checks them (one-line ``ParamsError``s, the messages of
 ``params/``'s validation) and runs both methods with ``experiment.run`` on the same seed: the
-same truth, measurements and first guess (common random numbers). ``View`` keeps the figure
-and the last good answer: ``View.update(controls)`` redraws the figure in place and renders
-it, or keeps both and gives the one-line message. No widgets here: the notebook builds them.
+same truth, measurements and first guess (common random numbers), side by side in two threads.
+``Plot`` is the figure on its own Agg canvas, its axes drawn once per set of limits and only
+its data drawn again at an update. ``View`` keeps the plot and the last good answer:
+``View.update(controls)`` redraws the figure in place and renders it as PNG, or keeps both
+and gives the one-line message. No widgets here: the notebook builds them.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 import html
-import io
+import struct
 import time
+import zlib
 from collections import OrderedDict
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -29,7 +32,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
-from PIL import Image
 
 from armlib import backends, experiment
 from armlib.analysis import FilterError
@@ -39,7 +41,7 @@ from armlib.pipeline.schema import SCHEMA, Leaf, ParamsError, check_leaf, positi
 
 __all__ = ["BACKGROUNDS", "KEEP", "LEVELS", "NICE", "NO_STUDY", "WHERE", "Answer", "Controls",
            "Pending", "Plot", "View", "answer", "defaults", "load_study", "message_html",
-           "nice_limits", "nice_up", "readout_html", "setup_for", "study_note"]
+           "nice_limits", "nice_up", "png", "readout_html", "setup_for", "study_note"]
 
 #: Where a bad control value is said to be, as a file is in params/'s messages.
 WHERE = "explorer controls"
@@ -339,9 +341,8 @@ class Plot:
                 tuple(t.get_text() for t in self.legend.get_texts()))
 
     def render(self, full: bool = False) -> bytes:
-        """The figure as PNG bytes: its static part restored (or drawn in full and kept; full:
-        always, as for new limits), the data drawn over it, encoded with fast compression (it
-        stays on this machine)."""
+        """The figure as PNG bytes (``png``): its static part restored (or drawn in full and
+        kept; full: always, as for new limits), the data drawn over it."""
         key = self._key()
         background = None if full else self._backgrounds.get(key)
         if background is None:
@@ -356,11 +357,22 @@ class Plot:
         renderer = self.canvas.get_renderer()
         for artist in (a for group in self._dynamic for a in group):
             artist.draw(renderer)
-        w, h = self.canvas.get_width_height()
-        image = Image.frombuffer("RGBA", (w, h), self.canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
-        buf = io.BytesIO()
-        image.convert("RGB").save(buf, format="png", compress_level=1)
-        return buf.getvalue()
+        return png(np.asarray(self.canvas.buffer_rgba()))
+
+
+def png(rgba: np.ndarray) -> bytes:
+    """An (h, w, 4) uint8 image (its alpha dropped: the figure is opaque) as PNG bytes: RGB,
+    no row filter, zlib level 1 (half of Pillow's time for the figure at about its size)."""
+    h, w = rgba.shape[:2]
+    rows = np.zeros((h, 1 + 3 * w), np.uint8)  # each row: filter type 0, then R G B ...
+    rows[:, 1:] = rgba[:, :, :3].reshape(h, 3 * w)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)) + chunk(b"IEND", b""))
 
 
 def _f(x: float) -> str:

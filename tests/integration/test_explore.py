@@ -4,6 +4,7 @@ figure; ``notebooks/explore.py`` runs under nbclient (widget state stored) and a
 change of its widgets once per burst of changes; ``make explore`` serves it to a browser."""
 
 import dataclasses
+import io
 import json
 import os
 import signal
@@ -19,6 +20,7 @@ import psutil
 import pytest
 from helpers import ROOT, free_port, listening
 from nbclient import NotebookClient
+from PIL import Image
 
 from armlib import experiment
 from armlib.pipeline import artifacts, explorer, params, results
@@ -156,6 +158,10 @@ def test_an_update_draws_over_a_kept_background_the_picture_of_a_full_draw(setup
         for line in ax.lines[:2]:
             y = np.asarray(line.get_ydata())[round(setup.study_grid.burn_in / 0.02):]
             assert lo <= y.min() and y.max() <= hi
+    with Image.open(io.BytesIO(view.png)) as image:  # the canvas's pixels, losslessly
+        assert image.mode == "RGB"
+        np.testing.assert_array_equal(np.asarray(image),
+                                      np.asarray(view.plot.canvas.buffer_rgba())[:, :, :3])
     assert view.update(_short(setup, method_b="enkf_sr", method_a="enkf_sr"))  # new names
     assert view.plot.full_draws == 3
     assert [t.get_text() for t in view.plot.legend.get_texts()][1:3] == ["EnKF-SR",
