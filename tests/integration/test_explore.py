@@ -4,6 +4,7 @@ figure; ``notebooks/explore.py`` runs under nbclient (widget state stored) and a
 change of its widgets once per burst of changes; ``make explore`` serves it to a browser."""
 
 import dataclasses
+import io
 import json
 import os
 import signal
@@ -19,6 +20,7 @@ import psutil
 import pytest
 from helpers import ROOT, free_port, listening
 from nbclient import NotebookClient
+from PIL import Image
 
 from armlib import experiment
 from armlib.pipeline import artifacts, explorer, params, results
@@ -144,6 +146,38 @@ def test_the_readout_names_the_nearest_study_point_and_its_verdict(setup, tmp_pa
     at = dataclasses.replace(explorer.defaults(setup), r_sd=0.001, ensemble_size=20)
     exact = explorer.study_note(setup, at, found)
     assert exact.startswith(f"at the study point {points[0].name}, N = 20:")
+
+def test_an_update_draws_over_a_kept_background_the_picture_of_a_full_draw(setup):
+    view = explorer.View(setup)
+    assert view.update(_short(setup)) and view.plot.full_draws == 1
+    assert view.update(_short(setup, seed=6))  # the axes held: only the data drawn again
+    assert view.plot.full_draws == 1
+    assert view.png == view.plot.render(full=True) and view.plot.full_draws == 2
+    for ax in view.fig.axes:  # the data drawn lie within the limits kept
+        lo, hi = ax.get_ylim()
+        for line in ax.lines[:2]:
+            y = np.asarray(line.get_ydata())[round(setup.study_grid.burn_in / 0.02):]
+            assert lo <= y.min() and y.max() <= hi
+    with Image.open(io.BytesIO(view.png)) as image:  # the canvas's pixels, losslessly
+        assert image.mode == "RGB"
+        np.testing.assert_array_equal(np.asarray(image),
+                                      np.asarray(view.plot.canvas.buffer_rgba())[:, :, :3])
+    assert view.update(_short(setup, method_b="enkf_sr", method_a="enkf_sr"))  # new names
+    assert view.plot.full_draws == 3
+    assert [t.get_text() for t in view.plot.legend.get_texts()][1:3] == ["EnKF-SR",
+                                                                        "EnKF-SR (B)"]
+
+
+def test_nice_limits_round_out_and_hold_while_the_data_fill_them():
+    assert explorer.nice_up(0.013) == pytest.approx(0.015)
+    assert explorer.nice_up(3e-5) == pytest.approx(3e-5) and explorer.nice_up(0.0) == 1.0
+    lo, hi = explorer.nice_limits(-0.07, 1.0)
+    assert (lo, hi) == pytest.approx((-0.25, 1.25))  # padded, in steps of 0.25
+    assert explorer.nice_limits(0.0, 0.8, (lo, hi)) == (lo, hi)  # 0.8 of 1.5: held
+    assert explorer.nice_limits(0.0, 0.3, (lo, hi)) != (lo, hi)  # too little of them
+    assert explorer.nice_limits(0.0, 1.3, (lo, hi)) != (lo, hi)  # outside
+    assert explorer.nice_limits(np.nan, 1.0) == (-1.0, 1.0)
+
 
 
 def test_pending_changes_coalesce_into_one_update():
