@@ -8,6 +8,8 @@ armlib.analysis (those modules do not import numba): inside a kernel, a call to 
 
 from __future__ import annotations
 
+import threading
+
 from numba.extending import register_jitable
 
 from armlib import algebra, analysis, arm
@@ -21,15 +23,20 @@ for _fn in (arm.accelerations, arm.arm_derivative, arm.rk4_arm_scalar, analysis.
     register_jitable(inline="always", error_model="numpy")(_fn)
 
 _READY: set = set()
+_LOCK = threading.Lock()
 
 
-def compiled(dispatcher, signature: str):
+def compiled(dispatcher, signature):
     """The dispatcher compiled (or loaded from the cache) for its one signature, on first use.
 
-    Later calls with other types raise instead of compiling again.
+    Later calls with other types raise instead of compiling again. Thread-safe: two threads
+    that need a kernel for the first time at once both get it compiled (not one of them a
+    dispatcher whose compilation the other has just disabled).
     """
     if dispatcher not in _READY:
-        dispatcher.compile(signature)  # a no-op if compiled for it already (as a callee)
-        dispatcher.disable_compile()
-        _READY.add(dispatcher)
+        with _LOCK:
+            if dispatcher not in _READY:
+                dispatcher.compile(signature)  # a no-op if compiled for it already (a callee)
+                dispatcher.disable_compile()
+                _READY.add(dispatcher)
     return dispatcher
