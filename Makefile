@@ -69,7 +69,7 @@ $(ENV_STAMP): environment.lock pyproject.toml | python-check
 # The kernels are compiled on a problem built in tools/warm_kernels.py, never on params/: bad
 # parameters cannot fail the environment's build (make report reports them in one line).
 $(KERNELS_STAMP): $(ENV_STAMP)
-	@echo "[env] 4/4 compiling the numba kernels once (cached for every later run; up to a minute)"
+	@echo "[env] 4/4 compiling the numba kernels once (cached for every later run; about two minutes)"
 	@$(PY) tools/warm_kernels.py
 	@touch $@
 	@echo "[env] ready: $(VENV)"
