@@ -34,12 +34,11 @@ from typing import Protocol
 
 import numpy as np
 
-from armlib import kinematics
+from armlib import kinematics, metrics
 from armlib.analysis import FilterError
 from armlib.arm import Arm, ArmTransition, arm_constants, numpy_sincos, rk4_arm_scalar
-from armlib.assimilation import noise_factor
 from armlib.online import Estimator
-from armlib.scenario import Noise, inverse_dynamics, joint_plan
+from armlib.scenario import Noise, inverse_dynamics, joint_plan, truth_noise
 
 __all__ = ["DIVERGED_BOUND", "EstimatedVelocity", "FiniteDifference", "Gains", "Loop", "Plan",
            "TrueVelocity", "VelocitySource", "closed_loop", "computed_torque",
@@ -229,11 +228,7 @@ def closed_loop(plant: Arm, plan: Plan, gains: Gains, noise: Noise, source: Velo
                          f"eye(2, 4), got {H.tolist()}")
     model = plant if model is None else model
     count, steps = len(truth_rngs), plan.steps
-    q_factor, r_factor = noise_factor(noise.Q), noise_factor(noise.R)
-    w = np.stack([g.standard_normal((steps, q_factor.shape[1])) for g in truth_rngs]) \
-        @ q_factor.T
-    v = np.stack([g.standard_normal((steps + 1, r_factor.shape[1])) for g in truth_rngs]) \
-        @ r_factor.T
+    w, v = truth_noise(noise, truth_rngs, steps)
     x = np.full((count, steps + 1, 4), np.nan)
     z = np.full((count, steps + 1, 2), np.nan)
     omega_hat = np.full((count, steps + 1, 2), np.nan)
@@ -274,11 +269,11 @@ def scores(loop: Loop, plant: Arm) -> dict[str, np.ndarray]:
     error = x[:, 1:, :2] - plan.theta[1:]
     _, hand = kinematics.forward(plant, x[:, 1:, :2])
     return {
-        "joint_rms": np.sqrt(np.mean(error**2, axis=1)),
+        "joint_rms": metrics.rms(error),
         "hand_rms_mm": 1e3 * np.sqrt(np.mean(np.sum((hand - plan.hand[1:]) ** 2, -1), axis=1)),
-        "effort": np.sqrt(np.mean(loop.tau**2, axis=1)),
+        "effort": metrics.rms(loop.tau),
         "chatter": np.sum(np.abs(np.diff(loop.tau, axis=1)), axis=1) / duration,
-        "velocity_rmse": np.sqrt(np.mean((loop.omega_hat[:, 1:] - x[:, 1:, 2:]) ** 2, axis=1)),
+        "velocity_rmse": metrics.rmse(loop.omega_hat[:, 1:], x[:, 1:, 2:]),
         "diverged": loop.diverged.copy(),
     }
 

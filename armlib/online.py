@@ -242,7 +242,7 @@ class Estimator:
             raise ValueError(f"the estimator's horizon of {self.horizon} steps is used up; "
                              "reset() it, or make it with horizon=None")
         z = self._checked_z(z)
-        stages = None if tau is None and self._schedule is None else self._stage_torques(tau, k)
+        stages = self._stage_torques(tau, k)
         # Whatever fails below leaves the state as it was: a step changes nothing before it
         # succeeds (the noise stream draws its share of the next chunk in ``done``, after it;
         # ``normals`` may make the next chunk current, which its steps would do anyway).

@@ -36,6 +36,7 @@ __all__ = [
     "minimum_jerk",
     "reach_path",
     "simulate",
+    "truth_noise",
 ]
 
 
@@ -196,6 +197,17 @@ class Truth:
     z: np.ndarray
 
 
+def truth_noise(noise: Noise, rngs: Sequence[np.random.Generator], steps: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The truth's noise over ``steps`` steps, each Generator drawing its own: w (B, T, n)
+    ~ N(0, Q) of eq. 4 and v (B, T + 1, m) ~ N(0, R) of eq. 5 (all w of every Generator,
+    then all v: the one order of the truth's draws, of ``simulate`` and the closed loop)."""
+    q_factor, r_factor = noise_factor(noise.Q), noise_factor(noise.R)
+    w = np.stack([g.standard_normal((steps, q_factor.shape[1])) for g in rngs]) @ q_factor.T
+    v = np.stack([g.standard_normal((steps + 1, r_factor.shape[1])) for g in rngs]) @ r_factor.T
+    return w, v
+
+
 def simulate(
     scenario: Scenario, noise: Noise, rng: np.random.Generator | Sequence[np.random.Generator],
     *, backend: str = "numpy",
@@ -210,9 +222,7 @@ def simulate(
     single = isinstance(rng, np.random.Generator)
     rngs = [rng] if single else list(rng)
     steps, n = scenario.steps, scenario.x0.size
-    q_factor, r_factor = noise_factor(noise.Q), noise_factor(noise.R)
-    w = np.stack([g.standard_normal((steps, q_factor.shape[1])) for g in rngs]) @ q_factor.T
-    v = np.stack([g.standard_normal((steps + 1, r_factor.shape[1])) for g in rngs]) @ r_factor.T
+    w, v = truth_noise(noise, rngs, steps)
     f = dataclasses.replace(scenario.transition, rk4=backends.rk4(backend))
     x = np.empty((len(rngs), steps + 1, n))
     x[:, 0] = scenario.x0

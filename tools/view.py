@@ -73,31 +73,25 @@ def main(mode: str, run: str) -> int:
 
 
 def _stop_whole(proc: subprocess.Popen) -> None:
-    """SIGTERM the server's process group; after 5 s SIGKILL whatever of it is left, and any
-    descendant that left the group (none may keep the ports, or this process's output, open)."""
+    """SIGTERM the server and every descendant (one that left the process group too: none may
+    keep the ports, or this process's output, open); after 5 s SIGKILL what is left."""
     try:
-        descendants = psutil.Process(proc.pid).children(recursive=True)
+        tree = [psutil.Process(proc.pid)]
+        tree += tree[0].children(recursive=True)
     except psutil.Error:
-        descendants = []
-    try:
-        os.killpg(proc.pid, signal.SIGTERM)
-    except ProcessLookupError:
-        pass
-    try:
-        proc.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        pass
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    for child in descendants:
+        tree = []
+    for p in tree:
         try:
-            child.kill()
+            p.terminate()
+        except psutil.Error:
+            pass
+    _, alive = psutil.wait_procs(tree, timeout=5)
+    for p in alive:
+        try:
+            p.kill()
         except psutil.Error:
             pass
     proc.wait()
-    psutil.wait_procs(descendants, timeout=5)
 
 
 if __name__ == "__main__":

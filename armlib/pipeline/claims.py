@@ -11,14 +11,14 @@ ensemble sizes for the paper's (the sizes of paper.yaml's Table 1 cells).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from armlib.metrics import mean_interval, verdict
-from armlib.pipeline.results import METHOD_LABELS, Cell, Cells, Records, paper_cells
+from armlib.pipeline.results import METHOD_LABELS, Cell, Cells, PaperCell, Records, paper_cells
 
 __all__ = ["PF_PLATEAU", "REPRODUCED_WITHIN", "STATES", "TIME", "WINDOWS", "Comparison",
            "Outcome", "Pairing", "PfConvergence", "Prediction", "SeedMismatch", "best_match",
@@ -198,13 +198,13 @@ def evaluate(cells: Cells, c: Comparison, scenario: str = "free", score: str = "
 
 def max_deviation(cells: Cells, paper: Mapping[str, Any], p: Pairing, score: str = "rmse",
                   scenario: str = "free") -> float | None:
-    """The largest |Prediction.deviation| of our mean RMSE (omega1, omega2 of each of the
-    paper's Table 1 cells, by the cell standing for it) from the paper's; None if a cell is
-    missing."""
-    found = _cell_predictions(cells, paper, p, (), scenario, score)
-    if len(found) != len(STATES) * len(paper_cells(paper)):
+    """The largest relative deviation of our mean RMSE (omega1, omega2 of each of the paper's
+    Table 1 cells, by the cell standing for it) from the paper's; None if a cell is missing."""
+    found = list(_table_cells(cells, paper, p, scenario, score))
+    if len(found) != len(paper_cells(paper)):
         return None
-    return float(max(abs(f.deviation) for f in found))
+    return float(max(abs(ours[:, state].mean() - pc.rmse(state)) / pc.rmse(state)
+                     for pc, ours in found for state, _ in STATES))
 
 
 def sr_advantage(cells: Cells, p: Pairing, score: str = "rmse") -> bool:
@@ -292,21 +292,28 @@ def _prediction(label: str, kind: str, role: str, paper: float, x: np.ndarray) -
                       float(a), float(b), len(x))
 
 
+def _table_cells(cells: Cells, paper: Mapping[str, Any], p: Pairing, scenario: str,
+                 score: str) -> Iterator[tuple[PaperCell, np.ndarray]]:
+    """(the paper's Table 1 cell, our scores (S, n) of the cell standing for it) for each
+    such cell ``cells`` has, with the score."""
+    for pc in paper_cells(paper):
+        ours = cells.get(method=pc.method, ensemble_size=p.sizes[pc.ensemble_size],
+                         scenario=scenario)
+        if ours is not None and score in ours.scores:
+            yield pc, ours.scores[score]
+
+
 def _cell_predictions(cells: Cells, paper: Mapping[str, Any], p: Pairing,
                       fitted: Sequence[tuple[str, int]], scenario: str, score: str
                       ) -> list[Prediction]:
     """The Predictions of the paper's Table 1 values (each cell's RMSE omega1, omega2) that
     ``cells`` has."""
     out = []
-    for pc in paper_cells(paper):
-        ours = cells.get(method=pc.method, ensemble_size=p.sizes[pc.ensemble_size],
-                         scenario=scenario)
-        if ours is None or score not in ours.scores:
-            continue
+    for pc, ours in _table_cells(cells, paper, p, scenario, score):
         role = "fitted" if (pc.method, pc.ensemble_size) in set(fitted) else "predicted"
         for state, w in STATES:
             out.append(_prediction(f"{METHOD_LABELS[pc.method]} N = {pc.ensemble_size}, RMSE {w}",
-                                   "cell", role, pc.rmse(state), ours.scores[score][:, state]))
+                                   "cell", role, pc.rmse(state), ours[:, state]))
     return out
 
 

@@ -163,8 +163,7 @@ class LocalExecutor:
         self._kernels: dict[str, int] = {}  # execution name -> its kernel's process id
         self._stopped: set[str] = set()     # executions to stop (their kernels killed)
         self._cancelled = False
-        self._kept: dict[int, Any] = {}     # thread id -> its kernel (a kernel manager)
-        self._used: set[int] = set()        # the thread ids whose kernel has run an execution
+        self._kept: dict[int, Any] = {}     # thread id -> its kernel, kept after an execution
 
     def describe(self) -> str:
         return f"{self.slots} side by side"
@@ -175,8 +174,7 @@ class LocalExecutor:
         thread = threading.get_ident()
         with self._lock:
             km = self._kept.get(thread)
-            used = thread in self._used
-        if km is not None and used:
+        if km is not None:  # it has run an execution: reset it
             self._register(name, km)
             try:
                 _prelude(km, cwd)
@@ -191,8 +189,6 @@ class LocalExecutor:
             with self._lock:
                 self._kept[thread] = km
             self._register(name, km)
-        with self._lock:
-            self._used.add(thread)
         return km
 
     def _register(self, name: str, km: Any) -> None:
@@ -205,7 +201,6 @@ class LocalExecutor:
     def _discard(self, thread: int) -> None:
         with self._lock:
             km = self._kept.pop(thread, None)
-            self._used.discard(thread)
         if km is not None:
             _shutdown(km)
 
@@ -264,7 +259,6 @@ class LocalExecutor:
         """Shut down the kernels kept for later executions."""
         with self._lock:
             kept, self._kept = list(self._kept.values()), {}
-            self._used.clear()
         for km in kept:
             _shutdown(km)
 

@@ -17,9 +17,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import html
-import struct
+import io
 import time
-import zlib
 from collections import OrderedDict
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -28,12 +27,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import PIL.Image
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from armlib import backends, experiment
+from armlib import experiment
 from armlib.analysis import FilterError
 from armlib.methods import METHODS
 from armlib.pipeline import claims, params, results
@@ -150,9 +150,6 @@ def answer(setup: params.Setup, c: Controls, points: results.Records | None = No
     burn_in = setup.study_grid.burn_in
     burn_in_steps = round(burn_in / c.dt)
     burn_in_steps = burn_in_steps if 0 < burn_in_steps < steps else 0
-    # the kernels loaded here first: two threads' first use at once can fail ("compilation
-    # disabled": armlib.compiled.jit.compiled checks and disables without a lock)
-    backends.prepare(experiment.BACKEND)
     start = time.perf_counter()
     runs = [_pool().submit(experiment.run, vs, c.scenario, m, c.ensemble_size, c.seed,
                            duration=c.duration, burn_in_steps=burn_in_steps)
@@ -361,18 +358,11 @@ class Plot:
 
 
 def png(rgba: np.ndarray) -> bytes:
-    """An (h, w, 4) uint8 image (its alpha dropped: the figure is opaque) as PNG bytes: RGB,
-    no row filter, zlib level 1 (half of Pillow's time for the figure at about its size)."""
-    h, w = rgba.shape[:2]
-    rows = np.zeros((h, 1 + 3 * w), np.uint8)  # each row: filter type 0, then R G B ...
-    rows[:, 1:] = rgba[:, :, :3].reshape(h, 3 * w)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data)))
-
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)) + chunk(b"IEND", b""))
+    """An (h, w, 4) uint8 image (its alpha dropped: the figure is opaque) as PNG bytes (Pillow,
+    matplotlib's own PNG writer; zlib level 1, about 20 ms for the figure)."""
+    out = io.BytesIO()
+    PIL.Image.fromarray(np.ascontiguousarray(rgba[:, :, :3])).save(out, "PNG", compress_level=1)
+    return out.getvalue()
 
 
 def _f(x: float) -> str:
