@@ -47,7 +47,17 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 from IPython.display import HTML, display
 
-from armlib.pipeline import artifacts, claims, figures, params, paths, provenance, results, tables
+from armlib.pipeline import (
+    artifacts,
+    claims,
+    figures,
+    maps,
+    params,
+    paths,
+    provenance,
+    results,
+    tables,
+)
 from armlib.pipeline.summary import summary, summary_html
 
 setup = params.load(params_dir)
@@ -207,21 +217,19 @@ else:
 # Monte Carlo of EnKF and EnKF-SR at each
 # ensemble size on common random numbers, scored over every analysis step and after the
 # burn-in. First the mean RMSE at 200 members, then each claim's paired mean difference with
-# its verdict; the paper's own difference is the black contour (where our mean equals it) and
-# a + in the cells whose 95 % interval contains it.
+# its verdict, as tables coloured by value (a heat map with every number printed); a + marks
+# the cells whose 95 % interval contains the paper's own difference.
 
 # %%
 study_maps = [("r_sd", "q_sd"), ("r_sd", "guess_omega_sd"), ("omega0_1", "omega0_2")]
 for x, y in study_maps:
     fixed = {k: v for k, v in d.as_dict().items() if k not in (x, y)}
     for window in claims.WINDOWS:
-        fig = figures.rmse_maps(points, x, y, fixed, window, study_pairing.ours[0],
-                                study_pairing.methods, paper=setup.paper)
-        if fig is not None:
-            plt.show()
-        fig = figures.claim_maps(points, x, y, fixed, window, setup.paper, study_pairing)
-        if fig is not None:
-            plt.show()
+        for found in (maps.rmse_map(points, x, y, fixed, window, study_pairing.ours[0],
+                                    study_pairing.methods, paper=setup.paper),
+                      maps.claim_map(points, x, y, fixed, window, setup.paper, study_pairing)):
+            if found is not None:
+                display(HTML(found))
 display(HTML(tables.dt_table(points, d.as_dict(), study_pairing)))
 for axis in ("theta0_1", "theta0_2"):
     display(HTML(tables.scan_table(points, axis, d.as_dict(), study_pairing)))

@@ -1,7 +1,7 @@
 """The report's figures (matplotlib): the paper's Figures 2 and 3, the hand path, erratum 1's
-energy, the ensemble-size sweep, the consistency, the particle filter's convergence and the
-study's maps. Each is a view of ``results`` records; the claims' statistics come from
-``claims``.
+energy, the ensemble-size sweep, the consistency and the particle filter's convergence (the
+study's maps are tables: ``maps``). Each is a view of ``results`` records; the claims'
+statistics come from ``claims``.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.colors import LogNorm, TwoSlopeNorm
 
 from armlib import kinematics
 from armlib.arm import Arm, kinetic_energy, omega_dot, omega_dot_as_printed, rk4_step
@@ -19,20 +18,9 @@ from armlib.methods import ENSEMBLE_METHODS
 from armlib.metrics import mean_interval
 from armlib.pipeline import claims as cl
 from armlib.pipeline.results import METHOD_LABELS, Cells, Records, SingleRun, paper_cells
-from armlib.pipeline.tables import map_grid
 
-__all__ = ["AXES", "claim_maps", "consistency_figure", "energy_figure", "hand_path_figure",
-           "pf_figure", "rmse_maps", "sweep_figure", "velocity_figures"]
-
-#: A study parameter -> its axis label
-AXES = {"r_sd": "measurement noise sd of the angles (rad)",
-        "q_sd": "process noise sd of the velocities (rad/s per step)",
-        "guess_omega_sd": "first-guess spread of the velocities (rad/s)", "dt": "dt (s)",
-        "omega0_1": "the truth's initial shoulder velocity ω0_1 (rad/s)",
-        "omega0_2": "the truth's initial elbow velocity ω0_2 (rad/s)",
-        "theta0_1": "the truth's initial shoulder angle θ0_1 (rad)",
-        "theta0_2": "the truth's initial elbow angle θ0_2 (rad)"}
-
+__all__ = ["consistency_figure", "energy_figure", "hand_path_figure", "pf_figure",
+           "sweep_figure", "velocity_figures"]
 
 def _method_runs(runs: Records[SingleRun], scenario: str, ensemble_size: int
                  ) -> Iterator[tuple[int, str, Mapping[str, np.ndarray], bool]]:
@@ -230,116 +218,4 @@ def pf_figure(cells: Cells, method: str = "pf", scenario: str = "free") -> plt.F
         ax.set_title(f"particle filter: mean RMSE {w} (rad/s)", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    return fig
-
-
-# ----------------------------------------------------------------------------- study maps
-def _map_axes(rows: int, row_height: float) -> tuple[plt.Figure, np.ndarray]:
-    """A figure of ``rows`` x 2 heat-map axes (rows, 2), laid out once in inches: the maps are
-    the report's most numerous axes, and a layout engine (constrained layout) doubled their
-    drawing time."""
-    height = row_height * rows + 1.1
-    fig, axes = plt.subplots(rows, 2, figsize=(10, height), squeeze=False, gridspec_kw={
-        "left": 0.08, "right": 0.92, "top": 1 - 1.0 / height, "bottom": 0.5 / height,
-        "wspace": 0.45, "hspace": 0.75 / (row_height - 0.75)})
-    return fig, axes
-
-
-def _heat(ax, xs, ys, values, norm, cmap, annotate):
-    im = ax.pcolormesh(np.arange(len(xs) + 1) - 0.5, np.arange(len(ys) + 1) - 0.5, values,
-                       norm=norm, cmap=cmap)
-    ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
-    ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=7)
-    for (j, i), text in annotate.items():
-        r, g, b, _ = im.cmap(im.norm(values[j, i]))
-        dark = 0.299 * r + 0.587 * g + 0.114 * b < 0.5  # white text on dark cells
-        ax.text(i, j, text, ha="center", va="center", fontsize=6.5,
-                color="white" if dark else "black")
-    return im
-
-
-def rmse_maps(points: Records, x: str, y: str, fixed: Mapping[str, float], window: str,
-              size: int, methods: Sequence[str], paper: Mapping[str, Any] | None = None
-              ) -> plt.Figure | None:
-    """Heatmaps of the mean RMSE of omega1 and omega2 (columns) per method (rows) at N =
-    ``size`` over the study points (``results.StudyPoint``) with ``fixed`` values, axes ``x``
-    and ``y``; the paper's value in the title. None if the study has no such points."""
-    xs, ys, found = map_grid(points, x, y, fixed)
-    if len(xs) < 1 or len(ys) < 1:
-        return None
-    score = cl.WINDOWS[window]
-    theirs_table = paper_cells(paper) if paper is not None else None
-    fig, axes = _map_axes(len(methods), 3.3)
-    for row, m in enumerate(methods):
-        for col, (state, w) in enumerate(cl.STATES):
-            vals = np.full((len(ys), len(xs)), np.nan)
-            notes = {}
-            for (px, py), r in found.items():
-                c = r.cells.get(method=m, ensemble_size=size)
-                if c is not None:
-                    i, j = xs.index(px), ys.index(py)
-                    vals[j, i] = c.scores[score][:, state].mean()
-                    notes[(j, i)] = f"{vals[j, i]:.4f}"
-            ax = axes[row, col]
-            ok = vals[np.isfinite(vals)]
-            norm = LogNorm(ok.min(), max(ok.max(), ok.min() * 1.01)) if ok.size else None
-            im = _heat(ax, xs, ys, vals, norm, "viridis", notes)
-            fig.colorbar(im, ax=ax, shrink=0.85).ax.tick_params(labelsize=7)
-            cell = theirs_table.get(method=m, ensemble_size=size) if theirs_table else None
-            theirs = f"; paper {cell.rmse(state):g}" if cell else ""
-            ax.set_title(f"{METHOD_LABELS[m]} N = {size}: mean RMSE {w} (rad/s){theirs}",
-                         fontsize=9)
-            ax.set_xlabel(AXES[x], fontsize=8)
-            ax.set_ylabel(AXES[y], fontsize=8)
-    fig.suptitle(f"Mean RMSE over {window}, "
-                 + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()))
-    return fig
-
-
-def claim_maps(points: Records, x: str, y: str, fixed: Mapping[str, float], window: str,
-               paper: Mapping[str, Any], p: cl.Pairing) -> plt.Figure | None:
-    """Heatmaps of each claim's paired mean difference (rows: the RMSE claims; columns omega1,
-    omega2) with its verdict per cell (S supported, C contradicted, · not resolved; + where
-    the paper's own difference lies inside our 95 % interval), and the contour where our mean
-    difference equals the paper's (black line). None if the study has no such points."""
-    xs, ys, found = map_grid(points, x, y, fixed)
-    if not xs or not ys:
-        return None
-    score = cl.WINDOWS[window]
-    mark = {"supported": "S", "contradicted": "C"}
-    every = cl.comparisons(p, time=False)
-    labels = list(dict.fromkeys(c.label for c in every))
-    fig, axes = _map_axes(len(labels), 3.1)
-    for row, label in enumerate(labels):
-        for col, c in enumerate(c for c in every if c.label == label):
-            w = dict(cl.STATES)[c.quantity]
-            theirs = cl.paper_difference(paper, c)
-            vals = np.full((len(ys), len(xs)), np.nan)
-            notes = {}
-            for (px, py), r in found.items():
-                o = cl.evaluate(r.cells, c, score=score)
-                if o is None:
-                    continue
-                i, j = xs.index(px), ys.index(py)
-                vals[j, i] = o.mean
-                inside = "+" if o.low <= theirs <= o.high else ""
-                notes[(j, i)] = f"{o.mean * 1e3:+.2f}\n{mark.get(o.verdict, '·')}{inside}"
-            ax = axes[row, col]
-            ok = vals[np.isfinite(vals)]
-            span = max(np.abs(ok).max() if ok.size else 1e-6, abs(theirs), 1e-9)
-            im = _heat(ax, xs, ys, vals, TwoSlopeNorm(0.0, -span, span), "RdBu_r", notes)
-            if len(xs) > 1 and len(ys) > 1 and np.isfinite(vals).all() and \
-                    (vals - theirs).min() < 0 < (vals - theirs).max():
-                ax.contour(np.arange(len(xs)), np.arange(len(ys)), vals, levels=[theirs],
-                           colors="black", linewidths=1.5)
-            fig.colorbar(im, ax=ax, shrink=0.85).ax.tick_params(labelsize=7)
-            ax.set_title(f"{label}, RMSE {w} (×1e-3 rad/s); paper {theirs * 1e3:+.2f}",
-                         fontsize=8)
-            ax.set_xlabel(AXES[x], fontsize=8)
-            ax.set_ylabel(AXES[y], fontsize=8)
-    fig.suptitle(f"The paper's claims over {window}, "
-                 + ", ".join(f"{k} = {v:g}" for k, v in fixed.items())
-                 + "\n(negative: claim holds; S supported, C contradicted, · not resolved; + the "
-                 "paper's difference inside our 95 % interval; black line: our mean = the "
-                 "paper's)", fontsize=9)
     return fig

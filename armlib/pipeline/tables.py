@@ -25,7 +25,7 @@ from armlib.pipeline.results import (
 )
 
 __all__ = ["SCAN_HEADS", "Raw", "bench_table", "claims_table", "dt_table", "fit_table",
-           "fit_diagnosis", "html_table", "map_grid", "mc_table1", "pf_convergence_text",
+           "fit_diagnosis", "html_table", "mc_table1", "pf_convergence_text",
            "pf_table", "predictions_table", "scan_table", "table1"]
 
 
@@ -210,19 +210,6 @@ def claims_table(cells: Cells, scenario: str, p: cl.Pairing,
                        "seed)" + ("" if paper is not None else "; the paper makes no claim "
                                   "about this scenario"))
     return table, out
-
-
-def map_grid(points: Records, x: str, y: str, fixed: Mapping[str, float]
-             ) -> tuple[list[float], list[float], dict[tuple[float, float], Any]]:
-    """The study points (``results.StudyPoint``) with ``fixed`` values: the sorted values of
-    fields ``x`` and ``y``, and (x, y) -> the point."""
-    found = {}
-    for r in points:
-        if all(np.isclose(getattr(r, k), v) for k, v in fixed.items()):
-            found[(getattr(r, x), getattr(r, y))] = r
-    xs = sorted({k[0] for k in found})
-    ys = sorted({k[1] for k in found})
-    return xs, ys, found
 
 
 #: A scanned study parameter -> its column head

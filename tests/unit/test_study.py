@@ -3,6 +3,7 @@
 differences; study.yaml's grid and validation."""
 
 import dataclasses
+import re
 import shutil
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from armlib.pipeline import claims, figures, params, tables
+from armlib.pipeline import claims, maps, params, tables
 from armlib.pipeline.results import Cell, Cells, Records, StudyPoint, paper_cells
 from armlib.pipeline.summary import summary
 
@@ -126,15 +127,35 @@ def test_the_pf_ratio_refuses_other_seeds():
         claims.pf_ratio(cells[0], pf)
 
 
-def test_claim_maps_rmse_maps_and_dt_table_draw():
+def test_claim_and_rmse_maps_print_every_cell_coloured_by_its_value():
     points = _study(LIKE)
     fixed = {"guess_omega_sd": 1.0, "dt": 0.01}
-    fig = figures.claim_maps(points, "r_sd", "q_sd", fixed, "all steps", PAPER, PAIRING)
-    assert len(fig.axes) == 16  # 8 maps and their colour bars
-    assert figures.rmse_maps(points, "r_sd", "q_sd", fixed, "after the burn-in", 200,
-                             PAIRING.methods) is not None
-    assert figures.rmse_maps(points, "r_sd", "q_sd", {"dt": 0.5}, "all steps", 200,
-                             PAIRING.methods) is None
+    page = maps.claim_map(points, "r_sd", "q_sd", fixed, "all steps", PAPER, PAIRING)
+    panels = re.findall(r'<table class="armlib heat">.*?</table>', page)
+    assert len(panels) == 8  # four claims, omega1 and omega2
+    like = next(r for r in points if r.name == LIKE)
+    first = claims.comparisons(PAIRING, time=False)[0]
+    o = claims.evaluate(like.cells, first, score="rmse")
+    assert o.verdict == "supported" and o.mean < 0
+    # rows are q_sd from the top (0.001 first), columns r_sd: LIKE is the top row's right cell
+    top = re.findall(r"<tr><th>([^<]*)</th>(.*?)</tr>", panels[0])[0]
+    assert top[0] == "0.001"
+    cells = re.findall(r'<td style="background:#(..)(..)(..);color:#(\w+);[^"]*">([^<]*)</td>',
+                       top[1])
+    red, _, blue, _, text = cells[1]
+    assert o.low <= claims.paper_difference(PAPER, first) <= o.high  # planted: the paper's
+    assert text == f"{o.mean * 1e3:+.2f} S+"
+    assert int(blue, 16) > int(red, 16)  # below zero: blue
+    flat = cells[0][4]  # 0.037 flat for both methods: no difference, not resolved
+    assert flat.endswith("·") and abs(float(flat.split()[0])) < 0.05
+    page = maps.rmse_map(points, "r_sd", "q_sd", fixed, "after the burn-in", 200,
+                         PAIRING.methods, paper=PAPER)
+    assert page.count('<table class="armlib heat">') == 4  # two methods, omega1 and omega2
+    enkf = like.cells.get(method="enkf", ensemble_size=200)
+    assert f">{enkf.scores['rmse_burn_in'][:, 2].mean():.4f}</td>" in page
+    assert "EnKF N = 200: mean RMSE ω1 (rad/s); paper 0.02351" in page
+    assert maps.rmse_map(points, "r_sd", "q_sd", {"dt": 0.5}, "all steps", 200,
+                         PAIRING.methods) is None
     html = tables.dt_table(points, {"r_sd": 0.005, "q_sd": 0.001, "guess_omega_sd": 1.0, **X0},
                            PAIRING)
     assert "EnKF 200 RMSE ω1 / ω2" in html and "EnKF-SR − EnKF, N = 300 (×1e-3; ω1 / ω2)" in html
