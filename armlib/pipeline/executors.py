@@ -70,12 +70,14 @@ def _papermill(notebook: Any, output: Path, parameters: dict[str, Any], cwd: Pat
 
 
 #: Run in a reused kernel before its next execution (not stored in the executed notebook).
+#: The working folder first: the last execution's may be gone (a Dask task's temporary folder
+#: is), and IPython's reset fails in a folder that no longer exists.
 PRELUDE = """\
+__import__("os").chdir({cwd!r})
 get_ipython().reset(new_session=True)
-import os as _os, matplotlib.pyplot as _plt
+import matplotlib.pyplot as _plt
 _plt.close("all")
-_os.chdir({cwd!r})
-del _os, _plt
+del _plt
 """
 
 

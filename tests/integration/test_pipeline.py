@@ -121,7 +121,11 @@ def test_report_holds_every_run_and_no_outside_url(built):
                   "Table 1 under the calibrated set-up", "Particle-filter convergence",
                   "The time-step scan", "RMSE ω1, ω2 / the PF", "Across the scanned set-up"):
         assert label in text, label
-    assert text.count("data:image/png") >= 12  # the maps among the figures
+    assert text.count("data:image/png") >= 10  # the figures
+    # the study's maps: 3 maps x 2 windows, of the RMSE (2 methods x 2 states) and of the claims
+    # (4 x 2); a 2 x 2 map, a 2 x 1 and a 1 x 1
+    assert text.count('<div class="heat-maps">') == 12
+    assert text.count('<table class="armlib heat">') == 6 * (4 + 8)
     assert set(verdicts) <= {"supported", "contradicted", "not resolved at this number of seeds"}
 
 
