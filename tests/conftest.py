@@ -53,12 +53,32 @@ def built(tmp_path_factory: pytest.TempPathFactory, worker_id: str):
             subprocess.CompletedProcess(args, returncode, stdout, stderr))
 
 
+#: The integration modules that take longest (about a minute or more each on this machine),
+#: longest first. With the session's build first, then the unit tests, then these, the other
+#: worker runs the unit tests while the first builds, and the long modules do not end up last
+#: on one worker while the other has nothing left.
+LONGEST = ("test_dask", "test_deadline", "test_faults", "test_viewer", "test_browser",
+           "test_explore", "test_hardening")
+
+
+def _order(item: pytest.Item) -> tuple[int, int]:
+    if item.path.parent.name != "integration":
+        return (1, 0)
+    if item.path.stem == "test_pipeline":  # builds the session's build, which most others read
+        return (0, 0)
+    if item.path.stem in LONGEST:
+        return (2, LONGEST.index(item.path.stem))
+    return (3, 0)
+
+
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The xdist groups of ``pytest -n 2 --dist loadgroup`` (make test): each integration
     module stays on one worker (its module-scoped fixtures made once, its tests in their
-    order); the modules and the unit tests go wherever a worker is free. The session's build
+    order); the modules and the unit tests go wherever a worker is free, in the order of
+    ``_order`` (a stable sort: within a module the tests keep theirs). The session's build
     (``built``) is shared by both workers."""
+    items.sort(key=_order)
     for item in items:
         if item.path.parent.name == "integration":
             item.add_marker(pytest.mark.xdist_group(item.path.stem))

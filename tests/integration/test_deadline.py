@@ -1,8 +1,8 @@
-"""Deadlines and --keep-going: a kernel that stops answering (SIGSTOP) ends its execution in one
-line at its deadline while the executions beside it finish; a killed kernel with --keep-going
-(on a copy of the session's build, its single runs stale) leaves every other execution finished,
-the failure listed and the report as it was, and the next build runs only the failed one; a
-changed environment.lock makes every finished execution stale."""
+"""Deadlines and --keep-going, each on a copy of the session's build whose single runs are
+stale: a kernel that stops answering (SIGSTOP) ends its execution in one line at its deadline
+while the executions beside it finish; a killed kernel with --keep-going leaves every other
+execution finished, the failure listed and the report as it was, and the next build runs only
+the failed one; a changed environment.lock makes every finished execution stale."""
 
 import json
 import re
@@ -10,32 +10,33 @@ import signal
 import subprocess
 import threading
 import time
+from pathlib import Path
 
 import psutil
 import pytest
 import yaml
-from helpers import DURATION, copy_build, pipeline, tiny_params
+from helpers import DURATION, copy_build, pipeline
 
 from armlib.pipeline import artifacts, driver, params, paths, plan
 from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
 
-TIMEOUT = 40  # s: --execution-timeout of the SIGSTOP build (a tiny execution takes a few)
+TIMEOUT = 30  # s: --execution-timeout of the SIGSTOP build (a tiny single run takes a few)
 
 
-def _kernel_of(name: str, within: float = 240.0) -> psutil.Process:
-    """The kernel of execution ``name`` among this test's descendants (its environment names
-    the execution), waiting for it to start."""
+def _kernel_of(*names: str, within: float = 240.0) -> tuple[str, psutil.Process]:
+    """The first kernel of one of the executions ``names`` among this test's descendants (its
+    environment names the execution), waiting for it to start: (its execution, the kernel)."""
     end = time.monotonic() + within
     while time.monotonic() < end:
         for proc in psutil.Process().children(recursive=True):
             try:
-                if proc.environ().get(EXECUTION_VARIABLE) == name and \
-                        "ipykernel_launcher" in " ".join(proc.cmdline()):
-                    return proc
+                name = proc.environ().get(EXECUTION_VARIABLE)
+                if name in names and "ipykernel_launcher" in " ".join(proc.cmdline()):
+                    return name, proc
             except psutil.Error:
                 pass
         time.sleep(0.05)
-    pytest.fail(f"no kernel of {name} started within {within} s")
+    pytest.fail(f"no kernel of {', '.join(names)} started within {within} s")
 
 
 def _our_kernels() -> list[psutil.Process]:
@@ -60,12 +61,17 @@ class _Build(threading.Thread):
         self.proc = pipeline(*self.args, check=False)
 
 
-def _tiny(tmp_path):
-    folder = tiny_params(tmp_path / "params")
+def _stale_runs(built, tmp_path) -> tuple[Path, Path, list, list]:
+    """A copy of the session's build whose 8 single runs are stale (another seed): (params,
+    reports, every job, the stale ones)."""
+    folder, out = copy_build(built, tmp_path)
+    data = yaml.safe_load((folder / "runs.yaml").read_text())
+    data["table1"]["seed"]["value"] = 2
+    (folder / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
     todo = plan.jobs(params.load(folder, duration=DURATION), DURATION)
-    # the first single run starts at once, beside the calibration (the first of all)
-    victim = next(j for j in todo if j.folder.startswith("runs/"))
-    return folder, todo, victim
+    stale = [j for j in todo if artifacts.check_manifest(out / j.folder, j.inputs_hash)]
+    assert len(stale) == 8 and all(j.folder.startswith("runs/") for j in stale)
+    return folder, out, todo, stale
 
 
 def test_the_deadline_follows_the_last_build():
@@ -87,12 +93,12 @@ def test_a_stopped_process_and_its_children_die_from_kill_tree():
     kill_tree(proc.pid)  # gone already: nothing to do, no error
 
 
-def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(tmp_path):
-    folder, todo, victim = _tiny(tmp_path)
-    out = tmp_path / "reports"
+def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(built, tmp_path):
+    folder, out, todo, stale = _stale_runs(built, tmp_path)
+    report = (out / "report.html").read_bytes()
     build = _Build(folder, out, "--execution-timeout", str(TIMEOUT))
     build.start()
-    kernel = _kernel_of(victim.name)
+    name, kernel = _kernel_of(*(j.name for j in stale))
     kernel.send_signal(signal.SIGSTOP)
     stopped = time.monotonic()
     build.join(TIMEOUT + 120)
@@ -101,37 +107,32 @@ def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(tmp_path
     proc = build.proc
     assert proc.returncode == 1, proc.stdout + proc.stderr
     errors = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    notebook = out / "failed" / victim.name / "estimate.ipynb"
-    assert errors == [f"error: run {victim.name} exceeded {TIMEOUT} s (its notebook: "
+    notebook = out / "failed" / name / "estimate.ipynb"
+    assert errors == [f"error: run {name} exceeded {TIMEOUT} s (its notebook: "
                       f"{notebook})"], proc.stderr
     assert notebook.is_file()
     assert not kernel.is_running() or kernel.status() == psutil.STATUS_ZOMBIE
     assert _our_kernels() == []
-    # every other execution that started finished and was installed; nothing new started
-    started = re.findall(r"\[pipeline\] (\S+): executing", proc.stdout)
-    assert set(started[:2]) == {todo[0].name, victim.name} and len(started) < len(todo)
+    # every other execution that started finished and was installed; the rest is as it was
+    started = set(re.findall(r"\[pipeline\] (\S+): executing", proc.stdout))
+    assert name in started and started <= {j.name for j in stale}
     for job in todo:
-        if job.name in started and job is not victim:
-            assert artifacts.check_manifest(out / job.folder, job.inputs_hash) is None, job.name
-    assert not (out / "report.html").exists()
+        problem = artifacts.check_manifest(out / job.folder, job.inputs_hash)
+        assert problem == ("stale" if job.name == name or job.name not in started and
+                           job in stale else None), (job.name, problem)
+    assert (out / "report.html").read_bytes() == report  # not rebuilt
 
 
 def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_failed(
         built, tmp_path, monkeypatch):
-    # a copy of the session's build whose 8 single runs are stale (another seed): one of them
-    # killed, the other 7 still run
-    folder, out = copy_build(built, tmp_path)
-    data = yaml.safe_load((folder / "runs.yaml").read_text())
-    data["table1"]["seed"]["value"] = 2
-    (folder / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    todo = plan.jobs(params.load(folder, duration=DURATION), DURATION)
-    stale = [j for j in todo if artifacts.check_manifest(out / j.folder, j.inputs_hash)]
-    assert len(stale) == 8 and all(j.folder.startswith("runs/") for j in stale)
-    victim = stale[0]
+    # the 8 single runs stale: one of them killed, the other 7 still run
+    folder, out, todo, stale = _stale_runs(built, tmp_path)
     report = (out / "report.html").read_bytes()
     build = _Build(folder, out, "--keep-going")
     build.start()
-    _kernel_of(victim.name).send_signal(signal.SIGKILL)
+    name, kernel = _kernel_of(*(j.name for j in stale))
+    victim = next(j for j in stale if j.name == name)
+    kernel.send_signal(signal.SIGKILL)
     build.join(600)
     proc = build.proc
     assert proc.returncode == 1, proc.stdout + proc.stderr
