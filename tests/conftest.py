@@ -54,31 +54,47 @@ def built(tmp_path_factory: pytest.TempPathFactory, worker_id: str):
 
 
 #: The integration modules that take longest (about a minute or more each on this machine),
-#: longest first. With the session's build first, then the unit tests, then these, the other
-#: worker runs the unit tests while the first builds, and the long modules do not end up last
-#: on one worker while the other has nothing left.
+#: longest first.
 LONGEST = ("test_dask", "test_deadline", "test_faults", "test_viewer", "test_browser",
            "test_explore", "test_hardening")
 
 
-def _order(item: pytest.Item) -> tuple[int, int]:
-    if item.path.parent.name != "integration":
-        return (1, 0)
-    if item.path.stem == "test_pipeline":  # builds the session's build, which most others read
+def _rank(scope: str) -> tuple[int, int]:
+    """The order the xdist work units are handed out in: the session's build first (the first
+    test of test_pipeline builds it), then the unit tests (the other worker runs them while it
+    is built), then the longest modules, then the rest."""
+    if scope == "test_pipeline":
         return (0, 0)
-    if item.path.stem in LONGEST:
-        return (2, LONGEST.index(item.path.stem))
+    if scope.startswith("tests/unit/"):
+        return (1, 0)
+    if scope in LONGEST:
+        return (2, LONGEST.index(scope))
     return (3, 0)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """``--dist loadgroup`` with its work units in ``_rank`` order (xdist's own hands out the
+    groups with the most tests first, whatever they cost)."""
+    if config.getvalue("dist") != "loadgroup":
+        return None
+    from xdist.scheduler import LoadGroupScheduling
+
+    class Ranked(LoadGroupScheduling):
+        def _assign_work_unit(self, node) -> None:
+            # xdist takes the queue's first unit (the queue is an OrderedDict)
+            self.workqueue.move_to_end(min(self.workqueue, key=_rank), last=False)
+            super()._assign_work_unit(node)
+
+    return Ranked(config, log)
 
 
 @pytest.hookimpl(tryfirst=True)  # before xdist's own hook reads the groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The xdist groups of ``pytest -n 2 --dist loadgroup`` (make test): each integration
     module stays on one worker (its module-scoped fixtures made once, its tests in their
-    order); the modules and the unit tests go wherever a worker is free, in the order of
-    ``_order`` (a stable sort: within a module the tests keep theirs). The session's build
-    (``built``) is shared by both workers."""
-    items.sort(key=_order)
+    order); the modules and the unit tests go wherever a worker is free, in ``_rank``'s order.
+    The session's build (``built``) is shared by both workers."""
     for item in items:
         if item.path.parent.name == "integration":
             item.add_marker(pytest.mark.xdist_group(item.path.stem))

@@ -151,12 +151,11 @@ def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one
 
     # 3. finished Monte Carlo cells damaged meanwhile (a file gone, cut, edited; a manifest
     # that is not JSON): the next build executes what is missing and what is damaged, says
-    # which file is wrong, and not the runs that had finished. It starts a kernel for every
-    # execution (--fresh-kernels): the cells come out bit for bit as the session's build made
-    # them in its slots' reused kernels.
+    # which file is wrong, and not the runs that had finished. The cells come out bit for bit
+    # as the session's build made them (other executions ran before them in its kernels).
     for name, (file, damage, _) in DAMAGES.items():
         damage(out / "mc" / name / file)
-    again = pipeline(params_dir, out, "--fresh-kernels")
+    again = pipeline(params_dir, out)
     todo = 22 - second + len(DAMAGES)
     assert f"{todo} of 22 executions to run ({22 - todo} up to date)" in again.stdout
     for name, (file, _, says) in DAMAGES.items():
