@@ -23,7 +23,10 @@ The executor knows which kernel (process id) runs which execution, marks each ke
 environment's ``ARMLIB_EXECUTION`` names the execution it was started for), and can stop one
 execution (its deadline) or all of them (Ctrl-C, SIGTERM) by killing the kernel and its
 descendants (psutil). A killed kernel makes papermill raise at once (nbclient polls the
-kernel's process); a stopped (SIGSTOP) one still dies from SIGKILL.
+kernel's process); a stopped (SIGSTOP) one still dies from SIGKILL. On a Dask cluster the same
+holds on each worker: cancelling a running task does not stop it, so a task past its deadline
+(or every running one, at Ctrl-C) is also stopped where it runs (``stop_remotely``, sent to the
+workers with ``Client.run``).
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ from urllib.parse import urlparse
 import psutil
 
 __all__ = ["DaskExecutor", "ExecutionTimedOut", "LocalExecutor", "NotebookFailed",
-           "execute_remotely", "kill_tree"]
+           "execute_remotely", "kill_tree", "running_remotely", "stop_remotely"]
 
 KERNEL = "armlib"
 #: The environment variable that names a local kernel's execution.
@@ -280,27 +283,44 @@ def _worker_executor() -> LocalExecutor:
         return _WORKER
 
 
+def running_remotely() -> list[str]:
+    """Run on a Dask worker (``Client.run``): the executions this worker's kernels run now."""
+    return sorted(_WORKER.kernels()) if _WORKER is not None else []
+
+
+def stop_remotely(names: list[str] | None = None) -> list[str]:
+    """Run on a Dask worker (``Client.run``): stop the executions ``names`` (None: every one)
+    that this worker runs, their kernels killed. Returns the names it stopped. Cancelling a
+    task does not stop a running one: this does."""
+    if _WORKER is None:
+        return []
+    running = [n for n in _WORKER.kernels() if names is None or n in names]
+    for name in running:
+        _WORKER.stop(name)
+    return running
+
+
 def execute_remotely(notebook_json: str, executed_name: str, parameters: dict[str, Any],
-                     params_files: dict[str, bytes]) -> dict[str, Any]:
+                     params_files: dict[str, bytes], name: str = "notebook") -> dict[str, Any]:
     """The Dask task: run a notebook in a temporary folder on the worker (in the worker
-    thread's kernel, reset, as locally) and return ``{"error": None or papermill's message,
-    "files": {relative path: bytes}, "seconds": the notebook's own time on the worker}``."""
+    thread's kernel, reset, as locally) as execution ``name`` and return ``{"error": None or
+    papermill's message, "files": {relative path: bytes}, "seconds": the notebook's own time
+    on the worker}``."""
     import nbformat
     import papermill
 
     with tempfile.TemporaryDirectory(prefix="armlib-task-") as tmp:
         root = Path(tmp)
         (root / "params").mkdir()
-        for name, data in params_files.items():
-            (root / "params" / name).write_bytes(data)
+        for file, data in params_files.items():
+            (root / "params" / file).write_bytes(data)
         out = root / "out"
         out.mkdir()
         parameters = parameters | {"params_dir": str(root / "params"), "output_dir": str(out)}
         error, start = None, time.perf_counter()
         try:
             _worker_executor().execute(nbformat.reads(notebook_json, as_version=4),
-                                       out / executed_name, parameters, root,
-                                       name=executed_name)
+                                       out / executed_name, parameters, root, name=name)
         except papermill.PapermillExecutionError as err:
             error = str(err)
         seconds = time.perf_counter() - start
@@ -329,7 +349,7 @@ class DaskExecutor:
         self.params_files = {p.name: p.read_bytes() for p in sorted(Path(params_dir).glob("*"))
                              if p.is_file()}
         self.retries = retries
-        self.futures: set = set()
+        self.futures: dict = {}  # the running tasks' futures -> their executions' names
         self.slots = max(1, sum(self.client.nthreads().values()))
         self.overheads: list[float] = []  # per task: its wall time here minus the notebook's
 
@@ -347,17 +367,18 @@ class DaskExecutor:
         parameters = {k: v for k, v in parameters.items()
                       if k not in ("params_dir", "output_dir")}
         future = self.client.submit(execute_remotely, nbformat.writes(notebook), output.name,
-                                    parameters, self.params_files, pure=False,
+                                    parameters, self.params_files, name, pure=False,
                                     retries=self.retries)
-        self.futures.add(future)
+        self.futures[future] = name
         start = time.perf_counter()
         try:
             result = future.result(timeout=timeout)
         except TimeoutError as err:  # distributed's TimeoutError is the builtin one
             self.client.cancel([future], force=True)
+            self._stop_on_workers([name])
             raise ExecutionTimedOut(timeout or 0.0) from err
         finally:
-            self.futures.discard(future)
+            self.futures.pop(future, None)
         self.overheads.append(time.perf_counter() - start - result["seconds"])
         for name, data in result["files"].items():
             path = output.parent / name
@@ -366,9 +387,19 @@ class DaskExecutor:
         if result["error"] is not None:
             raise NotebookFailed(result["error"])
 
+    def _stop_on_workers(self, names: list[str]) -> None:
+        """Kill the kernels that run ``names`` on whichever worker runs them (a cancelled task
+        goes on running); a worker that does not answer is left as it is."""
+        try:
+            self.client.run(stop_remotely, names, wait=True, on_error="ignore")
+        except Exception:  # noqa: BLE001 - the cluster is gone or unreachable: nothing to stop
+            pass
+
     def cancel(self) -> None:
-        if self.futures:
+        names = list(self.futures.values())
+        if names:
             self.client.cancel(list(self.futures), force=True)
+            self._stop_on_workers(names)
 
     def close(self) -> None:
         self.client.close()

@@ -13,12 +13,19 @@ import sys
 import time
 from pathlib import Path
 
+import nbformat
 import numpy as np
 import pytest
 import yaml
 from helpers import DURATION, ROOT, copy_build, free_port, tiny_params
 
 from armlib.pipeline import recording
+from armlib.pipeline.executors import (
+    DaskExecutor,
+    ExecutionTimedOut,
+    running_remotely,
+    stop_remotely,
+)
 
 BIN = Path(sys.executable).parent
 TIMINGS = {"filter_seconds", "filter_cpu_seconds", "date", "versions"}
@@ -131,3 +138,29 @@ def test_an_unreachable_scheduler_is_one_line(tmp_path):
     assert proc.stderr.strip().startswith(f"error: --scheduler tcp://127.0.0.1:{port}: cannot "
                                           "reach the Dask scheduler")
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_task_past_its_deadline_is_stopped_on_its_worker(cluster, tmp_path):
+    # cancelling a running Dask task does not stop it: its kernel would sleep on
+    address, _ = cluster
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [nbformat.v4.new_code_cell("import time\ntime.sleep(600)")]
+    nb.metadata["kernelspec"] = {"name": "armlib", "display_name": "Python (armlib)",
+                                 "language": "python"}
+    executor = DaskExecutor(address, tiny_params(tmp_path / "params"))
+    try:
+        start = time.monotonic()
+        with pytest.raises(ExecutionTimedOut):
+            executor.execute(nb, tmp_path / "out" / "sleep.ipynb", {}, tmp_path,
+                             name="sleeper", timeout=15)
+        assert time.monotonic() - start < 45
+        # its kernel was killed on its worker: the task ends there too, soon (before the fix it
+        # slept on, its kernel listed as running "sleeper")
+        deadline = time.monotonic() + 30
+        while any(executor.client.run(running_remotely).values()):
+            assert time.monotonic() < deadline, executor.client.run(running_remotely)
+            time.sleep(0.5)
+        assert executor.client.run(stop_remotely, ["sleeper"]) == \
+            {w: [] for w in executor.client.nthreads()}
+    finally:
+        executor.close()
