@@ -11,6 +11,7 @@ import numpy as np
 import yaml
 
 from armlib.experiment import generators
+from armlib.pipeline import artifacts, params, plan
 from armlib.scenario import first_guess, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,6 +66,19 @@ def copy_build(built: tuple, folder: Path) -> tuple[Path, Path]:
     shutil.copytree(params_dir, folder / "params")
     shutil.copytree(out, folder / "reports", symlinks=True)
     return folder / "params", folder / "reports"
+
+
+def copy_with_stale_runs(built: tuple, folder: Path) -> tuple[Path, Path, list, list]:
+    """``copy_build`` with another seed for the single runs, so that its 8 single runs (and
+    nothing else) are stale: (params, reports, every job, the stale jobs)."""
+    params_dir, out = copy_build(built, folder)
+    data = yaml.safe_load((params_dir / "runs.yaml").read_text())
+    data["table1"]["seed"]["value"] = 2
+    (params_dir / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    todo = plan.jobs(params.load(params_dir, duration=DURATION), DURATION)
+    stale = [j for j in todo if artifacts.check_manifest(out / j.folder, j.inputs_hash)]
+    assert len(stale) == 8 and all(j.folder.startswith("runs/") for j in stale)
+    return params_dir, out, todo, stale
 
 
 def free_port() -> int:

@@ -380,8 +380,8 @@ class DaskExecutor:
         finally:
             self.futures.pop(future, None)
         self.overheads.append(time.perf_counter() - start - result["seconds"])
-        for name, data in result["files"].items():
-            path = output.parent / name
+        for file, data in result["files"].items():
+            path = output.parent / file
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_bytes(data)
         if result["error"] is not None:

@@ -84,7 +84,6 @@ def _maps(heading: str, x: str, y: str, rows: Sequence[Sequence[str]]) -> str:
     return f'<div class="heat-maps"><p><b>{html.escape(heading)}</b><br>{axes}</p>{lines}</div>'
 
 
-
 def _fixed_text(fixed: Mapping[str, float]) -> str:
     return ", ".join(f"{k} = {v:g}" for k, v in fixed.items())
 

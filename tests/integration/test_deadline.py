@@ -10,12 +10,10 @@ import signal
 import subprocess
 import threading
 import time
-from pathlib import Path
 
 import psutil
 import pytest
-import yaml
-from helpers import DURATION, copy_build, pipeline
+from helpers import DURATION, copy_with_stale_runs, pipeline
 
 from armlib.pipeline import artifacts, driver, params, paths, plan
 from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
@@ -61,19 +59,6 @@ class _Build(threading.Thread):
         self.proc = pipeline(*self.args, check=False)
 
 
-def _stale_runs(built, tmp_path) -> tuple[Path, Path, list, list]:
-    """A copy of the session's build whose 8 single runs are stale (another seed): (params,
-    reports, every job, the stale ones)."""
-    folder, out = copy_build(built, tmp_path)
-    data = yaml.safe_load((folder / "runs.yaml").read_text())
-    data["table1"]["seed"]["value"] = 2
-    (folder / "runs.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    todo = plan.jobs(params.load(folder, duration=DURATION), DURATION)
-    stale = [j for j in todo if artifacts.check_manifest(out / j.folder, j.inputs_hash)]
-    assert len(stale) == 8 and all(j.folder.startswith("runs/") for j in stale)
-    return folder, out, todo, stale
-
-
 def test_the_deadline_follows_the_last_build():
     assert driver.execution_timeout(None) == driver.FIRST_BUILD_TIMEOUT == 1800
     assert driver.execution_timeout(2.5) == driver.TIMEOUT_FLOOR == 180
@@ -94,7 +79,7 @@ def test_a_stopped_process_and_its_children_die_from_kill_tree():
 
 
 def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(built, tmp_path):
-    folder, out, todo, stale = _stale_runs(built, tmp_path)
+    folder, out, todo, stale = copy_with_stale_runs(built, tmp_path)
     report = (out / "report.html").read_bytes()
     build = _Build(folder, out, "--execution-timeout", str(TIMEOUT))
     build.start()
@@ -126,7 +111,7 @@ def test_a_kernel_that_stops_answering_ends_in_one_line_at_its_deadline(built, t
 def test_keep_going_runs_every_other_execution_and_the_next_build_only_the_failed(
         built, tmp_path, monkeypatch):
     # the 8 single runs stale: one of them killed, the other 7 still run
-    folder, out, todo, stale = _stale_runs(built, tmp_path)
+    folder, out, todo, stale = copy_with_stale_runs(built, tmp_path)
     report = (out / "report.html").read_bytes()
     build = _Build(folder, out, "--keep-going")
     build.start()

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from helpers import DURATION, ROOT, copy_build, pipeline
+from helpers import DURATION, ROOT, copy_build, copy_with_stale_runs, pipeline
 
 from armlib.pipeline import artifacts
 
@@ -122,9 +122,8 @@ DAMAGES = {  # Monte Carlo cell -> (file, what is done to it, what the pipeline 
 
 def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one_resumes(
         built, tmp_path):
-    params_dir, out = copy_build(built, tmp_path)
+    params_dir, out, _, _ = copy_with_stale_runs(built, tmp_path)  # the 8 single runs stale
     before = _snapshot(out)
-    _set(params_dir, "runs.yaml", ["table1", "seed"], 2)  # the 8 single runs are now stale
 
     # 1. SIGKILL: no handler runs, yet nothing is half-written
     finished = _kill_after_the_first_execution(params_dir, out)
