@@ -55,7 +55,7 @@ name = params.Run(scenario, method, ensemble_size, seed).name
 out_dir = Path(output_dir) if output_dir else paths.EXPLORE / f"{name}-seed{seed}"
 run_spec = {"scenario": scenario, "method": method, "ensemble_size": ensemble_size,
             "seed": seed, "duration": duration}
-params_hash = setup.inputs_hash("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter",
+params_hash = setup.inputs_hash("arm.yaml:paper", "scenario.yaml", "noise.yaml", "runs.yaml:filter",
                                 "runs.yaml:recording", extra=run_spec)  # what this run reads
 out = experiment.run(setup, scenario, method, ensemble_size, seed, duration=duration,
                      keep_ensembles=record)

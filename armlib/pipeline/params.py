@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from armlib.arm import Arm
+from armlib.arms import ChainFamily, from_segment_table
+from armlib.chain import Chain
 from armlib.kinematics import UnreachableError
 from armlib.methods import METHODS
 from armlib.pipeline import paths
@@ -35,6 +37,7 @@ from armlib.pipeline.schema import (
     SCENARIOS,
     SCHEMA,
     ParamsError,
+    check_arms,
     check_duration,
     check_horizon,
     check_noise,
@@ -230,16 +233,20 @@ def section_values(section: Any) -> dict[str, Any]:
 class Setup:
     """Everything ``params/`` defines, validated: one typed field per quantity.
 
-    arm.yaml: ``arm``; scenario.yaml: ``dt`` (s), ``duration`` (s), ``scenario_args``
-    (scenario -> its keys) and ``scenario(name)``; noise.yaml: ``noise``; runs.yaml:
-    ``table1``, ``filter``, ``recording``, ``monte_carlo_options``, ``sweep``, ``limits``;
-    study.yaml: ``study_grid``, ``calibration``, ``references``; paper.yaml: ``paper`` (as
-    read). The executions they make: ``runs`` (the single runs) and ``monte_carlo``.
-    ``raw`` is every file as read (the set-up table shows its values as written).
+    arm.yaml: ``arm`` (the paper's two-link arm), ``human_arm`` (three links) and
+    ``chain_family`` (n uniform links, ``chain_family.chain(n)``); scenario.yaml: ``dt`` (s),
+    ``duration`` (s), ``scenario_args`` (scenario -> its keys) and ``scenario(name)``;
+    noise.yaml: ``noise``; runs.yaml: ``table1``, ``filter``, ``recording``,
+    ``monte_carlo_options``, ``sweep``, ``limits``; study.yaml: ``study_grid``,
+    ``calibration``, ``references``; paper.yaml: ``paper`` (as read). The executions they
+    make: ``runs`` (the single runs) and ``monte_carlo``. ``raw`` is every file as read (the
+    set-up table shows its values as written).
     """
 
     folder: Path
     arm: Arm
+    human_arm: Chain
+    chain_family: ChainFamily
     dt: float
     duration: float
     scenario_args: dict[str, dict[str, Any]]
@@ -295,6 +302,21 @@ class Setup:
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def _arms(path: Path, arms: dict[str, Any]) -> tuple[Arm, Chain, ChainFamily]:
+    """arm.yaml's arms (validated by the schema and ``check_arms``): the paper's Arm, the
+    human arm's Chain and the uniform ChainFamily; what the library still refuses (a chain
+    over its own limits) is a ParamsError naming the file."""
+    p, h, c = arms["paper"], arms["human"], arms["chain"]
+    arm = Arm(*p["m"], *p["L"], *p["Lg"], *p["I"], tuple(map(tuple, p["B"].tolist())))
+    try:
+        human = from_segment_table(h["body_mass"], h["height"], h["mass_fraction"],
+                                   h["length_fraction"], h["com_fraction"],
+                                   h["gyration_fraction"], h["B"].tolist())
+    except ValueError as err:
+        raise ParamsError(f"{path}: key 'human': {err}") from None
+    return arm, human, ChainFamily(c["total_mass"], c["total_length"], c["viscosity"])
+
+
 #: The checkout's params folder: ``load()`` finds it from any working directory.
 DEFAULT_FOLDER = paths.PARAMS
 
@@ -310,9 +332,9 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
     raw["paper.yaml"], paper_values = read_paper(folder)
     paper = raw["paper.yaml"]
 
-    a = values["arm.yaml"]
-    arm = Arm(a["m1"], a["m2"], a["L1"], a["L2"], a["Lg1"], a["Lg2"], a["I1"], a["I2"],
-              tuple(map(tuple, a["B"].tolist())))
+    arms = values["arm.yaml"]
+    check_arms(folder / "arm.yaml", arms)
+    arm, human_arm, chain_family = _arms(folder / "arm.yaml", arms)
     n = values["noise.yaml"]
     check_noise(folder / "noise.yaml", n)
     noise = Noise(H=n["H"], Q=n["Q"], R=n["R"], guess_sigma=np.array(n["guess_sigma"]))
@@ -347,7 +369,8 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
                                                                   c[0][1])))
     sections = {attr: _section(cls, values[file][name])
                 for file, per in SECTIONS.items() for name, (attr, cls) in per.items()}
-    setup = Setup(folder=folder, arm=arm, dt=s["dt"], duration=s["duration"],
+    setup = Setup(folder=folder, arm=arm, human_arm=human_arm, chain_family=chain_family,
+                  dt=s["dt"], duration=s["duration"],
                   scenario_args={k: s[k] for k in SCENARIOS}, noise=noise, runs=runs,
                   monte_carlo=monte_carlo, **sections, paper=paper, table=tuple(table),
                   raw=raw, values={name: hashable(SCHEMA[name], values[name]) for name in SCHEMA}

@@ -64,7 +64,7 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     figures and recordings), the Monte Carlo executions (one per method and N, the reference
     estimators' too), the parameter study (one per row of grid points), the calibration, the
     timing."""
-    model = ("arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
+    model = ("arm.yaml:paper", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
     base = {"params_dir": str(setup.folder.resolve()), "duration": duration}
     out = []
 

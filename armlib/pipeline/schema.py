@@ -5,9 +5,9 @@ a mapping ``{value: ..., unit: ..., source: ...}``: the value must pass its chec
 be exactly the schema's, the source must say where the number comes from ("paper ..." or
 "assumed: why"). ``read_files(folder)`` checks every leaf of every file and builds the set-up
 table (every parameter, with "paper" or "assumed"); the cross-checks between leaves
-(``check_noise``, ``check_horizon``, ``check_timing``, ``check_study``) and ``check_duration``
-follow. Every bad input raises ``ParamsError`` with one line naming the file, the key, the value
-and what was expected.
+(``check_arms``, ``check_noise``, ``check_horizon``, ``check_timing``, ``check_study``) and
+``check_duration`` follow. Every bad input raises ``ParamsError`` with one line naming the
+file, the key, the value and what was expected.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ from armlib.calibration import PARAMETERS
 from armlib.methods import ENSEMBLE_METHODS, METHODS
 from armlib.pipeline.yamlread import ReadError, read_yaml
 
-__all__ = ["MAX_STEPS", "MAX_TARGETS", "N_STATE", "SCENARIOS", "SCHEMA", "Leaf", "ParamsError",
-           "check_duration", "check_horizon", "check_leaf", "check_noise", "check_study",
-           "check_timing", "hashable", "read_files", "read_paper", "short"]
+__all__ = ["ARM_LISTS", "MAX_LINKS", "MAX_STEPS", "MAX_TARGETS", "N_STATE", "SCENARIOS",
+           "SCHEMA", "Leaf", "ParamsError", "check_arms", "check_duration", "check_horizon",
+           "check_leaf", "check_noise", "check_study", "check_timing", "hashable", "links",
+           "read_files", "read_paper", "short"]
 
 SCENARIOS = ("free", "reach")
 #: The state's size: theta1, theta2, omega1, omega2.
@@ -178,6 +179,15 @@ class Leaf:
 
 #: Most reach targets (each is a loop over the whole horizon when the reach is built).
 MAX_TARGETS = 1000
+#: Most links an arm of arm.yaml may have: the range checked against pinocchio (2 to 20).
+MAX_LINKS = 20
+
+
+def links(elem: Check, what: str) -> Check:
+    """A check of per-link values: a list of 1 to MAX_LINKS ``what``, each passing ``elem``."""
+    return vector(None, elem, f"positive {what} (one per link)", most=MAX_LINKS)
+
+
 TARGETS = vector(None, vector(2), "hand displacements [dx, dy]", most=MAX_TARGETS)
 SIZES = vector(None, integer(2), "integers >= 2", unique=True)
 LEVELS = vector(None, positive, "positive numbers", unique=True)
@@ -186,11 +196,19 @@ BOUNDS = vector(None, nonzero, "nonzero numbers", most=len(PARAMETERS))
 FIT_UNIT = "rad, rad/s per step, rad/s"
 SCHEMA: dict[str, dict[str, Any]] = {
     "arm.yaml": {
-        "m1": Leaf(positive, "kg"), "m2": Leaf(positive, "kg"),
-        "L1": Leaf(positive, "m"), "L2": Leaf(positive, "m"),
-        "Lg1": Leaf(positive, "m"), "Lg2": Leaf(positive, "m"),
-        "I1": Leaf(nonnegative, "kg m^2"), "I2": Leaf(nonnegative, "kg m^2"),
-        "B": Leaf(matrix(spd=True), "N m s/rad"),
+        "paper": {"m": Leaf(links(positive, "masses"), "kg"),
+                  "L": Leaf(links(positive, "lengths"), "m"),
+                  "Lg": Leaf(links(positive, "lengths"), "m"),
+                  "I": Leaf(links(positive, "inertias"), "kg m^2"),
+                  "B": Leaf(matrix(psd=True), "N m s/rad")},
+        "human": {"body_mass": Leaf(positive, "kg"), "height": Leaf(positive, "m"),
+                  "mass_fraction": Leaf(links(positive, "fractions"), "1"),
+                  "length_fraction": Leaf(links(positive, "fractions"), "1"),
+                  "com_fraction": Leaf(links(positive, "fractions"), "1"),
+                  "gyration_fraction": Leaf(links(positive, "fractions"), "1"),
+                  "B": Leaf(matrix(psd=True), "N m s/rad")},
+        "chain": {"total_mass": Leaf(positive, "kg"), "total_length": Leaf(positive, "m"),
+                  "viscosity": Leaf(nonnegative, "N m s/rad")},
     },
     "scenario.yaml": {
         "dt": Leaf(positive, "s"), "duration": Leaf(positive, "s"),
@@ -382,6 +400,40 @@ def read_paper(folder: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         raise ParamsError(f"{folder / 'paper.yaml'}: key 'table1': missing; expected the "
                           "paper's Table 1 as a mapping of METHOD-N cells")
     return paper, _without_sources(paper)
+
+
+#: arm.yaml's arms: each one's per-link lists (the first names the number of links) and B.
+ARM_LISTS = {"paper": ("m", "L", "Lg", "I"),
+             "human": ("mass_fraction", "length_fraction", "com_fraction", "gyration_fraction")}
+
+
+def check_arms(path: Path, arms: dict[str, Any]) -> None:
+    """arm.yaml's cross-checks: each arm's lists one value per link, B links x links, Lg at
+    most L, and the paper's arm two links (shoulder, elbow)."""
+    for arm, lists in ARM_LISTS.items():
+        values = arms[arm]
+        n = len(values[lists[0]])
+        for key in lists[1:]:
+            if len(values[key]) != n:
+                raise ParamsError(f"{path}: key '{arm}.{key}': got {len(values[key])} values; "
+                                  f"expected one per link, {n} as {arm}.{lists[0]} has")
+        if values["B"].shape != (n, n):
+            rows, cols = values["B"].shape
+            raise ParamsError(f"{path}: key '{arm}.B': got a {rows}x{cols} matrix; expected "
+                              f"{n}x{n} (links x links)")
+    paper = arms["paper"]
+    if len(paper["m"]) != 2:
+        raise ParamsError(f"{path}: key 'paper.m': got {len(paper['m'])} links; expected 2 "
+                          "(the paper's shoulder and elbow)")
+    for i, (lg, length) in enumerate(zip(paper["Lg"], paper["L"], strict=True)):
+        if lg > length:
+            raise ParamsError(f"{path}: key 'paper.Lg': got {lg} for link {i + 1}; expected at "
+                              f"most its length L = {length} in m")
+    human = arms["human"]
+    for i, f in enumerate(human["com_fraction"]):
+        if f > 1:
+            raise ParamsError(f"{path}: key 'human.com_fraction': got {f} for link {i + 1}; "
+                              "expected at most 1 (the centre of mass on the segment)")
 
 
 def check_noise(path: Path, noise: dict[str, Any]) -> None:

@@ -141,12 +141,13 @@ def test_second_report_does_no_work(built, tmp_path):
 
 def test_bad_params_stop_before_any_notebook(tmp_path):
     params_dir = tiny_params(tmp_path / "params")
-    arm = (params_dir / "arm.yaml").read_text().replace("value: 1.4,", "value: -1.4,")
+    arm = (params_dir / "arm.yaml").read_text().replace("value: [1.4, 1.0]", "value: [-1.4, 1.0]")
     (params_dir / "arm.yaml").write_text(arm)
     proc = pipeline(params_dir, tmp_path / "reports", check=False)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1
-    assert lines[0] == (f"error: {params_dir / 'arm.yaml'}: key 'm1': got -1.4; expected a "
-                        "positive number in kg")
+    assert lines[0] == (f"error: {params_dir / 'arm.yaml'}: key 'paper.m': got [-1.4, 1.0]; "
+                        "expected a list of at most 20 positive masses (one per link) (a positive "
+                        "number) in kg")
     assert not (tmp_path / "reports").exists()

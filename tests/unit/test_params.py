@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from unittest import mock
 
+import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
@@ -36,19 +37,49 @@ def test_defaults_load(setup):
     assert len(setup.runs) == 8 and len(setup.monte_carlo) == 18
     assert setup.arm.m1 == 1.4 and setup.noise.H.shape == (2, 4)
     origins = {r["key"]: r["origin"] for r in setup.table}
-    assert origins["table1.ensemble_sizes"] == "paper" and origins["m1"] == "assumed"
+    assert origins["table1.ensemble_sizes"] == "paper" and origins["paper.m"] == "assumed"
+
+
+def test_the_arms_are_built_from_their_lists(setup):
+    # Winter's table for a 70 kg, 1.75 m adult: upper arm 0.028 M, 0.186 H, Lg 0.436 L, ...
+    human = setup.human_arm
+    assert human.n == 3
+    np.testing.assert_allclose(human.m, [1.96, 1.12, 0.42], rtol=1e-15)
+    np.testing.assert_allclose(human.L, [0.3255, 0.2555, 0.189], rtol=1e-15)
+    np.testing.assert_allclose(human.Lg, [0.141918, 0.109865, 0.095634], rtol=1e-15)
+    np.testing.assert_allclose(human.I, [1.96 * (0.322 * 0.3255) ** 2, 1.12 * (0.303 * 0.2555) ** 2,
+                                         0.42 * (0.297 * 0.189) ** 2], rtol=1e-14)
+    # the family keeps its total mass and length; each joint's viscosity falls as n^-3
+    for n in (2, 5, 16):
+        c = setup.chain_family.chain(n)
+        assert c.n == n and sum(c.m) == pytest.approx(2.4) and sum(c.L) == pytest.approx(0.63)
+        np.testing.assert_allclose(c.B_matrix, 0.05 * (2 / n) ** 3 * np.eye(n), rtol=1e-15)
+        np.testing.assert_allclose(c.I, np.array(c.m) * np.array(c.L) ** 2 / 12, rtol=1e-15)
+
+
+def _third_link(arm):
+    for key, value in (("m", 0.5), ("L", 0.2), ("Lg", 0.1), ("I", 0.001)):
+        arm[key]["value"].append(value)
+    arm["B"]["value"] = np.eye(3).tolist()
 
 
 CASES = [
     ("study.yaml", lambda d: d["calibration"]["targets"].update(value="enkf-250"), "key 'calibration.targets': got 'enkf-250'; expected a cell of paper.yaml's table1 (enkf-200, enkf-300, enkf_sr-200, enkf_sr-300)"),
     ("study.yaml", lambda d: d["calibration"]["targets"].update(value=200), "key 'calibration.targets': got 200; expected a name (a non-empty one-line text)"),
-    ("arm.yaml", lambda d: d["m1"].update(value=-1.4), "key 'm1': got -1.4; expected a positive number in kg"),
-    ("arm.yaml", lambda d: d["L1"].update(value="thirty"), "key 'L1': got 'thirty'; expected a finite number in m"),
-    ("arm.yaml", lambda d: d["L2"].update(unit="cm"), "key 'L2.unit': got 'cm'; expected 'm'"),
-    ("arm.yaml", lambda d: d.pop("Lg1"), "key 'Lg1': missing"),
-    ("arm.yaml", lambda d: d.update(m3={"value": 1, "unit": "kg", "source": "x"}), "key 'm3': unknown key"),
-    ("arm.yaml", lambda d: d["B"].update(value=[[0.05, 0.1], [0.1, 0.05]]), "key 'B': got [[0.05, 0.1], [0.1, 0.05]]; expected a symmetric positive definite matrix"),
-    ("arm.yaml", lambda d: d["I1"].pop("source"), "key 'I1': got {'value': 0.00806, 'unit': 'kg m^2'}; expected a mapping with exactly value, unit and source"),
+    ("arm.yaml", lambda d: d["paper"]["m"].update(value=[-1.4, 1.0]), "key 'paper.m': got [-1.4, 1.0]; expected a list of at most 20 positive masses (one per link) (a positive number) in kg"),
+    ("arm.yaml", lambda d: d["paper"]["L"].update(value="thirty"), "key 'paper.L': got 'thirty'; expected a list of at most 20 positive lengths (one per link) in m"),
+    ("arm.yaml", lambda d: d["paper"]["L"].update(unit="cm"), "key 'paper.L.unit': got 'cm'; expected 'm'"),
+    ("arm.yaml", lambda d: d["paper"].pop("Lg"), "key 'paper.Lg': missing"),
+    ("arm.yaml", lambda d: d["paper"].update(m3={"value": 1, "unit": "kg", "source": "x"}), "key 'paper.m3': unknown key"),
+    ("arm.yaml", lambda d: d["paper"]["B"].update(value=[[0.05, 0.1], [0.1, 0.05]]), "key 'paper.B': got [[0.05, 0.1], [0.1, 0.05]]; expected a symmetric positive semidefinite matrix in N m s/rad"),
+    ("arm.yaml", lambda d: d["paper"]["I"].pop("source"), "key 'paper.I': got {'value': [0.00806, 0.0194], 'unit': 'kg m^2'}; expected a mapping with exactly value, unit and source"),
+    ("arm.yaml", lambda d: d["paper"]["L"].update(value=[0.3, 0.33, 0.2]), "key 'paper.L': got 3 values; expected one per link, 2 as paper.m has"),
+    ("arm.yaml", lambda d: _third_link(d["paper"]), "key 'paper.m': got 3 links; expected 2 (the paper's shoulder and elbow)"),
+    ("arm.yaml", lambda d: d["paper"]["Lg"].update(value=[0.11, 0.5]), "key 'paper.Lg': got 0.5 for link 2; expected at most its length L = 0.33 in m"),
+    ("arm.yaml", lambda d: d["human"]["B"].update(value=[[0.05, 0.0], [0.0, 0.05]]), "key 'human.B': got a 2x2 matrix; expected 3x3 (links x links)"),
+    ("arm.yaml", lambda d: d["human"]["mass_fraction"].update(value=[0.01] * 21), "key 'human.mass_fraction': got [0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0....; expected a list of at most 20 positive fractions (one per link)"),
+    ("arm.yaml", lambda d: d["human"]["com_fraction"].update(value=[0.436, 1.2, 0.506]), "key 'human.com_fraction': got 1.2 for link 2; expected at most 1 (the centre of mass on the segment)"),
+    ("arm.yaml", lambda d: d["chain"]["viscosity"].update(value=-0.05), "key 'chain.viscosity': got -0.05; expected a non-negative number in N m s/rad"),
     ("scenario.yaml", lambda d: d["dt"].update(value=0), "key 'dt': got 0; expected a positive number in s"),
     ("scenario.yaml", lambda d: d["duration"].update(value=-10.0), "key 'duration': got -10.0; expected a positive number in s"),
     ("scenario.yaml", lambda d: d["free"]["theta0"].update(value=[0.1]), "key 'free.theta0': got [0.1]; expected a list of 2 numbers in rad"),
@@ -192,6 +223,7 @@ def test_limits_are_one_clear_line(folder, memory, name, change, expected):
 BOMB = ("a: &a [x, x, x, x, x, x, x, x, x]\nb: &b [*a, *a, *a, *a, *a, *a, *a, *a, *a]\n"
         "c: &c [*b, *b, *b, *b, *b, *b, *b, *b, *b]\nd: [*c, *c, *c, *c, *c, *c, *c, *c, *c]\n")
 ARM = (ROOT / "params" / "arm.yaml").read_text()
+ARM_LINES = ARM.count("\n")
 
 
 def text(content):
@@ -218,13 +250,13 @@ def directory(path):
 FILE_CASES = [
     ("arm.yaml", text(BOMB), "line 1: got an anchor (&a); expected no anchors or aliases"),
     ("paper.yaml", text((ROOT / "params" / "paper.yaml").read_text() + BOMB), "line 8: got an anchor (&a); expected no anchors or aliases"),
-    ("arm.yaml", text(ARM + "m3: *m1\n"), "line 17: got an alias (*m1); expected no anchors or aliases"),
+    ("arm.yaml", text(ARM + "m3: *m1\n"), f"line {ARM_LINES + 1}: got an alias (*m1); expected no anchors or aliases"),
     ("arm.yaml", text("<<: {m1: 1}\n"), "line 1: got a merge key (<<); expected plain keys"),
-    ("arm.yaml", text(ARM + "m1:  {value: 2.0, unit: kg, source: again}\n"), "key 'm1': defined twice (lines 5 and 17)"),
+    ("arm.yaml", text(ARM + "paper: {m: {value: 2.0, unit: kg, source: again}}\n"), f"key 'paper': defined twice (lines {ARM.splitlines().index('paper:') + 1} and {ARM_LINES + 1})"),
     ("runs.yaml", text("table1:\n  seed: {value: 1, unit: '1', source: x}\n  seed: {value: 2, unit: '1', source: x}\n"), "key 'table1.seed': defined twice (lines 2 and 3)"),
     ("scenario.yaml", text("reach: {targets: {value: [], unit: m, source: x, unit: m}}\n"), "key 'reach.targets.unit': defined twice (on line 1)"),
     ("paper.yaml", text("table1:\n  - {a: 1}\n  - {a: 1, a: 2}\n"), "key 'table1[1].a': defined twice (on line 3)"),
-    ("arm.yaml", lambda p: p.write_bytes(ARM.encode().replace(b"Inertias", b"In\xe9rtias")), "not valid UTF-8 at byte 203 (line 3)"),
+    ("arm.yaml", lambda p: p.write_bytes(ARM.encode().replace(b"Inertias", b"In\xe9rtias")), f"not valid UTF-8 at byte {ARM.index('Inertias') + 2} (line {ARM[:ARM.index('Inertias')].count(chr(10)) + 1})"),
     ("arm.yaml", text("m1: " + "[" * 10_000 + "\n"), "line 1: got lists or mappings nested more than 32 deep; expected at most 32 levels"),
     ("arm.yaml", text("m1: 2001-02-30\n"), "not valid YAML at line 1: cannot convert the value: day is out of range for month"),
     ("arm.yaml", text("m1: 1" + "0" * 5000 + "\n"), "not valid YAML at line 1: cannot convert the value: Exceeds the limit (4300 digits) for integer string conversion: value has 5001 digits"),
@@ -413,12 +445,18 @@ def test_inputs_hash_follows_values_not_sources(folder):
         "encoder noise sigma = 0.005 rad", "encoder noise: sigma 0.005 rad (datasheet)"))
     edit(folder, "paper.yaml", lambda d: d["table1"]["enkf-200"].update(source="paper, Tab. 1"))
     edit(folder, "runs.yaml", lambda d: d["monte_carlo"]["seeds"].update(value=99))
-    edit(folder, "arm.yaml", lambda d: d["m2"].update(value=1))  # 1 and 1.0 mean the same
+    edit(folder, "arm.yaml", lambda d: d["paper"]["m"]["value"].__setitem__(1, 1))  # 1 = 1.0
     after = params.load(folder)
     for part in parts:
         assert after.inputs_hash(part, extra=[1]) == before.inputs_hash(part, extra=[1]), part
     assert after.inputs_hash("runs.yaml") != before.inputs_hash("runs.yaml")
     assert after.inputs_hash("arm.yaml", extra=[2]) != before.inputs_hash("arm.yaml", extra=[1])
+    # the runs read the paper's arm alone: another human arm re-runs none of them
+    edit(folder, "arm.yaml", lambda d: d["human"]["body_mass"].update(value=80.0))
+    again = params.load(folder)
+    assert again.inputs_hash("arm.yaml:paper") == before.inputs_hash("arm.yaml:paper")
+    assert again.inputs_hash("arm.yaml") != before.inputs_hash("arm.yaml")
+    assert again.human_arm.m[0] == pytest.approx(0.028 * 80)
     edit(folder, "noise.yaml", lambda d: d["R"]["value"][0].__setitem__(0, 3e-5))
     assert params.load(folder).inputs_hash("noise.yaml") != before.inputs_hash("noise.yaml")
 
