@@ -1,11 +1,16 @@
 """The analyses' m x m algebra, written once for the numpy analyses and the compiled kernels.
 
 Every function here works on "batch-last" arrays: a matrix is (r, q, ...) and a vector (r, ...),
-the batch of ensembles (if any) on the trailing axes. numpy (``armlib.filters``) calls them on
-arrays with a batch, so ``a[r, q]`` is a whole batch and each line is one vectorized operation;
-``armlib.compiled`` compiles these very functions (numba's ``register_jitable``) for one
-ensemble, where ``a[r, q]`` is a scalar. The loops run over the m observations and n states
-only, never over members, and sum in a fixed order, so both paths do the same arithmetic.
+the batch of ensembles (if any) on the trailing axes. The equations are written once, as
+products of two primitives, ``matmul`` and ``matvec``, and elementwise operations:
+
+- numpy (``armlib.filters``) calls them on arrays with a batch; each primitive is one
+  ``np.einsum`` (array code in C, O(m^3) for an m x m product);
+- ``armlib.compiled`` compiles these very functions (numba's ``register_jitable``) for one
+  ensemble, and there the primitives are loops that sum in order (``armlib.compiled.jit``
+  overloads them).
+
+The two paths agree to rounding, not to the bit: einsum may sum in another order.
 
 Notation (members in rows, A the (N, n) anomalies, S = A H^T (N, m)): the caller gathers the
 mean, S^T S (m, m), S^T A (m, n) and the innovation covariance C; these functions take it from
@@ -27,49 +32,29 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["analysed_mean", "enkf_gain", "innovation", "matmul", "shrink_weight", "sr_weights",
-           "sr_whitened"]
+__all__ = ["analysed_mean", "enkf_gain", "innovation", "matmul", "matvec", "shrink_weight",
+           "sr_weights", "sr_whitened"]
 
 
 def matmul(a, b):
-    """a @ b (r, j, ...) for a (r, q, ...), b (q, j, ...), summed in order of q."""
-    rows, inner, cols = a.shape[0], b.shape[0], b.shape[1]
-    out = np.empty((rows, cols) + b.shape[2:])
-    for r in range(rows):
-        for j in range(cols):
-            acc = 0.0
-            for q in range(inner):
-                acc += a[r, q] * b[q, j]
-            out[r, j] = acc
-    return out
+    """a @ b (r, j, ...) for a (r, q, ...), b (q, j, ...): a matrix product per batch member."""
+    return np.einsum("rq...,qj...->rj...", a, b)
+
+
+def matvec(a, x):
+    """a x (r, ...) for a (r, q, ...), x (q, ...): a matrix-vector product per batch member."""
+    return np.einsum("rq...,q...->r...", a, x)
 
 
 def innovation(z, H, xbar):
     """d = z - H xbar (eq. 29's innovation). z: (m, ...), H: (m, n), xbar: (n, ...). (m, ...)."""
-    m, n = H.shape
-    d = np.empty_like(z)
-    for r in range(m):
-        hx = 0.0
-        for j in range(n):
-            hx += H[r, j] * xbar[j]
-        d[r] = z[r] - hx
-    return d
+    return z - matvec(H, xbar)
 
 
 def analysed_mean(xbar, cinv, d, sta):
     """xbar + (C^-1 d)^T S^T A (eq. 29). xbar (n, ...), cinv (m, m, ...), d (m, ...),
     sta (m, n, ...). Returns (n, ...)."""
-    m, n = sta.shape[0], sta.shape[1]
-    out = np.empty_like(xbar)
-    for j in range(n):
-        acc = 0.0
-        for r in range(m):
-            y_r = 0.0
-            for q in range(m):
-                y_r += cinv[r, q] * d[q]
-            acc += y_r * sta[r, j]
-        out[j] = xbar[j] + acc
-    return out
+    return xbar + matvec(np.swapaxes(sta, 0, 1), matvec(cinv, d))
 
 
 def enkf_gain(sta, cinv, n_members: int):
@@ -82,22 +67,10 @@ def sr_whitened(lam, u, sts):
     """L = U Lambda^-1/2 (eq. 30) and G = L^T S^T S L = X2 X2^T (eqs. 31-32, erratum 2).
 
     lam (m, ...) ascending eigenvalues and u (m, m, ...) eigenvectors (columns) of C;
-    sts = S^T S (m, m, ...). Returns (L, G), both (m, m, ...).
+    sts = S^T S (m, m, ...). Returns (L, G), both (m, m, ...); two m x m products.
     """
-    m = lam.shape[0]
-    ell = np.empty_like(u)
-    for r in range(m):
-        for q in range(m):
-            ell[r, q] = u[r, q] / np.sqrt(lam[q])
-    g = np.empty_like(u)
-    for r in range(m):
-        for q in range(m):
-            acc = 0.0
-            for p in range(m):
-                for t in range(m):
-                    acc += ell[p, r] * sts[p, t] * ell[t, q]
-            g[r, q] = acc
-    return ell, g
+    ell = u / np.sqrt(lam)[None]
+    return ell, matmul(np.swapaxes(ell, 0, 1), matmul(sts, ell))
 
 
 def shrink_weight(g):
@@ -111,13 +84,5 @@ def sr_weights(ell, sig2, u2):
 
     ell = L (m, m, ...); sig2 (m, ...), u2 (m, m, ...) the eigenpairs of G. Returns W (m, m, ...).
     """
-    m = sig2.shape[0]
     lu2 = matmul(ell, u2)
-    w = np.empty_like(ell)
-    for r in range(m):
-        for t in range(m):
-            acc = 0.0
-            for q in range(m):
-                acc += lu2[r, q] * shrink_weight(sig2[q]) * lu2[t, q]
-            w[r, t] = acc
-    return w
+    return matmul(lu2 * shrink_weight(sig2)[None], np.swapaxes(lu2, 0, 1))

@@ -1,18 +1,25 @@
-"""Small m x m symmetric linear algebra for the kernels, without LAPACK (fast to compile).
+"""The kernels' m x m symmetric linear algebra.
 
 ``sym_eig``: eigenvalues ascending and eigenvectors, closed form for m = 1, 2 (LAPACK's dlaev2,
-stably), cyclic Jacobi rotations otherwise; ``sym_inv``: the inverse, closed form for m <= 2.
+stably), cyclic Jacobi rotations up to ``JACOBI_MAX`` (no call overhead: at m = 4 a tenth of
+LAPACK's time), LAPACK's ``syevd`` (numpy.linalg.eigh in numba) above it (Jacobi is O(m^3) a
+sweep and needs several: at m = 40 it took 2.2 ms, LAPACK about 0.3 ms); ``sym_inv``: the
+inverse, closed form for m <= 2.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator)
 
-__all__ = ["sym_eig", "sym_inv"]
+__all__ = ["JACOBI_MAX", "sym_eig", "sym_inv"]
+
+#: The largest m whose eigen-decomposition is done by Jacobi rotations (LAPACK above).
+JACOBI_MAX = 8
 
 
 @njit(cache=True, error_model="numpy")
@@ -122,7 +129,8 @@ def _jacobi_eig(c, lam, u):
 def sym_eig(c, lam, u):
     """Eigenvalues lam (m,) ascending and eigenvectors u (m, m) (columns) of a symmetric c.
 
-    Closed form for m = 1, 2; Jacobi rotations otherwise (no LAPACK: fast to compile).
+    Closed form for m = 1, 2; Jacobi rotations up to JACOBI_MAX; LAPACK above (a c that is
+    not finite gives NaN, as the other forms do, instead of LAPACK's error).
     """
     m = c.shape[0]
     if m == 1:
@@ -136,6 +144,14 @@ def sym_eig(c, lam, u):
         else:
             lam[0], lam[1] = rt1, rt2
             u[0, 0], u[1, 0], u[0, 1], u[1, 1] = cs, sn, -sn, cs
+    elif m > JACOBI_MAX:
+        if np.all(np.isfinite(c)):
+            w, v = np.linalg.eigh(np.ascontiguousarray(c))
+            lam[:] = w
+            u[:, :] = v
+        else:
+            lam[:] = np.nan
+            u[:, :] = np.nan
     else:
         _jacobi_eig(c, lam, u)
         for p in range(1, m):  # insertion sort, ascending, with the columns

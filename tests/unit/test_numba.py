@@ -69,7 +69,7 @@ def _problem(m, n, batch, n_members=40, seed=0):
 
 
 @pytest.mark.parametrize("batch", [(), (3,), (2, 2)])
-@pytest.mark.parametrize("m", [1, 2, 3])
+@pytest.mark.parametrize("m", [1, 2, 3, 12])  # closed form, Jacobi, LAPACK (m > JACOBI_MAX)
 def test_analyses_match_numpy(m, batch):
     x, H, R, z, v = _problem(m, 4, batch)
     x0 = x.copy()
@@ -98,6 +98,16 @@ def test_analyses_match_numpy_arm_sizes(setup):
     xs, H, R, zs, _ = _problem(5, 3, (), n_members=4)
     _close(compiled.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True),
            filters.analysis_enkf_sr(xs, H, R, zs, exact_obs_cov=True))
+
+
+def test_analyses_match_numpy_with_every_variable_of_forty_observed():
+    # the size where the m x m algebra used to be O(m^4) and the eigensolver Jacobi's
+    x, H, R, z, v = _problem(40, 40, (), n_members=60)
+    H = np.eye(40)
+    _close(compiled.analysis_enkf(x, H, R, z, v), filters.analysis_enkf(x, H, R, z, v))
+    for exact in (False, True):
+        _close(compiled.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact),
+               filters.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact))
 
 
 def _message(fn, *args, **kwargs):
