@@ -31,6 +31,7 @@ __all__ = [
     "FilterError",
     "analysis_enkf",
     "analysis_enkf_sr",
+    "check_sampled_rank",
     "innovation_singular",
 ]
 
@@ -183,6 +184,19 @@ def analysis_enkf_sr(
     w = algebra.sr_weights(ell, _last(sig2, 1), _last(u2, 2))
     tmat = _first(algebra.matmul(w, sta_l), 2)                  # W S^T A   (..., m, n)
     return new_mean[..., None, :] + (a - s @ tmat)                 # eqs. 33-34
+
+
+def check_sampled_rank(n_members: int, m: int) -> None:
+    """enkf_sr's sampled C = S S^T + E E^T (eq. 28, E the perturbations) has rank at most
+    2 (N - 1): with fewer than ceil(m / 2) + 1 members it is singular at every step. Raises a
+    one-line ValueError saying so and naming the exact form; we do not truncate C's inverse
+    (as Evensen 2004 does), which would change the paper's filter where it fails."""
+    if 2 * (n_members - 1) < m:
+        raise ValueError(
+            f"enkf_sr with the sampled C = S S^T + E E^T (eq. 28): {n_members} members give it "
+            f"rank at most 2 (N - 1) = {2 * (n_members - 1)} < {m} observations, so it is "
+            f"singular; use at least {-(-m // 2) + 1} members or exact_obs_cov=True "
+            "(C = S S^T + (N - 1) R)")
 
 
 #: An ensemble analysis: ``(ensemble (..., N, n), H, R, z (..., m), perturbations (..., N, m),

@@ -32,6 +32,7 @@ from armlib.analysis import (
     FilterError,
     analysis_enkf,
     analysis_enkf_sr,
+    check_sampled_rank,
     innovation_singular,
 )
 from armlib.assimilation import (
@@ -129,6 +130,8 @@ def assimilate(
                         keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov,
                         backend=backend)
     problem = checked_problem(ensemble, observations, H, Q, R, rng)
+    if spec.analysis is analysis_enkf_sr and not exact_obs_cov:
+        check_sampled_rank(problem.ensemble.shape[-2], problem.H.shape[0])
     if whole_run is not False:
         whole = backends.whole_run(backend)
         out = None if whole is None else whole(

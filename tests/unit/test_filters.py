@@ -172,6 +172,26 @@ def test_singular_innovation_covariance_is_a_named_error():
                    _observations(3, 20), np.random.default_rng(0))
 
 
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_too_few_members_for_the_sampled_square_root_form_is_one_line(backend):
+    # m = 6 observations of 6 states: the sampled C = S S^T + E E^T has rank <= 2 (N - 1)
+    n, m, rng = 6, 6, np.random.default_rng(0)
+    args = (lambda x, k: x, np.eye(m, n), 0.01 * np.eye(n), 0.1 * np.eye(m))
+    z = rng.standard_normal((5, m))
+    with pytest.raises(ValueError, match=r"^enkf_sr with the sampled C = S S\^T \+ E E\^T "
+                       r"\(eq. 28\): 3 members give it rank at most 2 \(N - 1\) = 4 < 6 "
+                       r"observations, so it is singular; use at least 4 members or "
+                       r"exact_obs_cov=True \(C = S S\^T \+ \(N - 1\) R\)$"):
+        assimilate("enkf_sr", *args, rng.standard_normal((3, n)), z, np.random.default_rng(1),
+                   backend=backend)
+    # the exact form runs with 3 members, the sampled one from 4 (C then full rank)
+    for ensemble, exact in ((rng.standard_normal((3, n)), True),
+                            (rng.standard_normal((4, n)), False)):
+        out = assimilate("enkf_sr", *args, ensemble, z, np.random.default_rng(1),
+                         backend=backend, exact_obs_cov=exact)
+        assert np.all(np.isfinite(out.mean))
+
+
 def test_bad_arguments_are_clear_errors():
     ens, z = _prior(10, 21)[:, :2], _observations(3, 22)
     with pytest.raises(ValueError, match="unknown method 'enkf_x'"):
