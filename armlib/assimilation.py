@@ -467,11 +467,14 @@ class NumpyStep:
         return ensemble, ensemble.mean(axis=-2), ensemble.std(axis=-2, ddof=1)  # eqs. 15 / 34
 
 
-def step_loop(method: Method, step: Step, problem: Problem, *,
-              keep_ensembles: bool = False) -> Assimilation:
+def step_loop(method: Method, step: Step, problem: Problem, *, keep_ensembles: bool = False,
+              post: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None
+              = None) -> Assimilation:
     """The per-step path: ``step`` over the problem's T observations, noise from
-    ``NoiseStream``. Returns an Assimilation (mean, spread (..., T, n); the ensembles
-    (..., T, N, n) if ``keep_ensembles``). Raises FilterError (from the step)."""
+    ``NoiseStream``; ``post(ensemble, spread) -> (ensemble, spread)`` after each analysis, if
+    given (``armlib.inflation.PostAnalysis``). Returns an Assimilation (mean, spread
+    (..., T, n); the ensembles (..., T, N, n) if ``keep_ensembles``). Raises FilterError (from
+    the step)."""
     ensemble, observations = problem.ensemble, problem.observations
     batch = problem.batch
     n_members, n = ensemble.shape[-2:]
@@ -485,6 +488,8 @@ def step_loop(method: Method, step: Step, problem: Problem, *,
         w, v = noise.at(k)
         ensemble, mean[..., k, :], spread[..., k, :] = step(ensemble, k, w, v,
                                                             observations[..., k, :])
+        if post is not None:
+            ensemble, spread[..., k, :] = post(ensemble, spread[..., k, :])
         if kept is not None:
             kept[..., k, :, :] = ensemble
     return Assimilation(method=method.name, mean=mean, spread=spread, ensembles=kept)

@@ -22,7 +22,7 @@ noise and the per-step path (``armlib.assimilation``) and the exact ``kalman_fil
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -46,6 +46,7 @@ from armlib.assimilation import (
     noise_factor,
     step_loop,
 )
+from armlib.inflation import PostAnalysis
 from armlib.kalman import kalman_filter
 from armlib.methods import METHODS
 
@@ -93,6 +94,8 @@ def assimilate(
     exact_obs_cov: bool = False,
     backend: str = "numpy",
     whole_run: bool | None = None,
+    inflation: float = 1.0,
+    rotate: bool = False,
 ) -> Assimilation:
     """Run an estimator of ``METHODS`` over T observations.
 
@@ -115,6 +118,12 @@ def assimilate(
     (one with a whole-run function of its own) is handed everything; it runs whole, so
     whole_run=False is a ValueError for it.
 
+    inflation (>= 1) and rotate, for the ensemble filters: after each analysis the anomalies
+    are scaled by ``inflation`` and, for enkf_sr with ``rotate``, mixed by a random
+    mean-preserving rotation (``armlib.inflation``; each batch member's rotations drawn from a
+    Generator spawned from its own, so the filter's noise is the same with or without). Both
+    are off by default, as in the paper; either runs the per-step loop.
+
     Returns an Assimilation (mean and spread (..., T, n)). Raises FilterError on a NaN or
     infinite ensemble or a singular innovation covariance, naming the step.
     """
@@ -122,7 +131,11 @@ def assimilate(
     backends.check(backend)
     if whole_run not in (None, False, True):
         raise ValueError(f"whole_run must be None, False or True, got {whole_run!r}")
+    post = _post_analysis(spec, inflation, rotate)
     if spec.run is not None:
+        if post is not None:
+            raise ValueError(f"inflation and rotate apply to the ensemble filters, not to "
+                             f"{spec.name!r}")
         if whole_run is False:
             raise ValueError(f"method {spec.name!r} runs only as a whole run of its own; "
                              "whole_run=False applies to the ensemble filters")
@@ -132,6 +145,11 @@ def assimilate(
     problem = checked_problem(ensemble, observations, H, Q, R, rng)
     if spec.analysis is analysis_enkf_sr and not exact_obs_cov:
         check_sampled_rank(problem.ensemble.shape[-2], problem.H.shape[0])
+    if post is not None:
+        if whole_run:
+            raise ValueError("whole_run=True: inflation and rotate run on the per-step loop")
+        whole_run = False
+        post = post(problem.rngs)
     if whole_run is not False:
         whole = backends.whole_run(backend)
         out = None if whole is None else whole(
@@ -148,4 +166,22 @@ def assimilate(
                 "compiled kernel, diagonal Q and R and one Generator per batch member)")
     step = backends.step_factory(backend)(spec, transition, problem.H, problem.R,
                                           exact_obs_cov=exact_obs_cov)
-    return step_loop(spec, step, problem, keep_ensembles=keep_ensembles)
+    return step_loop(spec, step, problem, keep_ensembles=keep_ensembles, post=post)
+
+
+def _post_analysis(spec: Method, inflation: float, rotate: bool
+                   ) -> Callable[[list[np.random.Generator]], PostAnalysis] | None:
+    """The checked inflation and rotation options: None if both are off, else a maker of the
+    PostAnalysis from the batch members' Generators. Raises ValueError in one line."""
+    if isinstance(inflation, bool) or not isinstance(inflation, int | float | np.floating) \
+            or not np.isfinite(inflation) or inflation < 1.0:
+        raise ValueError(f"inflation must be a finite number >= 1 (1: none), got {inflation!r}")
+    if rotate not in (False, True):
+        raise ValueError(f"rotate must be False or True, got {rotate!r}")
+    if rotate and spec.analysis is not analysis_enkf_sr:
+        raise ValueError(f"rotate applies to enkf_sr (the square-root filter), not to "
+                         f"{spec.name!r}")
+    if inflation == 1.0 and not rotate:
+        return None
+    return lambda rngs: PostAnalysis(inflation, [g.spawn(1)[0] for g in rngs] if rotate
+                                     else None)
