@@ -1,7 +1,8 @@
 """Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
     python bench/bench.py [--quick] [--out PATH]
-                          [--section single|scaling|batch|dapper|online|explorer|pipeline ...]
+                          [--section single|scaling|batch|dapper|observations|online|explorer|
+                                     pipeline ...]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
@@ -33,6 +34,8 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
                (or: python bench/bench.py --dapper-path /tmp/dapper-site --section dapper)
 
            (--no-deps: numpy, scipy and matplotlib stay the environment's.)
+- observations: the analyses where m is large (m = 16 and 40 variables, every one observed,
+           N = 40) against a plain numpy EnKF and DAPPER (bench/observations.py).
 - online:  the online estimator (``armlib.online.Estimator``, backend "numba", two links,
            N = 300, enkf and enkf_sr) one measurement at a time: the latency of each
            ``step(z)`` through the Python call over 10,000 steps (median, p99, max), and a
@@ -83,6 +86,7 @@ from armlib.pipeline.paths import ROOT
 from armlib.scenario import first_guess, simulate
 
 sys.path.insert(0, str(ROOT))  # bench/ as a package, also when this file is loaded by path
+from bench import observations  # noqa: E402
 from bench.quick import write_quick_copy  # noqa: E402
 
 # The ensemble filters (those with a compiled kernel); the reference estimators (pf, ekf, ...)
@@ -814,6 +818,8 @@ def verdicts(out):
               f"N = {e['N']}, {e['duration']:g} s)", worst[1]["median_s"] <= TARGET_EXPLORER_S,
               f"slowest median {worst[1]['median_s']:.3f} s ({worst[0]}), max {top:.3f} s, "
               f"load average {e['load_avg'][0]:.2f}")
+    if "observations" in out:
+        observations.verdicts(out, check)
     if "pipeline" in out:
         p = out["pipeline"]
         check("make report with nothing changed < 2 s", p["noop_seconds"] < 2.0,
@@ -831,6 +837,7 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "dapper": [(300, 200, True), (3000, 100, False)],
         "online_N": 300, "online_steps": 10_000, "online_loop": 10_000,
         "explorer_repeats": 20, "explorer_duration": None,
+        "observations": [16, 40], "observations_N": 40, "observations_steps": 100,
         "pipeline_quick": False}
 QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "scaling": [(100, 10), (1000, 10), (10_000, 5)],
@@ -839,6 +846,7 @@ QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "dapper": [(30, 10, True)],
          "online_N": 30, "online_steps": 200, "online_loop": 100,
          "explorer_repeats": 2, "explorer_duration": 0.5,
+         "observations": [4], "observations_N": 10, "observations_steps": 5,
          "pipeline_quick": True}
 
 
@@ -846,8 +854,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
     ap.add_argument("--section", action="append",
-                    choices=["single", "scaling", "batch", "dapper", "online", "explorer",
-                             "pipeline"],
+                    choices=["single", "scaling", "batch", "dapper", "observations", "online",
+                             "explorer", "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
@@ -860,8 +868,8 @@ def main(argv=None) -> int:
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
-    sections = a.section or ["single", "scaling", "batch", "dapper", "online", "explorer",
-                             "pipeline"]
+    sections = a.section or ["single", "scaling", "batch", "dapper", "observations", "online",
+                             "explorer", "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
     warm_up(setup)
@@ -878,7 +886,9 @@ def main(argv=None) -> int:
     for name in sections:
         {"single": section_single, "scaling": section_scaling, "batch": section_batch,
          "dapper": section_dapper, "online": section_online, "explorer": section_explorer,
-         "pipeline": section_pipeline}[name](setup, cfg, out)
+         "pipeline": section_pipeline,
+         "observations": lambda *a: observations.section_observations(
+             *a, alternating_us=alternating_us, dapper=_dapper)}[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start
     print()

@@ -22,7 +22,7 @@ def _bench_module():
 
 def test_bench_quick_runs_and_writes_every_section(tmp_path):
     out = tmp_path / "bench.json"
-    sections = [a for s in ("single", "scaling", "batch", "dapper", "online")
+    sections = [a for s in ("single", "scaling", "batch", "dapper", "observations", "online")
                 for a in ("--section", s)]
     proc = subprocess.run([sys.executable, str(ROOT / "bench" / "bench.py"), "--quick",
                            *sections, "--out", str(out)], capture_output=True, text=True,
@@ -41,6 +41,11 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
         assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
         assert 0 <= row["loop"]["misses"] <= row["loop"]["steps"]
     assert any(t["target"].startswith("online enkf_sr step p99") for t in data["targets"])
+    for m, row in data["observations"]["points"].items():  # the analyses at a larger m
+        assert {"numpy_enkf", "numpy_enkf_sr", "numba_enkf", "numba_enkf_sr",
+                "plain_enkf"} <= set(row), m
+        assert row["numba_over_plain"] > 0 and row["numpy_over_plain"] > 0
+    assert any(t["target"].startswith("m = 4: the compiled enkf") for t in data["targets"])
     assert "PASS" in proc.stdout or "FAIL" in proc.stdout
 
 
