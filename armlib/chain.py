@@ -27,6 +27,14 @@ the code loops over links only, with arithmetic, ``np.cos``/``np.sin``/``np.sqrt
 armlib.arm; armlib.compiled.chain's kernels). The public functions take the batch first,
 (..., n), as the rest of the library does, move the link axis and call them. Complex inputs
 stay complex (complex-step derivatives).
+
+The functions on the RK4's path have a second form, ``*_into``, that writes its results into
+arrays it is given and makes none, its scratch made once by ``forward_dynamics_work`` or
+``rk4_work``; the ``*_links`` form makes the arrays and calls it. numpy makes one set for the
+whole batch, the compiled RK4 one for all the members it steps (an allocation costs more than
+a member's dynamics). Inward passes count down as ``i = n - 1 - j``: with a
+``range(n - 1, -1, -1)`` numba's reference-count pruning gave up on the RNEA, an atomic
+increment and decrement of each of its arrays on every call.
 """
 
 from __future__ import annotations
@@ -175,6 +183,21 @@ class Chain:
 # --- the maths, link-first: arrays (n, ...), loops over links only --------------------------
 
 
+def frames_into(L, theta, c, s, px, py):
+    """cos phi, sin phi (n, ...) of the absolute link angles into c, s, and the joints' x, y
+    into px, py (n + 1, ...): joint 0 at the origin, joint n the hand."""
+    n = theta.shape[0]
+    phi = theta[0] * 0.0
+    px[0] = 0.0
+    py[0] = 0.0
+    for i in range(n):
+        phi = phi + theta[i]
+        c[i] = np.cos(phi)
+        s[i] = np.sin(phi)
+        px[i + 1] = px[i] + L[i] * c[i]
+        py[i + 1] = py[i] + L[i] * s[i]
+
+
 def frames_links(L, theta):
     """cos phi, sin phi (n, ...) of the absolute link angles, and the joints' x, y (n + 1, ...):
     joint 0 at the origin, joint n the hand."""
@@ -183,30 +206,20 @@ def frames_links(L, theta):
     s = np.zeros(theta.shape, theta.dtype)
     px = np.zeros((n + 1,) + theta.shape[1:], theta.dtype)
     py = np.zeros((n + 1,) + theta.shape[1:], theta.dtype)
-    phi = theta[0] * 0.0
-    for i in range(n):
-        phi = phi + theta[i]
-        c[i] = np.cos(phi)
-        s[i] = np.sin(phi)
-        px[i + 1] = px[i] + L[i] * c[i]
-        py[i + 1] = py[i] + L[i] * s[i]
+    frames_into(L, theta, c, s, px, py)
     return c, s, px, py
 
 
-def rnea_links(m, L, Lg, I, gravity, theta, omega, omega_dot):  # noqa: E741
-    """Recursive Newton-Euler: tau = M omega_dot + C omega + g(theta) (no B), (n, ...).
+def rnea_into(m, L, Lg, I, gravity, c, s, omega, omega_dot, acx, acy, alpha, tau):  # noqa: E741
+    """Recursive Newton-Euler on the frames c, s (``frames_into``): tau = M omega_dot + C omega
+    + g(theta) (no B) into tau (n, ...); acx, acy, alpha (n, ...) its scratch.
 
     Outward: each link's angular velocity and acceleration and its centre of mass's linear
     acceleration (the base accelerated by +g along y stands for gravity); inward: the force
     each link takes from its parent and the moment about its joint.
     """
-    n = theta.shape[0]
-    c, s, px, py = frames_links(L, theta)
-    tau = np.zeros(theta.shape, theta.dtype)
-    acx = np.zeros(theta.shape, theta.dtype)
-    acy = np.zeros(theta.shape, theta.dtype)
-    alpha = np.zeros(theta.shape, theta.dtype)
-    zero = theta[0] * 0.0
+    n = c.shape[0]
+    zero = c[0] * 0.0
     w, wd, ax, ay = zero, zero, zero, zero + gravity
     for i in range(n):
         w = w + omega[i]
@@ -220,29 +233,40 @@ def rnea_links(m, L, Lg, I, gravity, theta, omega, omega_dot):  # noqa: E741
         ax = ax + L[i] * tx
         ay = ay + L[i] * ty
     fx, fy, nz = zero, zero, zero
-    for i in range(n - 1, -1, -1):
+    for j in range(n):
+        i = n - 1 - j
         # moment about joint i: the child's force at joint i + 1, link i's own inertia
         nz = (nz + L[i] * (c[i] * fy - s[i] * fx) + I[i] * alpha[i]
               + m[i] * Lg[i] * (c[i] * acy[i] - s[i] * acx[i]))
         fx = fx + m[i] * acx[i]
         fy = fy + m[i] * acy[i]
         tau[i] = nz
+
+
+def rnea_links(m, L, Lg, I, gravity, theta, omega, omega_dot):  # noqa: E741
+    """Recursive Newton-Euler: tau = M omega_dot + C omega + g(theta) (no B), (n, ...)."""
+    c, s, _, _ = frames_links(L, theta)
+    acx = np.zeros(theta.shape, theta.dtype)
+    acy = np.zeros(theta.shape, theta.dtype)
+    alpha = np.zeros(theta.shape, theta.dtype)
+    tau = np.zeros(theta.shape, theta.dtype)
+    rnea_into(m, L, Lg, I, gravity, c, s, omega, omega_dot, acx, acy, alpha, tau)
     return tau
 
 
-def crba_links(m, L, Lg, I, theta):  # noqa: E741
-    """Composite rigid body algorithm: the mass matrix M (n, n, ...).
+def crba_into(m, L, Lg, I, c, s, px, py, M):  # noqa: E741
+    """Composite rigid body algorithm on the frames (``frames_into``): the mass matrix into
+    M (n, n, ...), every entry written.
 
     Inward, the composite of links k..n-1 about joint k: its mass, first moment d_k and
     rotational inertia J_k; then M_kk = J_k and M_ik = J_k + (p_k - p_i) . d_k for i < k (the
     composite's unit-acceleration force moved to joint i).
     """
-    n = theta.shape[0]
-    c, s, px, py = frames_links(L, theta)
-    M = np.zeros((n, n) + theta.shape[1:], theta.dtype)
-    zero = theta[0] * 0.0
+    n = c.shape[0]
+    zero = c[0] * 0.0
     mc, dx, dy, J = zero, zero, zero, zero
-    for k in range(n - 1, -1, -1):
+    for j in range(n):
+        k = n - 1 - j
         # the composite of links > k, moved from joint k + 1 to joint k (r = L_k e_k) ...
         rx, ry = L[k] * c[k], L[k] * s[k]
         J = J + 2.0 * (rx * dx + ry * dy) + mc * (L[k] * L[k])
@@ -258,6 +282,14 @@ def crba_links(m, L, Lg, I, theta):  # noqa: E741
             v = J + (px[k] - px[i]) * dx + (py[k] - py[i]) * dy
             M[i, k] = v
             M[k, i] = v
+
+
+def crba_links(m, L, Lg, I, theta):  # noqa: E741
+    """Composite rigid body algorithm: the mass matrix M (n, n, ...)."""
+    n = theta.shape[0]
+    c, s, px, py = frames_links(L, theta)
+    M = np.zeros((n, n) + theta.shape[1:], theta.dtype)
+    crba_into(m, L, Lg, I, c, s, px, py, M)
     return M
 
 
@@ -282,7 +314,8 @@ def coriolis_links(m, L, Lg, theta, omega):
     C = np.zeros((n, n) + theta.shape[1:], theta.dtype)
     zero = theta[0] * 0.0
     mc, dx, dy, gx, gy, E = zero, zero, zero, zero, zero, zero
-    for k in range(n - 1, -1, -1):
+    for j in range(n):
+        k = n - 1 - j
         # links > k moved to joint k: r = p_{k+1} - p_k, u = v_{k+1} - v_k (r . u = 0)
         rx, ry = L[k] * c[k], L[k] * s[k]
         ux, uy = -ws[k] * ry, ws[k] * rx
@@ -304,66 +337,132 @@ def coriolis_links(m, L, Lg, theta, omega):
     return C
 
 
-def cholesky_solve_links(A, b):
-    """x = A^-1 b for a symmetric positive definite A (n, n, ...) and b (n, ...), by Cholesky."""
+def cholesky_solve_into(A, b, R, x):
+    """x = A^-1 b for a symmetric positive definite A (n, n, ...) and b (n, ...), by Cholesky
+    (A = R R^T), into x (n, ...). R (n, n, ...) takes the factor: its strict lower triangle,
+    and the reciprocals of its diagonal on the diagonal (n divisions in all). x may be b."""
     n = b.shape[0]
-    R = np.zeros(A.shape, A.dtype)
     for j in range(n):
         acc = A[j, j]
         for k in range(j):
             acc = acc - R[j, k] * R[j, k]
-        R[j, j] = np.sqrt(acc)
+        inv = 1.0 / np.sqrt(acc)
+        R[j, j] = inv
         for i in range(j + 1, n):
             acc = A[i, j]
             for k in range(j):
                 acc = acc - R[i, k] * R[j, k]
-            R[i, j] = acc / R[j, j]
-    x = np.zeros(b.shape, b.dtype)
-    for i in range(n):  # R y = b
-        acc = b[i]
-        for k in range(i):
-            acc = acc - R[i, k] * x[k]
-        x[i] = acc / R[i, i]
-    for i in range(n - 1, -1, -1):  # R^T x = y
+            R[i, j] = acc * inv
+        # R y = b, row j of R complete
+        acc = b[j]
+        for k in range(j):
+            acc = acc - R[j, k] * x[k]
+        x[j] = acc * inv
+    for j in range(n):  # R^T x = y
+        i = n - 1 - j
         acc = x[i]
         for k in range(i + 1, n):
             acc = acc - R[k, i] * x[k]
-        x[i] = acc / R[i, i]
+        x[i] = acc * R[i, i]
+
+
+def cholesky_solve_links(A, b):
+    """x = A^-1 b for a symmetric positive definite A (n, n, ...) and b (n, ...), by Cholesky."""
+    x = np.zeros(b.shape, b.dtype)
+    cholesky_solve_into(A, b, np.zeros(A.shape, A.dtype), x)
     return x
 
 
-def forward_dynamics_links(m, L, Lg, I, B, gravity, theta, omega, tau):  # noqa: E741
-    """omega_dot = M^-1 (tau - h - B omega) (n, ...): CRBA, RNEA at omega_dot = 0, Cholesky."""
+def forward_dynamics_work(theta):
+    """The scratch arrays of ``forward_dynamics_into`` for states like theta (n, ...), of its
+    dtype: frames c, s, px, py; RNEA's acx, acy, alpha, h; a zero omega_dot (never written);
+    the right-hand side r; M and its Cholesky factor (n, n, ...)."""
+    n, v, dtype = theta.shape[0], theta.shape, theta.dtype
+    p, mm = (n + 1,) + theta.shape[1:], (n, n) + theta.shape[1:]
+    return (np.zeros(v, dtype), np.zeros(v, dtype), np.zeros(p, dtype), np.zeros(p, dtype),
+            np.zeros(v, dtype), np.zeros(v, dtype), np.zeros(v, dtype), np.zeros(v, dtype),
+            np.zeros(v, dtype), np.zeros(v, dtype), np.zeros(mm, dtype), np.zeros(mm, dtype))
+
+
+def forward_dynamics_into(m, L, Lg, I, B, gravity, theta, omega, tau, work, out):  # noqa: E741
+    """omega_dot = M^-1 (tau - h - B omega) into out (n, ...): the frames once, CRBA, RNEA at
+    omega_dot = 0, Cholesky. work: ``forward_dynamics_work``'s arrays (overwritten)."""
     n = theta.shape[0]
-    M = crba_links(m, L, Lg, I, theta)
-    h = rnea_links(m, L, Lg, I, gravity, theta, omega, omega * 0.0)
-    r = np.zeros(theta.shape, tau.dtype)
+    c, s, px, py, acx, acy, alpha, h, zero, r, M, R = work
+    frames_into(L, theta, c, s, px, py)
+    crba_into(m, L, Lg, I, c, s, px, py, M)
+    rnea_into(m, L, Lg, I, gravity, c, s, omega, zero, acx, acy, alpha, h)
     for i in range(n):
         acc = tau[i] - h[i]
         for j in range(n):
             acc = acc - B[i, j] * omega[j]
         r[i] = acc
-    return cholesky_solve_links(M, r)
+    cholesky_solve_into(M, r, R, out)
 
 
-def rk4_links(m, L, Lg, I, B, gravity, theta, omega, tau, dt):  # noqa: E741
-    """One classical RK4 step of eq. 1, link-first: theta, omega (n, ...) -> the same after dt.
+def forward_dynamics_links(m, L, Lg, I, B, gravity, theta, omega, tau):  # noqa: E741
+    """omega_dot = M^-1 (tau - h - B omega) (n, ...): CRBA, RNEA at omega_dot = 0, Cholesky."""
+    out = np.zeros(theta.shape, theta.dtype)
+    forward_dynamics_into(m, L, Lg, I, B, gravity, theta, omega, tau,
+                          forward_dynamics_work(theta), out)
+    return out
+
+
+def rk4_work(theta):
+    """The scratch arrays of ``rk4_into`` for states like theta (n, ...): the forward
+    dynamics' (``forward_dynamics_work``), then the stage's acceleration, angles and
+    velocities and the two weighted sums."""
+    return (forward_dynamics_work(theta), np.zeros(theta.shape, theta.dtype),
+            np.zeros(theta.shape, theta.dtype), np.zeros(theta.shape, theta.dtype),
+            np.zeros(theta.shape, theta.dtype), np.zeros(theta.shape, theta.dtype))
+
+
+def rk4_into(m, L, Lg, I, B, gravity, theta, omega, tau, dt, work, theta_out,  # noqa: E741
+             omega_out):
+    """One classical RK4 step of eq. 1, link-first: theta, omega (n, ...) after dt into
+    theta_out, omega_out (they may be theta and omega), with ``rk4_work``'s scratch.
 
     tau (3, n): the stage torques at t, t + dt/2 and t + dt (as armlib.arm's StageTorques). The
     stages are those of ``armlib.arm.rk4_arm_scalar``: k1 = (omega, a1), k2 at
-    (theta + dt/2 omega, omega + dt/2 a1), and so on. Returns (theta, omega).
+    (theta + dt/2 omega, w2 = omega + dt/2 a1), and so on; st and sw sum the stages' velocities
+    and accelerations with the weights 1, 2, 2, 1.
     """
+    n = theta.shape[0]
+    fd, a, ts, ws, st, sw = work
     half = 0.5 * dt
-    a1 = forward_dynamics_links(m, L, Lg, I, B, gravity, theta, omega, tau[0])
-    w2 = omega + half * a1
-    a2 = forward_dynamics_links(m, L, Lg, I, B, gravity, theta + half * omega, w2, tau[1])
-    w3 = omega + half * a2
-    a3 = forward_dynamics_links(m, L, Lg, I, B, gravity, theta + half * w2, w3, tau[1])
-    w4 = omega + dt * a3
-    a4 = forward_dynamics_links(m, L, Lg, I, B, gravity, theta + dt * w3, w4, tau[2])
+    forward_dynamics_into(m, L, Lg, I, B, gravity, theta, omega, tau[0], fd, a)  # a1
+    for i in range(n):
+        st[i] = omega[i]
+        sw[i] = a[i]
+        ts[i] = theta[i] + half * omega[i]
+        ws[i] = omega[i] + half * a[i]  # w2
+    forward_dynamics_into(m, L, Lg, I, B, gravity, ts, ws, tau[1], fd, a)  # a2
+    for i in range(n):
+        st[i] = st[i] + 2.0 * ws[i]
+        sw[i] = sw[i] + 2.0 * a[i]
+        ts[i] = theta[i] + half * ws[i]
+        ws[i] = omega[i] + half * a[i]  # w3
+    forward_dynamics_into(m, L, Lg, I, B, gravity, ts, ws, tau[1], fd, a)  # a3
+    for i in range(n):
+        st[i] = st[i] + 2.0 * ws[i]
+        sw[i] = sw[i] + 2.0 * a[i]
+        ts[i] = theta[i] + dt * ws[i]
+        ws[i] = omega[i] + dt * a[i]  # w4
+    forward_dynamics_into(m, L, Lg, I, B, gravity, ts, ws, tau[2], fd, a)  # a4
     sixth = dt / 6.0
-    return (theta + sixth * (omega + 2.0 * w2 + 2.0 * w3 + w4),
-            omega + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4))
+    for i in range(n):
+        theta_out[i] = theta[i] + sixth * (st[i] + ws[i])
+        omega_out[i] = omega[i] + sixth * (sw[i] + a[i])
+
+
+def rk4_links(m, L, Lg, I, B, gravity, theta, omega, tau, dt):  # noqa: E741
+    """One classical RK4 step of eq. 1, link-first: theta, omega (n, ...) -> the same after dt,
+    new arrays (``rk4_into``; tau (3, n) the stage torques). Returns (theta, omega)."""
+    theta_out = np.zeros(theta.shape, theta.dtype)
+    omega_out = np.zeros(theta.shape, theta.dtype)
+    rk4_into(m, L, Lg, I, B, gravity, theta, omega, tau, dt, rk4_work(theta), theta_out,
+             omega_out)
+    return theta_out, omega_out
 
 
 def kinetic_energy_links(m, L, Lg, I, theta, omega):  # noqa: E741
@@ -405,10 +504,13 @@ def hand_jacobian_links(L, theta):
 
 
 #: The link-first functions, the one copy of the chain's maths: numba compiles exactly these
-#: (``numba.extending.register_jitable`` on each, as armlib.compiled.jit does for armlib.arm).
-LINK_FORMS = (frames_links, rnea_links, crba_links, coriolis_links, cholesky_solve_links,
-              forward_dynamics_links, rk4_links, kinetic_energy_links, potential_energy_links,
-              hand_jacobian_links)
+#: (``numba.extending.register_jitable`` on each, as armlib.compiled.jit does for armlib.arm):
+#: the ``*_into`` forms that write into given arrays, their scratch makers (``*_work``) and the
+#: ``*_links`` forms that make their arrays and call them.
+LINK_FORMS = (frames_into, frames_links, rnea_into, rnea_links, crba_into, crba_links,
+              coriolis_links, cholesky_solve_into, cholesky_solve_links, forward_dynamics_work,
+              forward_dynamics_into, forward_dynamics_links, rk4_work, rk4_into, rk4_links,
+              kinetic_energy_links, potential_energy_links, hand_jacobian_links)
 
 
 # --- the public functions: batch first, (..., n) -----------------------------------------------

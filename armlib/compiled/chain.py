@@ -7,12 +7,16 @@ armlib/chain.py's source (an edit recompiles them). Every array is float64 and o
 theta, omega, tau (n,), B (n, n); the Python wrappers take a ``Chain`` and make them so.
 ``rk4_chain`` steps the rows (members) of an ensemble (N, 2n), a loop over them in the kernel.
 
-Cost: the link-first functions allocate their arrays, so a member's RK4 step costs about 13 us
-at n = 2 and 21 us at n = 7 (measured, N = 300): faster than numpy's batch from about n = 4
-(at n = 7, 6.4 ms against 14 ms a step) and than a Python loop over members calling
-pinocchio's ``aba`` (38 ms at n = 7), but far from the two-link kernel's fraction of a
-microsecond. A one-state call from Python costs about 20 us, mostly numba's dispatch and the
-kernel's allocations.
+Cost: the kernel makes its scratch once per call (``rk4_work``) and steps every row with the
+link-first functions' ``*_into`` forms, which make no arrays, so a member's RK4 step costs
+about 2 us at n = 2 and 4.5 us at n = 7 (measured, N = 300: 0.56 to 0.59 ms and 1.28 to
+1.34 ms a step, where arrays made on every call cost 2.2 and 3.4 ms): faster than numpy's
+batch at every n measured, 2 to 16 (2.7x at n = 2, 5.7x at n = 7, 6.7x at n = 16), and 11.7
+to 14.4x a Python loop over the members calling pinocchio's ``aba`` (16 to 18 ms a step at
+n = 7); bench/bench.py's chain section measures all three. What is left is the arithmetic
+(each stage's 2n sines and cosines and its Cholesky solve) and numba's reference counting of
+the arrays each call is passed (about a quarter of the step at n = 2, a tenth at n = 7). A
+one-state call from Python costs 7 to 15 us, mostly numba's dispatch.
 """
 
 from __future__ import annotations
@@ -66,9 +70,10 @@ def _hand_jacobian(L, theta):
 def _rk4_rows(m, L, Lg, I, B, gravity, x, tau, dt):  # noqa: E741
     n = x.shape[1] // 2
     out = np.empty(x.shape)
+    work = maths.rk4_work(np.zeros(n))  # the scratch, made once for all the rows
     for r in range(x.shape[0]):
-        theta, omega = maths.rk4_links(m, L, Lg, I, B, gravity, x[r, :n], x[r, n:], tau, dt)
-        out[r, :n], out[r, n:] = theta, omega
+        maths.rk4_into(m, L, Lg, I, B, gravity, x[r, :n], x[r, n:], tau, dt, work, out[r, :n],
+                       out[r, n:])
     return out
 
 
