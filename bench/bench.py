@@ -1,7 +1,8 @@
 """Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
     python bench/bench.py [--quick] [--out PATH]
-                          [--section single|scaling|batch|dapper|online|explorer|pipeline ...]
+                          [--section single|scaling|batch|dapper|online|chain|explorer|pipeline
+                           ...]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
@@ -42,6 +43,14 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            ``idle()`` between the timed steps (the step without its normal draws), and the
            step's own CPU time (``time.thread_time_ns``, which stops while the process is
            preempted: on a loaded machine, what the latency would be on a free core).
+- chain:   the n-link chain's RK4 step of a whole ensemble (N = 300 members, equal links, driven)
+           against n = 2 .. 16: ``armlib.compiled.chain.rk4_chain`` (the loop over the members in
+           the kernel) and ``armlib.chain.rk4_chain`` (numpy on the (N, 2n) batch), each one's
+           growth exponent in n (the least-squares slope of log cost on log n), and at n = 3
+           and 7 a Python loop over the members calling pinocchio's ``aba`` (an RK4 of four
+           calls a member, the chain built joint by joint as the tests build it), its ratio to
+           the compiled step; alternating rounds. Optional: pinocchio (a test dependency)
+           missing, that part is skipped with a line saying so.
 - explorer: the explorer's update (``armlib.pipeline.explorer.View.update``, what one change of
            a control costs in ``make explore``: the controls checked, both methods run on one
            seed, the figure redrawn and rendered to PNG) end to end, 20 times per control
@@ -94,6 +103,7 @@ TARGET_BATCH_US = 20.0       # per run-step, batched
 TARGET_GROWTH = 1.3          # t(1e5) / t(1e3) at most 1.3 x (1e5 / 1e3)
 TARGET_ONLINE_P99_US = 100.0  # the online estimator's step, p99, N = 300, two links
 TARGET_EXPLORER_S = 0.3      # one explorer update end to end, 10 s at N = 300 (median)
+TARGET_CHAIN_PINOCCHIO = 10.0  # the compiled chain RK4 against the pinocchio loop, n = 7
 #: N -> the least speed-up over DAPPER's EnKF 'PertObs' (its filter alone).
 TARGET_DAPPER = {300: 10.0, 3000: 5.0}
 
@@ -605,6 +615,139 @@ def section_explorer(setup, cfg, out):
           f"{drawing['full_draw_png_s']:.3f} s drawn in full (new axis limits)")
 
 
+# ------------------------------------------------------------------------ the n-link chain
+
+
+def bench_chain(n):
+    """n equal links (1 kg, 0.3 m, the centre of mass halfway, I = m L^2 / 12), B = 0.05 I, in
+    a vertical plane: the chain of the tests' n-link filter problem (tests/unit/test_chain.py)."""
+    from armlib.chain import Chain
+
+    return Chain(m=np.full(n, 1.0), L=np.full(n, 0.3), Lg=np.full(n, 0.15),
+                 I=np.full(n, 0.0075), B=0.05 * np.eye(n), gravity=9.81)
+
+
+def pinocchio_model(chain):
+    """The chain built in pinocchio joint by joint (revolute about z), as
+    tests/unit/test_chain_reference.py builds it for its cross-checks."""
+    import pinocchio as pin
+
+    model, parent = pin.Model(), 0
+    for i in range(chain.n):
+        placement = pin.SE3(np.eye(3), np.array([chain.L[i - 1] if i else 0.0, 0.0, 0.0]))
+        parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
+        model.appendBodyToJoint(parent, pin.Inertia(chain.m[i], np.array([chain.Lg[i], 0.0, 0.0]),
+                                                    np.diag([1.0, 1.0, chain.I[i]])),
+                                pin.SE3.Identity())
+    model.gravity = pin.Motion(np.array([0.0, -chain.gravity, 0.0]), np.zeros(3))
+    return model
+
+
+def pinocchio_rk4(model, data, B, x, dt, tau):
+    """One RK4 step of every member (row of x) by a Python loop over them, four ``pin.aba`` a
+    member (on tau - B omega: pinocchio has no joint damping); the stages of rk4_chain's."""
+    import pinocchio as pin
+
+    n, half, sixth = model.nq, 0.5 * dt, dt / 6.0
+    out = np.empty_like(x)
+    for r, row in enumerate(x):
+        q, v = row[:n], row[n:]
+        a1 = pin.aba(model, data, q, v, tau[0] - B @ v)
+        v2 = v + half * a1
+        a2 = pin.aba(model, data, q + half * v, v2, tau[1] - B @ v2)
+        v3 = v + half * a2
+        a3 = pin.aba(model, data, q + half * v2, v3, tau[1] - B @ v3)
+        v4 = v + dt * a3
+        a4 = pin.aba(model, data, q + dt * v3, v4, tau[2] - B @ v4)
+        out[r, :n] = q + sixth * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        out[r, n:] = v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return out
+
+
+def _pinocchio():
+    """pinocchio's version, or None and the reason it is not importable."""
+    try:
+        import pinocchio
+    except ImportError as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    return pinocchio.__version__, None
+
+
+def _steps(fn, k):
+    """An ``alternating_us`` entry: a callable that runs fn k times, and k (its steps)."""
+    return (lambda: [fn() for _ in range(k)]), k
+
+
+def section_chain(setup, cfg, out):
+    """The n-link chain's RK4 step of a whole ensemble against n: armlib.compiled.chain's
+    (a loop over the members inside the kernel) and armlib.chain's (numpy on the (N, 2n)
+    batch), with each one's growth in n, and a Python loop over the members calling
+    pinocchio's aba at a few n (skipped, with a line saying so, if pinocchio is missing)."""
+    from armlib import chain as ch
+    from armlib.compiled import chain as fast
+
+    n_members, steps, repeats = cfg["chain_N"], cfg["chain_steps"], cfg["repeats"]
+    dt = setup.scenario("free").dt
+    pin_version, pin_missing = _pinocchio()
+    rows = {}
+    for n in cfg["chain_links"]:
+        chain = bench_chain(n)
+        rng = np.random.default_rng(n)
+        x = np.concatenate([rng.uniform(-np.pi, np.pi, (n_members, n)),
+                            rng.uniform(-3.0, 3.0, (n_members, n))], -1)
+        tau = rng.normal(size=(3, n))
+        want = fast.rk4_chain(x, chain, dt, tau)  # the kernel loaded before the timing, too
+        fns = {"compiled": _steps(lambda c=chain, x=x, t=tau: fast.rk4_chain(x, c, dt, t),
+                                  steps["compiled"]),
+               "numpy": _steps(lambda c=chain, x=x, t=tau: ch.rk4_chain(x, c, dt, t),
+                               steps["numpy"])}
+        diff = {"numpy": float(np.abs(ch.rk4_chain(x, chain, dt, tau) - want).max())}
+        if pin_version is not None and n in cfg["chain_pinocchio_links"]:
+            model = pinocchio_model(chain)
+            data, b = model.createData(), chain.B_matrix
+            fns["pinocchio"] = _steps(lambda m=model, d=data, b=b, x=x, t=tau:
+                                      pinocchio_rk4(m, d, b, x, dt, t), steps["pinocchio"])
+            diff["pinocchio"] = float(np.abs(pinocchio_rk4(model, data, b, x, dt, tau)
+                                             - want).max())
+        r = alternating_us(fns, 1, repeats)
+        r["ratios"] = {f"{k}_over_compiled": r[k]["min_us"] / r["compiled"]["min_us"]
+                       for k in fns if k != "compiled"}
+        r["max_abs_diff_vs_compiled"] = diff
+        rows[n] = r
+    log_n = np.log(np.array(list(rows), dtype=float))
+    growth = {p: float(np.polyfit(log_n, np.log([r[p]["min_us"] for r in rows.values()]), 1)[0])
+              for p in ("compiled", "numpy")}
+    out["chain"] = {"N": n_members, "dt": dt, "links": list(rows),
+                    "pinocchio_links": [n for n in rows if "pinocchio" in rows[n]],
+                    "pinocchio": ({"version": pin_version} if pin_version is not None
+                                  else {"skipped": pin_missing}),
+                    "points": {str(n): r for n, r in rows.items()}, "growth_exponent": growth}
+    print(f"\nn-link chain, one RK4 step of N = {n_members} members (equal links, B = 0.05 I, "
+          "gravity, driven): compiled = armlib.compiled.chain.rk4_chain, numpy = "
+          "armlib.chain.rk4_chain on the batch, pinocchio = a Python loop over the members, "
+          "four aba each; alternating rounds, us per step, best (median)")
+    names = ("compiled", "numpy", "pinocchio")
+    print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
+          + "".join(f"{k + '/compiled':>20s}" for k in names[1:]))
+    for n, r in rows.items():
+        cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:8.1f})" if k in r else "-"
+                 for k in names]
+        ratios = [f"{r['ratios'][f'{k}_over_compiled']:.1f}x" if k in r else "-"
+                  for k in names[1:]]
+        print(f"{n:3d}" + "".join(f"{c:>22s}" for c in cells)
+              + "".join(f"{c:>20s}" for c in ratios))
+    print(f"growth in n (least-squares slope of log cost on log n, n = {min(rows)}..{max(rows)}): "
+          + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
+    if pin_version is None:
+        print(f"pinocchio: skipped, not importable ({pin_missing})")
+    else:
+        print(f"pinocchio {pin_version}; largest difference from compiled: "
+              + ", ".join(f"n = {n} {r['max_abs_diff_vs_compiled']['pinocchio']:.1e}"
+                          for n, r in rows.items() if "pinocchio" in r)
+              + "; numpy's: " + ", ".join(f"{r['max_abs_diff_vs_compiled']['numpy']:.1e}"
+                                          for r in rows.values()))
+
+
 # ------------------------------------------------------------------------ against DAPPER
 
 
@@ -806,6 +949,15 @@ def verdicts(out):
             check(f"online {m} step p99 <= {TARGET_ONLINE_P99_US:g} us with idle() between "
                   "steps", idle["p99_us"] <= TARGET_ONLINE_P99_US,
                   f"{idle['p99_us']:.1f} us (median {idle['median_us']:.1f})")
+    if "chain" in out and "7" in out["chain"]["points"]:
+        r = out["chain"]["points"]["7"]
+        if "pinocchio" in r:
+            got = r["ratios"]["pinocchio_over_compiled"]
+            check(f"chain RK4 compiled >= {TARGET_CHAIN_PINOCCHIO:g}x a Python loop over "
+                  f"pinocchio's aba (n = 7, N = {out['chain']['N']}, best round)",
+                  got >= TARGET_CHAIN_PINOCCHIO,
+                  f"{got:.1f}x ({r['pinocchio']['min_us']:.0f} us vs "
+                  f"{r['compiled']['min_us']:.0f} us per step)")
     if "explorer" in out:
         e = out["explorer"]
         worst = max(e["controls"].items(), key=lambda kv: kv[1]["median_s"])
@@ -830,6 +982,8 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50,
         "dapper": [(300, 200, True), (3000, 100, False)],
         "online_N": 300, "online_steps": 10_000, "online_loop": 10_000,
+        "chain_N": 300, "chain_links": [2, 3, 4, 7, 12, 16], "chain_pinocchio_links": [3, 7],
+        "chain_steps": {"compiled": 50, "numpy": 10, "pinocchio": 3},
         "explorer_repeats": 20, "explorer_duration": None,
         "pipeline_quick": False}
 QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
@@ -838,6 +992,8 @@ QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5,
          "dapper": [(30, 10, True)],
          "online_N": 30, "online_steps": 200, "online_loop": 100,
+         "chain_N": 30, "chain_links": [2, 3, 7], "chain_pinocchio_links": [3, 7],
+         "chain_steps": {"compiled": 2, "numpy": 1, "pinocchio": 1},
          "explorer_repeats": 2, "explorer_duration": 0.5,
          "pipeline_quick": True}
 
@@ -846,8 +1002,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
     ap.add_argument("--section", action="append",
-                    choices=["single", "scaling", "batch", "dapper", "online", "explorer",
-                             "pipeline"],
+                    choices=["single", "scaling", "batch", "dapper", "online", "chain",
+                             "explorer", "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
     ap.add_argument("--out", type=Path, default=ROOT / "reports" / "bench.json")
@@ -860,8 +1016,8 @@ def main(argv=None) -> int:
     cfg = dict(QUICK if a.quick else FULL)
     if a.repeats:
         cfg["repeats"] = a.repeats
-    sections = a.section or ["single", "scaling", "batch", "dapper", "online", "explorer",
-                             "pipeline"]
+    sections = a.section or ["single", "scaling", "batch", "dapper", "online", "chain",
+                             "explorer", "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
     warm_up(setup)
@@ -877,8 +1033,8 @@ def main(argv=None) -> int:
           f"{' (quick)' if a.quick else ''}")
     for name in sections:
         {"single": section_single, "scaling": section_scaling, "batch": section_batch,
-         "dapper": section_dapper, "online": section_online, "explorer": section_explorer,
-         "pipeline": section_pipeline}[name](setup, cfg, out)
+         "dapper": section_dapper, "online": section_online, "chain": section_chain,
+         "explorer": section_explorer, "pipeline": section_pipeline}[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start
     print()

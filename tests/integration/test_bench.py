@@ -6,6 +6,7 @@ build of its own: the same summary of the same kind of folder, a minute less of 
 
 import importlib.util
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -22,7 +23,7 @@ def _bench_module():
 
 def test_bench_quick_runs_and_writes_every_section(tmp_path):
     out = tmp_path / "bench.json"
-    sections = [a for s in ("single", "scaling", "batch", "dapper", "online")
+    sections = [a for s in ("single", "scaling", "batch", "dapper", "online", "chain")
                 for a in ("--section", s)]
     proc = subprocess.run([sys.executable, str(ROOT / "bench" / "bench.py"), "--quick",
                            *sections, "--out", str(out)], capture_output=True, text=True,
@@ -41,6 +42,24 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
         assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
         assert 0 <= row["loop"]["misses"] <= row["loop"]["steps"]
     assert any(t["target"].startswith("online enkf_sr step p99") for t in data["targets"])
+    chain = data["chain"]  # the n-link chain's RK4 step against n: compiled, numpy, pinocchio
+    assert chain["N"] > 0 and len(chain["links"]) >= 2
+    assert set(chain["points"]) == {str(n) for n in chain["links"]}
+    for row in chain["points"].values():
+        for path in ("compiled", "numpy"):
+            assert 0 < row[path]["min_us"] <= row[path]["median_us"] < math.inf
+        assert all(0 < v < math.inf for v in row["ratios"].values())
+        assert row["max_abs_diff_vs_compiled"]["numpy"] < 1e-12  # the same step
+    assert set(chain["growth_exponent"]) == {"compiled", "numpy"}
+    assert all(math.isfinite(g) for g in chain["growth_exponent"].values())
+    if importlib.util.find_spec("pinocchio"):  # a test dependency: its loop runs at n = 3 and 7
+        assert chain["pinocchio_links"] == [3, 7] and "version" in chain["pinocchio"]
+        for n in ("3", "7"):
+            row = chain["points"][n]
+            assert 0 < row["pinocchio"]["min_us"] < math.inf
+            assert 0 < row["ratios"]["pinocchio_over_compiled"] < math.inf
+            assert row["max_abs_diff_vs_compiled"]["pinocchio"] < 1e-10
+        assert any(t["target"].startswith("chain RK4 compiled") for t in data["targets"])
     assert "PASS" in proc.stdout or "FAIL" in proc.stdout
 
 
