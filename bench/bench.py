@@ -1,8 +1,8 @@
 """Benchmark of one assimilation step: armlib's compiled path against honest baselines.
 
     python bench/bench.py [--quick] [--out PATH]
-                          [--section single|scaling|batch|dapper|observations|online|explorer|
-                                     pipeline ...]
+                          [--section single|scaling|batch|dapper|observations|online|chain|
+                                     explorer|pipeline ...]
 
 The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps. Sections:
 
@@ -45,6 +45,14 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            ``idle()`` between the timed steps (the step without its normal draws), and the
            step's own CPU time (``time.thread_time_ns``, which stops while the process is
            preempted: on a loaded machine, what the latency would be on a free core).
+- chain:   the n-link chain's RK4 step of a whole ensemble (N = 300 members, equal links, driven)
+           against n = 2 .. 16: ``armlib.compiled.chain.rk4_chain`` (the loop over the members in
+           the kernel) and ``armlib.chain.rk4_chain`` (numpy on the (N, 2n) batch), each one's
+           growth exponent in n (the least-squares slope of log cost on log n), and at n = 3
+           and 7 a Python loop over the members calling pinocchio's ``aba`` (an RK4 of four
+           calls a member, the chain built joint by joint as the tests build it), its ratio to
+           the compiled step; alternating rounds. Optional: pinocchio (a test dependency)
+           missing, that part is skipped with a line saying so.
 - explorer: the explorer's update (``armlib.pipeline.explorer.View.update``, what one change of
            a control costs in ``make explore``: the controls checked, both methods run on one
            seed, the figure redrawn and rendered to PNG) end to end, 20 times per control
@@ -74,6 +82,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -86,7 +95,7 @@ from armlib.pipeline.paths import ROOT
 from armlib.scenario import first_guess, simulate
 
 sys.path.insert(0, str(ROOT))  # bench/ as a package, also when this file is loaded by path
-from bench import observations  # noqa: E402
+from bench import nlink, observations  # noqa: E402
 from bench.quick import write_quick_copy  # noqa: E402
 
 # The ensemble filters (those with a compiled kernel); the reference estimators (pf, ekf, ...)
@@ -810,6 +819,8 @@ def verdicts(out):
             check(f"online {m} step p99 <= {TARGET_ONLINE_P99_US:g} us with idle() between "
                   "steps", idle["p99_us"] <= TARGET_ONLINE_P99_US,
                   f"{idle['p99_us']:.1f} us (median {idle['median_us']:.1f})")
+    if "chain" in out:
+        nlink.verdicts(out, check)
     if "explorer" in out:
         e = out["explorer"]
         worst = max(e["controls"].items(), key=lambda kv: kv[1]["median_s"])
@@ -836,6 +847,8 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "B": 100, "batch_N": 300, "batch_steps": 200, "batch_numpy_steps": 50,
         "dapper": [(300, 200, True), (3000, 100, False)],
         "online_N": 300, "online_steps": 10_000, "online_loop": 10_000,
+        "chain_N": 300, "chain_links": [2, 3, 4, 7, 12, 16], "chain_pinocchio_links": [3, 7],
+        "chain_steps": {"compiled": 50, "numpy": 10, "pinocchio": 3},
         "explorer_repeats": 20, "explorer_duration": None,
         "observations": [16, 40], "observations_N": 40, "observations_steps": 100,
         "pipeline_quick": False}
@@ -845,6 +858,8 @@ QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "B": 4, "batch_N": 30, "batch_steps": 10, "batch_numpy_steps": 5,
          "dapper": [(30, 10, True)],
          "online_N": 30, "online_steps": 200, "online_loop": 100,
+         "chain_N": 30, "chain_links": [2, 3, 7], "chain_pinocchio_links": [3, 7],
+         "chain_steps": {"compiled": 2, "numpy": 1, "pinocchio": 1},
          "explorer_repeats": 2, "explorer_duration": 0.5,
          "observations": [4], "observations_N": 10, "observations_steps": 5,
          "pipeline_quick": True}
@@ -855,6 +870,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="tiny sizes, one repeat (CI)")
     ap.add_argument("--section", action="append",
                     choices=["single", "scaling", "batch", "dapper", "observations", "online",
+                             "chain",
                              "explorer", "pipeline"],
                     help="run only this section (repeatable); default: all")
     ap.add_argument("--repeats", type=int, help="override the number of repeats")
@@ -869,6 +885,7 @@ def main(argv=None) -> int:
     if a.repeats:
         cfg["repeats"] = a.repeats
     sections = a.section or ["single", "scaling", "batch", "dapper", "observations", "online",
+                             "chain",
                              "explorer", "pipeline"]
     setup = params.load(ROOT / "params")
     start = time.perf_counter()
@@ -883,12 +900,15 @@ def main(argv=None) -> int:
     print(f"armlib bench: assimilate(backend='numba'), "
           f"{compiled.threads.THREADS} threads, load average {os.getloadavg()[0]:.2f}"
           f"{' (quick)' if a.quick else ''}")
+    sections_by_name = {
+        "single": section_single, "scaling": section_scaling, "batch": section_batch,
+        "dapper": section_dapper, "online": section_online, "explorer": section_explorer,
+        "pipeline": section_pipeline,
+        "chain": partial(nlink.section_chain, alternating_us=alternating_us),
+        "observations": partial(observations.section_observations,
+                                alternating_us=alternating_us, dapper=_dapper)}
     for name in sections:
-        {"single": section_single, "scaling": section_scaling, "batch": section_batch,
-         "dapper": section_dapper, "online": section_online, "explorer": section_explorer,
-         "pipeline": section_pipeline,
-         "observations": lambda *a: observations.section_observations(
-             *a, alternating_us=alternating_us, dapper=_dapper)}[name](setup, cfg, out)
+        sections_by_name[name](setup, cfg, out)
     out["targets"] = verdicts(out)
     out["seconds"] = time.perf_counter() - start
     print()
