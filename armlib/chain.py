@@ -417,6 +417,16 @@ def rk4_work(theta):
             np.zeros(theta.shape, theta.dtype), np.zeros(theta.shape, theta.dtype))
 
 
+def rk4_stage_into(theta, omega, a, h, ts, ws, st, sw):
+    """A middle RK4 stage: st, sw += 2 (ws, a) (the last stage's velocity and acceleration,
+    weight 2), then the next stage's point ts = theta + h ws, ws = omega + h a (n, ...)."""
+    for i in range(theta.shape[0]):
+        st[i] = st[i] + 2.0 * ws[i]
+        sw[i] = sw[i] + 2.0 * a[i]
+        ts[i] = theta[i] + h * ws[i]
+        ws[i] = omega[i] + h * a[i]
+
+
 def rk4_into(m, L, Lg, I, B, gravity, theta, omega, tau, dt, work, theta_out,  # noqa: E741
              omega_out):
     """One classical RK4 step of eq. 1, link-first: theta, omega (n, ...) after dt into
@@ -437,17 +447,9 @@ def rk4_into(m, L, Lg, I, B, gravity, theta, omega, tau, dt, work, theta_out,  #
         ts[i] = theta[i] + half * omega[i]
         ws[i] = omega[i] + half * a[i]  # w2
     forward_dynamics_into(m, L, Lg, I, B, gravity, ts, ws, tau[1], fd, a)  # a2
-    for i in range(n):
-        st[i] = st[i] + 2.0 * ws[i]
-        sw[i] = sw[i] + 2.0 * a[i]
-        ts[i] = theta[i] + half * ws[i]
-        ws[i] = omega[i] + half * a[i]  # w3
+    rk4_stage_into(theta, omega, a, half, ts, ws, st, sw)  # w3
     forward_dynamics_into(m, L, Lg, I, B, gravity, ts, ws, tau[1], fd, a)  # a3
-    for i in range(n):
-        st[i] = st[i] + 2.0 * ws[i]
-        sw[i] = sw[i] + 2.0 * a[i]
-        ts[i] = theta[i] + dt * ws[i]
-        ws[i] = omega[i] + dt * a[i]  # w4
+    rk4_stage_into(theta, omega, a, dt, ts, ws, st, sw)  # w4
     forward_dynamics_into(m, L, Lg, I, B, gravity, ts, ws, tau[2], fd, a)  # a4
     sixth = dt / 6.0
     for i in range(n):
@@ -509,8 +511,8 @@ def hand_jacobian_links(L, theta):
 #: ``*_links`` forms that make their arrays and call them.
 LINK_FORMS = (frames_into, frames_links, rnea_into, rnea_links, crba_into, crba_links,
               coriolis_links, cholesky_solve_into, cholesky_solve_links, forward_dynamics_work,
-              forward_dynamics_into, forward_dynamics_links, rk4_work, rk4_into, rk4_links,
-              kinetic_energy_links, potential_energy_links, hand_jacobian_links)
+              forward_dynamics_into, forward_dynamics_links, rk4_work, rk4_stage_into, rk4_into,
+              rk4_links, kinetic_energy_links, potential_energy_links, hand_jacobian_links)
 
 
 # --- the public functions: batch first, (..., n) -----------------------------------------------
