@@ -45,6 +45,8 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            ``idle()`` between the timed steps (the step without its normal draws), and the
            step's own CPU time (``time.thread_time_ns``, which stops while the process is
            preempted: on a loaded machine, what the latency would be on a free core).
+           And the step's latency on the three-link human arm (params' ``human``, the compiled
+           chain RK4 as its transition): median, p99, max.
 - chain:   the n-link chain's RK4 step of a whole ensemble (N = 300 members, equal links, driven)
            against n = 2 .. 16: ``armlib.compiled.chain.rk4_chain`` (the loop over the members in
            the kernel) and ``armlib.chain.rk4_chain`` (numpy on the (N, 2n) batch), each one's
@@ -468,6 +470,40 @@ def _wait_until(t: float) -> None:
         pass
 
 
+def _online_three_links(setup, cfg):
+    """The online step's latency (median, p99, max over ``online_steps`` steps, us) on the
+    three-link human arm (params' ``human``, its free motion from rest at a bent posture, its
+    three angles measured, the compiled chain RK4 as the transition), per method."""
+    from armlib.chain import ChainTransition
+    from armlib.compiled.chain import rk4_chain
+    from armlib.online import Estimator
+    from armlib.scenario import Noise, make_free
+
+    n_members, steps = cfg["online_N"], cfg["online_steps"]
+    arm, dt = setup.human_arm, setup.dt
+    sc = make_free(arm, [0.3, 1.2, 0.2], [0.5, -0.5, 1.0], dt, (steps + 1) * dt)
+    noise = Noise.for_joints(arm.n)
+    truth_rng, filter_rng = generators(cfg["seed"])
+    truth = simulate(sc, noise, truth_rng)
+    transition = ChainTransition(arm, dt, None, rk4=rk4_chain)
+    rows = {}
+    for method in METHODS:
+        est = Estimator(method, transition, noise, n_members, copy.deepcopy(filter_rng),
+                        truth.z[0], backend="numba")
+        for k in range(min(50, steps)):  # warm
+            est.step(truth.z[1 + k])
+        est.reset()
+        lat = np.empty(steps)
+        for k in range(steps):
+            start = time.perf_counter_ns()
+            est.step(truth.z[1 + k])
+            lat[k] = (time.perf_counter_ns() - start) / 1e3
+        rows[method] = {"median_us": float(np.median(lat)),
+                        "p99_us": float(np.percentile(lat, 99)), "max_us": float(lat.max()),
+                        "steps": steps}
+    return {"links": arm.n, "N": n_members, "methods": rows}
+
+
 def section_online(setup, cfg, out):
     """The online estimator's latency per step and a simulated 1 kHz loop's deadline misses."""
     from armlib.online import Estimator
@@ -525,8 +561,9 @@ def section_online(setup, cfg, out):
                         "loop": {"rate_hz": 1 / period, "steps": loop_steps, "misses": misses,
                                  "late_starts": late_start,
                                  "worst_finish_after_tick_us": 1e6 * worst}}
+    three = _online_three_links(setup, cfg)
     out["online"] = {"N": n_members, "links": 2, "backend": "numba", "methods": rows,
-                     "load_avg": os.getloadavg()}
+                     "three_links": three, "load_avg": os.getloadavg()}
     print(f"\nonline estimator, Estimator(backend='numba').step(z), two links, N = {n_members}: "
           f"latency per step over {steps} steps (us), and a simulated 1 kHz loop of "
           f"{loop_steps} steps; load average {os.getloadavg()[0]:.2f} (cpu: the step's own CPU "
@@ -540,6 +577,9 @@ def section_online(setup, cfg, out):
               f"worst finish {lp['worst_finish_after_tick_us']:.0f} us after its tick")
         print(f"{method + ' step after idle()':22s}{idle['median_us']:9.1f}{idle['p99_us']:9.1f}"
               f"{idle['max_us']:10.1f}")
+    for method, r in out["online"]["three_links"]["methods"].items():
+        print(f"{method + ' step, 3 links':22s}{r['median_us']:9.1f}{r['p99_us']:9.1f}"
+              f"{r['max_us']:10.1f}   (the human arm, compiled chain RK4)")
 
 
 # ------------------------------------------------------------------------ the explorer

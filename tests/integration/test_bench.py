@@ -43,6 +43,10 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
         assert 0 < row["median_us"] <= row["p99_us"] <= row["max_us"]
         assert 0 <= row["loop"]["misses"] <= row["loop"]["steps"]
     assert any(t["target"].startswith("online enkf_sr step p99") for t in data["targets"])
+    three = data["online"]["three_links"]  # the same estimator on the three-link human arm
+    assert three["links"] == 3 and set(three["methods"]) == {"enkf", "enkf_sr"}
+    assert all(0 < r["median_us"] <= r["p99_us"] <= r["max_us"]
+               for r in three["methods"].values())
     for m, row in data["observations"]["points"].items():  # the analyses at a larger m
         assert {"numpy_enkf", "numpy_enkf_sr", "numba_enkf", "numba_enkf_sr",
                 "plain_enkf"} <= set(row), m
