@@ -186,12 +186,13 @@ def analysis_enkf_sr(
     return new_mean[..., None, :] + (a - s @ tmat)                 # eqs. 33-34
 
 
-def check_sampled_rank(n_members: int, m: int) -> None:
-    """enkf_sr's sampled C = S S^T + E E^T (eq. 28, E the perturbations) has rank at most
-    2 (N - 1): with fewer than ceil(m / 2) + 1 members it is singular at every step. Raises a
-    one-line ValueError saying so and naming the exact form; we do not truncate C's inverse
-    (as Evensen 2004 does), which would change the paper's filter where it fails."""
-    if 2 * (n_members - 1) < m:
+def check_sampled_rank(analysis: Analysis, n_members: int, m: int, exact_obs_cov: bool) -> None:
+    """For enkf_sr with the sampled C = S S^T + E E^T (eq. 28, E the perturbations): C has
+    rank at most 2 (N - 1), so with fewer than ceil(m / 2) + 1 members it is singular at every
+    step. Raises a one-line ValueError saying so and naming the exact form; we do not truncate
+    C's inverse (as Evensen 2004 does), which would change the paper's filter where it fails.
+    Any other ``analysis``, or the exact form, passes."""
+    if analysis is analysis_enkf_sr and not exact_obs_cov and 2 * (n_members - 1) < m:
         raise ValueError(
             f"enkf_sr with the sampled C = S S^T + E E^T (eq. 28): {n_members} members give it "
             f"rank at most 2 (N - 1) = {2 * (n_members - 1)} < {m} observations, so it is "

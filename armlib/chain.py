@@ -62,6 +62,7 @@ __all__ = [
     "kinetic_energy",
     "mass_matrix",
     "potential_energy",
+    "rk4_arguments",
     "rk4_chain",
 ]
 
@@ -626,6 +627,18 @@ def hand_jacobian(chain: Chain, theta: np.ndarray) -> np.ndarray:
     return np.stack([_batch_last(jx, 1), _batch_last(jy, 1)], -2)
 
 
+def rk4_arguments(chain: Chain, x: np.ndarray, tau: np.ndarray | None) -> np.ndarray:
+    """An RK4 step's arguments checked: x (..., 2n) (a one-line ValueError otherwise) and the
+    stage torques, tau (3, n) or None, as a C-contiguous float (3, n) array (zeros for None)."""
+    n = chain.n
+    if x.shape[-1:] != (2 * n,):
+        raise ValueError(f"the {n}-link chain's state is (..., {2 * n}), got {x.shape}")
+    stages = np.zeros((3, n)) if tau is None else np.ascontiguousarray(tau, dtype=float)
+    if stages.shape != (3, n):
+        raise ValueError(f"tau must be (3, {n}) (the RK4 stage torques), got {stages.shape}")
+    return stages
+
+
 def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = None) -> np.ndarray:
     """One RK4 step of the chain for states x (..., 2n) = (theta, omega), numpy.
 
@@ -635,11 +648,7 @@ def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = N
     """
     n = chain.n
     x = np.asarray(x, dtype=complex if np.iscomplexobj(x) else float)
-    if x.shape[-1:] != (2 * n,):
-        raise ValueError(f"the {n}-link chain's state is (..., {2 * n}), got {x.shape}")
-    stages = np.zeros((3, n)) if tau is None else np.asarray(tau, dtype=float)
-    if stages.shape != (3, n):
-        raise ValueError(f"tau must be (3, {n}) (the RK4 stage torques), got {stages.shape}")
+    stages = rk4_arguments(chain, x, tau)
     th, w = _links(chain, x[..., :n], x[..., n:])
     m, L, Lg, I = chain.arrays()  # noqa: E741
     t, v = rk4_links(m, L, Lg, I, chain.B_matrix, chain.gravity, th, w, stages.astype(x.dtype),

@@ -22,7 +22,7 @@ noise and the per-step path (``armlib.assimilation``) and the exact ``kalman_fil
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -131,9 +131,9 @@ def assimilate(
     backends.check(backend)
     if whole_run not in (None, False, True):
         raise ValueError(f"whole_run must be None, False or True, got {whole_run!r}")
-    post = _post_analysis(spec, inflation, rotate)
+    post_analysis = _check_post_analysis(spec, inflation, rotate)
     if spec.run is not None:
-        if post is not None:
+        if post_analysis:
             raise ValueError(f"inflation and rotate apply to the ensemble filters, not to "
                              f"{spec.name!r}")
         if whole_run is False:
@@ -143,13 +143,14 @@ def assimilate(
                         keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov,
                         backend=backend)
     problem = checked_problem(ensemble, observations, H, Q, R, rng)
-    if spec.analysis is analysis_enkf_sr and not exact_obs_cov:
-        check_sampled_rank(problem.ensemble.shape[-2], problem.H.shape[0])
-    if post is not None:
+    check_sampled_rank(spec.analysis, problem.ensemble.shape[-2], problem.H.shape[0],
+                       exact_obs_cov)
+    post = None
+    if post_analysis:
         if whole_run:
             raise ValueError("whole_run=True: inflation and rotate run on the per-step loop")
         whole_run = False
-        post = post(problem.rngs)
+        post = PostAnalysis(inflation, [g.spawn(1)[0] for g in problem.rngs] if rotate else None)
     if whole_run is not False:
         whole = backends.whole_run(backend)
         out = None if whole is None else whole(
@@ -169,10 +170,9 @@ def assimilate(
     return step_loop(spec, step, problem, keep_ensembles=keep_ensembles, post=post)
 
 
-def _post_analysis(spec: Method, inflation: float, rotate: bool
-                   ) -> Callable[[list[np.random.Generator]], PostAnalysis] | None:
-    """The checked inflation and rotation options: None if both are off, else a maker of the
-    PostAnalysis from the batch members' Generators. Raises ValueError in one line."""
+def _check_post_analysis(spec: Method, inflation: float, rotate: bool) -> bool:
+    """Whether inflation or rotation is asked for, the options checked (a one-line ValueError
+    if they do not fit)."""
     if isinstance(inflation, bool) or not isinstance(inflation, int | float | np.floating) \
             or not np.isfinite(inflation) or inflation < 1.0:
         raise ValueError(f"inflation must be a finite number >= 1 (1: none), got {inflation!r}")
@@ -181,7 +181,4 @@ def _post_analysis(spec: Method, inflation: float, rotate: bool
     if rotate and spec.analysis is not analysis_enkf_sr:
         raise ValueError(f"rotate applies to enkf_sr (the square-root filter), not to "
                          f"{spec.name!r}")
-    if inflation == 1.0 and not rotate:
-        return None
-    return lambda rngs: PostAnalysis(inflation, [g.spawn(1)[0] for g in rngs] if rotate
-                                     else None)
+    return inflation != 1.0 or rotate

@@ -16,6 +16,7 @@ As DAPPER's ``post_process``: x <- xbar + rho Omega A, A the anomalies (N, n) of
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,19 +24,29 @@ import numpy as np
 __all__ = ["PostAnalysis", "mean_preserving_rotation"]
 
 
+@functools.cache
+def _helmert(n_members: int) -> np.ndarray:
+    """V (N - 1, N): the Helmert rows, orthonormal and orthogonal to 1 (scipy's), made once."""
+    from scipy.linalg import helmert
+
+    return helmert(n_members)
+
+
+def _haar(n_members: int, rng: np.random.Generator) -> np.ndarray:
+    """A Haar-random orthogonal Q (N - 1, N - 1) (scipy's ortho_group; a random sign for N = 2)."""
+    if n_members == 2:
+        return np.array([[rng.choice([-1.0, 1.0])]])
+    from scipy.stats import ortho_group  # scipy.stats costs a second to import: only when used
+
+    return ortho_group.rvs(n_members - 1, random_state=rng)
+
+
 def mean_preserving_rotation(n_members: int, rng: np.random.Generator) -> np.ndarray:
     """A random orthogonal Omega (N, N) with Omega 1 = 1, uniformly (Haar) distributed among
     them: Omega = 1 1^T / N + V^T Q V, V (N - 1, N) the Helmert rows (orthonormal and
-    orthogonal to 1) and Q a Haar-random orthogonal (N - 1, N - 1) (scipy's ortho_group)."""
-    from scipy.linalg import helmert  # scipy.stats costs a second to import: only when used
-    from scipy.stats import ortho_group
-
-    v = helmert(n_members)
-    if n_members == 2:
-        q = np.array([[rng.choice([-1.0, 1.0])]])
-    else:
-        q = ortho_group.rvs(n_members - 1, random_state=rng)
-    return np.full((n_members, n_members), 1.0 / n_members) + v.T @ q @ v
+    orthogonal to 1) and Q a Haar-random orthogonal (N - 1, N - 1)."""
+    v = _helmert(n_members)
+    return np.full((n_members, n_members), 1.0 / n_members) + v.T @ _haar(n_members, rng) @ v
 
 
 class PostAnalysis:
@@ -43,7 +54,9 @@ class PostAnalysis:
 
     ``PostAnalysis(inflation, rotation_rngs)``: ``rotation_rngs`` one Generator per batch
     member (flattened batch order) for the rotations, or None for none. Calling it on an
-    analysed ensemble and its spread returns both after the treatment.
+    analysed ensemble and its spread returns both after the treatment. The rotation is applied
+    as V^T (Q (V A)) (the anomalies A sum to zero over the members, so 1 1^T A / N = 0): no
+    N x N matrix is formed beyond Q.
     """
 
     def __init__(self, inflation: float = 1.0,
@@ -57,8 +70,8 @@ class PostAnalysis:
         anomalies = self.inflation * (ensemble - mean)
         if self.rotation_rngs is not None:
             n_members, n = ensemble.shape[-2:]
+            v = _helmert(n_members)
             flat = anomalies.reshape(-1, n_members, n)
-            omegas = np.stack([mean_preserving_rotation(n_members, g)
-                               for g in self.rotation_rngs])
-            anomalies = (omegas @ flat).reshape(anomalies.shape)
+            q = np.stack([_haar(n_members, g) for g in self.rotation_rngs])
+            anomalies = (v.T @ (q @ (v @ flat))).reshape(anomalies.shape)
         return mean + anomalies, self.inflation * spread

@@ -58,7 +58,7 @@ from typing import NamedTuple
 import numpy as np
 
 from armlib import backends
-from armlib.analysis import analysis_enkf_sr, check_sampled_rank
+from armlib.analysis import check_sampled_rank
 from armlib.arm import ArmTransition
 from armlib.assimilation import NoiseStream, Transition, checked_problem
 from armlib.filters import method_entry
@@ -137,8 +137,7 @@ class Estimator:
             problem = checked_problem(ensemble, np.empty((0, self.m)), H, noise.Q, noise.R,
                                       rng)
             self._problem = problem
-            if self.spec.analysis is analysis_enkf_sr and not exact_obs_cov:
-                check_sampled_rank(n_members, problem.H.shape[0])
+            check_sampled_rank(self.spec.analysis, n_members, problem.H.shape[0], exact_obs_cov)
             self._step = backends.step_factory(backend)(
                 self.spec, transition, problem.H, problem.R, exact_obs_cov=exact_obs_cov)
             normals = backends.normals(backend)  # numpy's normals, drawn faster in numba

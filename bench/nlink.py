@@ -21,8 +21,9 @@ def bench_chain(n):
 
 
 def pinocchio_model(chain):
-    """The chain built in pinocchio joint by joint (revolute about z), as
-    tests/unit/test_chain_reference.py builds it for its cross-checks."""
+    """The chain built in pinocchio joint by joint (revolute about z, no URDF); the inertia
+    about x and y does not enter a motion about z. tests/unit/test_chain_reference.py checks
+    armlib.chain against this model (CRBA, RNEA, Coriolis, gravity, ABA, n = 2..20)."""
     import pinocchio as pin
 
     model, parent = pin.Model(), 0

@@ -19,14 +19,19 @@ DURATION = 1.0  # s: 100 steps
 STEPS = 100
 
 
+def bench_module(name: str):
+    """The module bench/<name>.py, imported by its path (the tests do not put the checkout on
+    sys.path)."""
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", ROOT / "bench" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def tiny_params(folder: Path) -> Path:
     """A copy of params/ with a few dozen members and a handful of seeds: bench/quick.py's, as
-    ``make bench`` runs it (imported by its path: the tests do not put the checkout on
-    sys.path)."""
-    spec = importlib.util.spec_from_file_location("bench_quick", ROOT / "bench" / "quick.py")
-    quick = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(quick)
-    return quick.write_quick_copy(ROOT / "params", folder)
+    ``make bench`` runs it."""
+    return bench_module("quick").write_quick_copy(ROOT / "params", folder)
 
 
 def smallest_params(folder: Path) -> Path:

@@ -100,11 +100,7 @@ def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = N
     if np.iscomplexobj(x):
         raise ValueError("the compiled rk4_chain takes real states; armlib.chain.rk4_chain "
                          "takes complex ones (complex-step derivatives)")
-    if x.shape[-1:] != (2 * n,):
-        raise ValueError(f"the {n}-link chain's state is (..., {2 * n}), got {x.shape}")
-    stages = np.zeros((3, n)) if tau is None else np.ascontiguousarray(tau, dtype=float)
-    if stages.shape != (3, n):
-        raise ValueError(f"tau must be (3, {n}) (the RK4 stage torques), got {stages.shape}")
+    stages = maths.rk4_arguments(chain, x, tau)
     rows = np.ascontiguousarray(x.reshape(-1, 2 * n), dtype=float)
     out = _rk4_rows(*_parameters(chain), float(chain.gravity), rows, stages, float(dt))
     return out.reshape(x.shape)

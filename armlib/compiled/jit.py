@@ -26,6 +26,8 @@ for _fn in (arm.accelerations, arm.arm_derivative, arm.rk4_arm_scalar, analysis.
             algebra.innovation, algebra.analysed_mean, algebra.enkf_gain, algebra.sr_whitened,
             algebra.shrink_weight, algebra.sr_weights):
     register_jitable(inline="always", error_model="numpy")(_fn)
+for _fn in chain.LINK_FORMS:
+    register_jitable(error_model="numpy")(_fn)
 
 
 @overload(algebra.matmul, inline="always")
@@ -58,8 +60,6 @@ def _matvec(a, x):
             out[r] = acc
         return out
     return impl
-for _fn in chain.LINK_FORMS:
-    register_jitable(error_model="numpy")(_fn)
 
 _READY: set = set()
 _LOCK = threading.Lock()

@@ -11,14 +11,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from helpers import bench_module
+
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _bench_module():
-    spec = importlib.util.spec_from_file_location("bench", ROOT / "bench" / "bench.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_bench_quick_runs_and_writes_every_section(tmp_path):
@@ -75,7 +70,7 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
 
 def test_bench_pipeline_summary_of_a_build(built, capsys):
     _, out, _ = built
-    summary = _bench_module().pipeline_summary(out, 60.0, 1.0, quick=True)
+    summary = bench_module("bench").pipeline_summary(out, 60.0, 1.0, quick=True)
     split = summary["work_seconds"]
     assert split["simulation and filtering"] > 0 and split["report rendering"] > 0
     assert split["kernel start-up and papermill"] > 0

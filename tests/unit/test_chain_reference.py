@@ -4,6 +4,7 @@ of the 3-link arm with sympy.physics.mechanics, and numba compiling its link-fir
 
 import numpy as np
 import pytest
+from helpers import bench_module
 from test_chain import random_chain
 
 from armlib import chain as ch
@@ -11,22 +12,9 @@ from armlib import chain as ch
 pin = pytest.importorskip("pinocchio")
 
 
-def pinocchio_model(chain: ch.Chain):
-    """The same chain built in pinocchio, joint by joint (revolute about z), no URDF."""
-    model = pin.Model()
-    parent = 0
-    for i in range(chain.n):
-        placement = (pin.SE3.Identity() if i == 0
-                     else pin.SE3(np.eye(3), np.array([chain.L[i - 1], 0.0, 0.0])))
-        jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
-        # the inertia about x and y does not enter a motion about z; any positive value
-        inertia = pin.Inertia(chain.m[i], np.array([chain.Lg[i], 0.0, 0.0]),
-                              np.diag([1.0, 1.0, chain.I[i]]))
-        model.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-        parent = jid
-    model.gravity = (pin.Motion.Zero() if chain.gravity == 0.0
-                     else pin.Motion(np.array([0.0, -chain.gravity, 0.0]), np.zeros(3)))
-    return model
+#: The chain built in pinocchio joint by joint (revolute about z, no URDF): bench/nlink.py's
+#: builder, the one the bench times, so that the bench's chain is the one checked here.
+pinocchio_model = bench_module("nlink").pinocchio_model
 
 
 def error(a, b) -> float:
