@@ -63,15 +63,17 @@ class Noise:
     guess_sigma: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05, 1.0, 1.0]))
 
     @classmethod
-    def for_joints(cls, n: int) -> Noise:
-        """The defaults for an arm of n joints, state (2n,): its n angles measured (H = [I 0],
-        R = 2.5e-5 I, sigma 0.005 rad), Q = 1e-6 on the velocities only, the first guess' spread
-        0.05 rad and 1 rad/s. ``Noise.for_joints(2)`` equals ``Noise()``."""
+    def for_joints(cls, n: int, r_sd: float = 0.005, q_sd: float = 0.001,
+                   theta_sd: float = 0.05, omega_sd: float = 1.0) -> Noise:
+        """The noise of an arm of n joints, state (2n,): its n angles measured (H = [I 0],
+        R = r_sd^2 I, rad), Q = q_sd^2 on the velocities only ((rad/s)^2 per step), the first
+        guess' spread theta_sd (rad) and omega_sd (rad/s). The defaults are noise.yaml's:
+        ``Noise.for_joints(2)`` equals ``Noise()``."""
         if not isinstance(n, int) or n < 1:
             raise ValueError(f"Noise.for_joints: n must be a positive int, got {n!r}")
         zeros, ones = np.zeros(n), np.ones(n)
-        return cls(np.eye(n, 2 * n), np.diag(np.r_[zeros, 1e-6 * ones]), 2.5e-5 * np.eye(n),
-                   np.r_[0.05 * ones, ones])
+        return cls(np.eye(n, 2 * n), np.diag(np.r_[zeros, q_sd**2 * ones]), r_sd**2 * np.eye(n),
+                   np.r_[theta_sd * ones, omega_sd * ones])
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,6 +106,15 @@ class Scenario:
         if isinstance(self.arm, Chain):
             return ChainTransition(self.arm, self.dt, self.tau_stages)
         return ArmTransition(self.arm, self.dt, self.tau_stages)
+
+    def transition_on(self, backend: str) -> ArmTransition | ChainTransition:
+        """``transition`` as the filters of ``backend`` run it: a chain's with the backend's
+        RK4 (``backends.chain_rk4``: the compiled one for "numba", the same to rounding); the
+        two-link arm's as it is (each backend's filter step recognizes an ArmTransition)."""
+        if isinstance(self.arm, Chain):
+            return ChainTransition(self.arm, self.dt, self.tau_stages,
+                                   rk4=backends.chain_rk4(backend))
+        return self.transition
 
 
 def make_free(arm: Arm | Chain, theta0: Sequence[float], omega0: Sequence[float], dt: float,

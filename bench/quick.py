@@ -41,7 +41,13 @@ STUDY = (("study", "ensemble_sizes", [20, 30]),
          ("references", "ensemble_size", 20),
          ("references", "seeds", 5),
          ("references", "pf_particles", [30, 100]),
-         ("references", "pf_seeds", 3))
+         ("references", "pf_seeds", 3),
+         ("dof", "links", [3]),
+         ("dof", "ensemble_sizes", [5, 20]),
+         ("dof", "seeds", 3),
+         ("dof", "tuning_seeds", 1),
+         ("dof", "inflation", [1.0, 1.1]),
+         ("dof", "burn_in", 0.2))
 
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:

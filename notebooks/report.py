@@ -35,12 +35,15 @@ timing_dir = None         # None: REPORTS/timing
 study_dir = None          # None: REPORTS/study
 study = []                # study execution folders; [] means every folder in study_dir
 calibration_dir = None    # None: REPORTS/calibration
+dof_dir = None            # None: REPORTS/dof
+dof = []                  # multi-DOF execution folders; [] means every folder in dof_dir
 output_dir = None         # None: REPORTS/explore/report (a hand-run report never touches make's)
 execution = {}            # how the pipeline ran the executions (set by the pipeline)
 inputs_hash = ""
 
 # %%
 # %matplotlib inline
+import dataclasses
 import json
 from pathlib import Path
 
@@ -50,6 +53,8 @@ from IPython.display import HTML, display
 from armlib.pipeline import (
     artifacts,
     claims,
+    dofreport,
+    dofstudy,
     figures,
     maps,
     params,
@@ -86,11 +91,18 @@ refs = setup.references
 pf_cell = ("pf", max(refs.pf_particles))
 ref_cells = [(m, refs.ensemble_size) for m in refs.methods] + [pf_cell]
 d = params.default_point(setup)
+dof_dir = Path(dof_dir) if dof_dir else reports_dir / "dof"
+dofs = results.read_dofs(dof_dir, dof)
+dof_summaries = dofstudy.point_summaries(dofs)
+dof_verdicts = [v for stage in dofreport.STAGES for v in dofstudy.sr_verdicts(dofs, stage)]
+dg = setup.dof
 fitted = [(pc.method, pc.ensemble_size) for pc in results.paper_cells(setup.paper)
           if results.cell_name(pc.method, pc.ensemble_size) == setup.calibration.targets]
 lines = summary({"default": mcs} | ({"calibrated": cal.cells} if cal else {}), setup.paper,
                 pairing, points, cal.fit if cal else None, ref_cells, pf_cell,
                 study=study_pairing, fitted=fitted)
+lines += dofreport.summary_lines(dof_summaries, dof_verdicts, dg.methods, dg.reference,
+                                 dg.within, table_sizes)
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())} Monte Carlo "
              f"executions: {', '.join(mcs.names())}; {len(points)} study grid points</p>"))
 
@@ -290,6 +302,39 @@ if "reach" in scenarios:
     plt.show()
 
 # %% [markdown]
+# ## Multi-DOF: where EnKF-SR's advantage appears as the state grows
+#
+# The paper's title promises a multi-DOF arm, and its claim (EnKF-SR more accurate than EnKF)
+# cannot show at two joints with 200-300 members: both filters are saturated there. Ensemble
+# filters differ where the ensemble is not much larger than the state (Whitaker & Hamill 2002;
+# Sakov & Oke 2008). So the same estimation problem on an n-link arm: the chain family of
+# `params/arm.yaml` (n uniform links, the paper arm's total mass and length), released free from
+# the free scenario's start spread over the links, its n angles measured with noise.yaml's
+# noise, every ensemble size N > n of `params/study.yaml`'s `dof` section. Each filter runs
+# untuned (no inflation: the paper's filters) and with its multiplicative inflation tuned per
+# point on separate seeds (as DAPPER's `basic_3a` example does), so that neither loses to a
+# setting that suits the other; the UKF on the same seeds is the yardstick. The velocity RMSE
+# is the root mean square over the n joints after the burn-in.
+
+# %%
+if dofs:
+    found_sizes = sorted({s.ensemble_size for s in dof_summaries if s.method in dg.methods})
+    found_links = [x.links for x in dofs]
+    dofreport.headline_figure(dof_summaries, dg.methods, dg.reference, dg.within, found_sizes)
+    plt.show()
+    dofreport.verdict_figure(dof_verdicts, found_links, found_sizes)
+    plt.show()
+    display(HTML(dofreport.dof_table(dof_summaries, dof_verdicts, dg.methods, dg.reference)))
+    display(HTML(f"<p>{len(dofs)} executions (n = {', '.join(map(str, found_links))}), "
+                 f"{dg.seeds} test seeds per point (the inflation tuned on {dg.tuning_seeds} "
+                 f"others over the factors {', '.join(f'{f:g}' for f in dg.inflation)}), "
+                 f"{dofs[0].steps} steps of {dofs[0].dt:g} s, the burn-in "
+                 f"{dofs[0].burn_in_steps} steps; a run diverged when its filter failed or its "
+                 f"velocity RMSE after the burn-in exceeded {dg.divergence:g} rad/s.</p>"))
+else:
+    display(HTML("<p>No multi-DOF results yet.</p>"))
+
+# %% [markdown]
 # ## Set-up: every parameter, from the paper or assumed
 #
 # From `params/`. The paper gives the model's structure (eqs. 1-34) and Table 1's ensemble sizes;
@@ -362,4 +407,7 @@ artifacts.write_json(Path(output_dir) / "report.json", {
     "verdicts": {"free": rows(verdicts),
                  **({"reach": rows(reach_verdicts)} if "reach" in scenarios else {})},
     "burn_in_verdicts": rows(burn_verdicts), "calibrated_verdicts": rows(cal_verdicts),
-    "summary": lines, "study_points": len(points)})
+    "summary": lines, "study_points": len(points),
+    "dof": {"headline": dofreport.headline_numbers(dof_summaries, dg.methods, dg.reference,
+                                                   dg.within),
+            "verdicts": [dataclasses.asdict(v) for v in dof_verdicts]}})

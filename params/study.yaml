@@ -33,3 +33,21 @@ references:
   seeds:         {value: 100, unit: runs, source: "assumed: the Table 1 seeds"}
   pf_particles:  {value: [1000, 3000, 6000, 12000], unit: particles, source: "assumed: the particle filter's convergence, in the default and the calibrated set-up (the report tests its plateau from the second-largest count to the largest); Table 1 uses the largest. Measured on 10 seeds: in the calibrated set-up the mean RMSE after the burn-in still fell by 6-9 % from 3000 to 6000 particles, and moved by at most 3 % from 6000 to 12000"}
   pf_seeds:      {value: 10, unit: runs, source: "assumed: the first seeds of Table 1 (the particle filter costs about 20 times an EnKF at 3000 particles, and its cost grows with the count: fewer seeds keep the build's time)"}
+# The multi-DOF study (docs/setup.md, "The multi-DOF study"): arm.yaml's chain family at n links,
+# released free (tau = 0) from scenario.yaml's free start spread over the links (the shoulder at
+# free.theta0[0], the other joints sharing free.theta0[1] evenly; the joints' velocities
+# free.omega0[0], free.omega0[1], free.omega0[0], ... in turn), its n angles measured with
+# noise.yaml's noise levels. At each (n, N) with N > n: each method on its own seeds after its
+# inflation is tuned on separate seeds, and untuned (the paper's filters have no inflation).
+dof:
+  links:          {value: [2, 3, 4, 6, 8, 12, 16], unit: links, source: "assumed: from the paper's two joints up to a state of 32, where 5-20 members are fewer than the state"}
+  ensemble_sizes: {value: [5, 10, 20, 50, 100, 200, 300], unit: members, source: "assumed: roughly log-spaced up to the paper's 200 and 300; at n links only the sizes N > n run (the sampled square root's innovation covariance has rank at most N - 1 and needs N > n observations)"}
+  methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
+  reference:      {value: ukf, unit: "1", source: "assumed: the unscented Kalman filter, the ensemble filters' limit for a nearly linear, nearly Gaussian problem (the headline's yardstick)"}
+  seeds:          {value: 6, unit: runs, source: "assumed: test seeds per point, first_seed (runs.yaml) onwards, shared by both methods and the reference (paired); few, since the paired differences' spread is small beside the seeds' own"}
+  tuning_seeds:   {value: 2, unit: runs, source: "assumed: seeds the inflation is tuned on, from first_seed + 100000: never the test seeds (DAPPER's basic_3a tunes the same way)"}
+  inflation:      {value: [1.0, 1.03, 1.1, 1.3], unit: "1", source: "assumed: multiplicative inflation of the analysed anomalies tried per method and point, 1 (none) first"}
+  duration:       {value: 2.0, unit: s, source: "assumed: 200 steps at scenario.yaml's dt; the study's runs are short to keep the warm rebuild's budget (the free arm's transient is over within the burn-in)"}
+  burn_in:        {value: 0.5, unit: s, source: "assumed: the RMSE after the burn-in starts here (the transient from the first guess' zero velocities is over within a tenth of a second at two links)"}
+  divergence:     {value: 0.1, unit: rad/s, source: "assumed: a run diverged when its filter raises a FilterError or its velocities' RMSE after the burn-in exceeds this: twenty times a converged filter's (about 0.005 rad/s), a tenth of the initial velocities"}
+  within:         {value: 0.05, unit: "1", source: "assumed: the headline counts a method's mean velocity RMSE after the burn-in as the reference's when within this fraction of it"}

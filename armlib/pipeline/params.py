@@ -51,10 +51,10 @@ from armlib.pipeline.schema import (
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
 __all__ = ["DEFAULT_FOLDER", "MAX_STEPS", "SCENARIOS", "SECTIONS", "CalibrationOptions",
-           "FilterOptions", "Limits", "MonteCarlo", "MonteCarloOptions", "ParamsError", "Point",
-           "RecordingOptions", "References", "Run", "Setup", "StudyGrid", "Sweep", "Table1",
-           "check_duration", "check_run", "default_point", "load", "section_values", "study_points",
-           "variant"]
+           "DofGrid", "FilterOptions", "Limits", "MonteCarlo", "MonteCarloOptions",
+           "ParamsError", "Point", "RecordingOptions", "References", "Run", "Setup",
+           "StudyGrid", "Sweep", "Table1", "check_duration", "check_run", "default_point",
+           "load", "section_values", "study_points", "variant"]
 
 
 @dataclass(frozen=True)
@@ -193,6 +193,29 @@ class CalibrationOptions:
 
 
 @dataclass(frozen=True)
+class DofGrid:
+    """study.yaml ``dof``: the multi-DOF study's numbers of links and ensemble sizes (a point
+    runs where N > n), its methods and reference, test and tuning seeds, the inflation factors
+    tried (1 first), its horizon and burn-in, the divergence bound and the headline's margin."""
+
+    links: tuple[int, ...]
+    ensemble_sizes: tuple[int, ...]  # members
+    methods: tuple[str, ...]
+    reference: str
+    seeds: int  # runs
+    tuning_seeds: int  # runs
+    inflation: tuple[float, ...]
+    duration: float  # s
+    burn_in: float  # s
+    divergence: float  # rad/s
+    within: float
+
+    def sizes(self, n: int) -> tuple[int, ...]:
+        """The ensemble sizes run at n links: those above n."""
+        return tuple(size for size in self.ensemble_sizes if size > n)
+
+
+@dataclass(frozen=True)
 class References:
     """study.yaml ``references``: the reference estimators (ekf, ukf, baseline) at one size and
     seed count, and the particle filter's particle counts and seeds."""
@@ -212,6 +235,7 @@ SECTIONS: dict[str, dict[str, tuple[str, type]]] = {
                   "sweep": ("sweep", Sweep), "limits": ("limits", Limits)},
     "study.yaml": {"study": ("study_grid", StudyGrid),
                    "calibration": ("calibration", CalibrationOptions),
+                   "dof": ("dof", DofGrid),
                    "references": ("references", References)},
 }
 
@@ -238,7 +262,7 @@ class Setup:
     ``duration`` (s), ``scenario_args`` (scenario -> its keys) and ``scenario(name)``;
     noise.yaml: ``noise``; runs.yaml: ``table1``, ``filter``, ``recording``,
     ``monte_carlo_options``, ``sweep``, ``limits``; study.yaml: ``study_grid``,
-    ``calibration``, ``references``; paper.yaml: ``paper`` (as read). The executions they
+    ``calibration``, ``dof``, ``references``; paper.yaml: ``paper`` (as read). The executions they
     make: ``runs`` (the single runs) and ``monte_carlo``. ``raw`` is every file as read (the
     set-up table shows its values as written).
     """
@@ -261,6 +285,7 @@ class Setup:
     limits: Limits
     study_grid: StudyGrid
     calibration: CalibrationOptions
+    dof: DofGrid
     references: References
     paper: dict[str, Any]
     table: tuple[dict[str, str], ...] = field(default=())

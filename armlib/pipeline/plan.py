@@ -14,12 +14,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armlib.pipeline import artifacts, params, paths
+from armlib.pipeline import artifacts, dofgrid, params, paths
 from armlib.pipeline.sources import code_hash
 
 ROOT, NOTEBOOKS, TEMPLATES = paths.ROOT, paths.NOTEBOOKS, paths.TEMPLATES
 
-__all__ = ["NOTEBOOKS", "ROOT", "TEMPLATES", "Job", "calibration_parameters", "jobs",
+__all__ = ["NOTEBOOKS", "ROOT", "TEMPLATES", "Job", "calibration_parameters", "dof_parameters",
+           "jobs",
            "notebook_hash", "reference_cells", "report_job", "study_groups"]
 
 
@@ -77,6 +78,11 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     # the calibration first: the longest execution, and one the others need not wait for
     add("calibration", NOTEBOOKS / "calibration.py", calibration_parameters(setup),
         "calibration")
+    # the multi-DOF study next, its longest (most links) first
+    dof_model = ("arm.yaml:chain", "scenario.yaml", "noise.yaml", "runs.yaml:filter",
+                 "study.yaml:dof")
+    for n, parameters in sorted(dof_parameters(setup).items(), reverse=True):
+        add(f"dof-n{n}", NOTEBOOKS / "dof.py", parameters, f"dof/n{n}", parts=dof_model)
     for run in setup.runs:
         add(run.name, NOTEBOOKS / "estimate.py",
             {"scenario": run.scenario, "method": run.method,
@@ -115,6 +121,19 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     add("timing", NOTEBOOKS / "timing.py", {"cells": cells, "best_of": best_of},
         "timing", timed=True)
     return out
+
+
+def dof_parameters(setup: params.Setup) -> dict[int, dict[str, Any]]:
+    """The multi-DOF study's executions, one per number of links: n -> the notebook's
+    parameters (its sizes N > n, the methods and reference, the test seeds (runs.yaml's
+    first_seed on), the tuning seeds, the inflation factors, burn-in and divergence bound)."""
+    d = setup.dof
+    first = setup.monte_carlo_options.first_seed
+    return {n: {"links": n, "ensemble_sizes": list(d.sizes(n)), "methods": list(d.methods),
+                "reference": d.reference, "seeds": list(range(first, first + d.seeds)),
+                "tuning_seeds": dofgrid.tuning_seeds(setup), "inflation": list(d.inflation),
+                "burn_in": d.burn_in, "divergence": d.divergence}
+            for n in d.links if d.sizes(n)}
 
 
 def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:
@@ -185,6 +204,8 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
         "mc": [Path(j.folder).name for j in run_jobs if j.folder.startswith("mc/")],
         "study_dir": str(out / "study"),
         "study": [Path(j.folder).name for j in run_jobs if j.folder.startswith("study/")],
+        "dof_dir": str(out / "dof"),
+        "dof": [Path(j.folder).name for j in run_jobs if j.folder.startswith("dof/")],
         "calibration_dir": str(out / "calibration"),
         "execution": execution or {},
     }

@@ -28,10 +28,11 @@ from armlib.methods import METHODS
 from armlib.pipeline import artifacts
 from armlib.pipeline.params import Point
 
-__all__ = ["METHOD_LABELS", "Calibration", "Cell", "Cells", "PaperCell", "Records", "SingleRun",
-           "Study", "StudyPoint", "TimedCell", "Timing", "cell_name", "merge_cells",
-           "paper_cells", "read_calibration", "read_cells", "read_monte_carlo", "read_run",
-           "read_runs", "read_studies", "read_study", "read_timing", "write_calibration",
+__all__ = ["DOF_STAGES", "METHOD_LABELS", "Calibration", "Cell", "Cells", "Dof", "DofCell",
+           "PaperCell", "Records", "SingleRun", "Study", "StudyPoint", "TimedCell", "Timing",
+           "cell_name", "merge_cells", "paper_cells", "read_calibration", "read_cells",
+           "read_dof", "read_dofs", "read_monte_carlo", "read_run", "read_runs",
+           "read_studies", "read_study", "read_timing", "write_calibration", "write_dof",
            "write_monte_carlo", "write_run", "write_study", "write_timing"]
 
 #: method name -> its label in tables and figures (e.g. 'enkf_sr' -> 'EnKF-SR')
@@ -191,6 +192,41 @@ class Study:
     ensemble_sizes: tuple[int, ...]
     seeds: np.ndarray
     burn_in: float
+
+
+@dataclass(frozen=True, eq=False)
+class DofCell:
+    """One Monte Carlo of the multi-DOF study: a method at n links (``links``) and N members
+    with an inflation factor, on the tuning seeds (stage 'tuning') or the test seeds (stage
+    'untuned': no inflation, the paper's filters; 'tuned': the inflation the tuning chose; the
+    reference runs 'untuned'). scores: name -> (S, 2n) per seed (NaN for a seed whose filter
+    raised a FilterError); seconds: the filter's wall time over the seeds that ran (s)."""
+
+    links: int
+    method: str
+    ensemble_size: int
+    inflation: float
+    stage: str
+    seeds: np.ndarray
+    scores: Mapping[str, np.ndarray]
+    seconds: float
+
+
+#: A DofCell's stages
+DOF_STAGES = ("tuning", "untuned", "tuned")
+
+
+@dataclass(frozen=True, eq=False)
+class Dof:
+    """One multi-DOF execution (every point at n links): its cells, the analysis steps of a
+    run and those of the burn-in, the time step (s) and the divergence bound (rad/s)."""
+
+    links: int
+    cells: Records[DofCell]
+    steps: int
+    burn_in_steps: int
+    dt: float
+    divergence: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -460,3 +496,58 @@ def read_calibration(folder: str | Path) -> Calibration:
                               {k: data[head + k] for k in row["scores"]}))
     info = {k: v for k, v in meta.items() if k not in ("fit", "calibration", "cells")}
     return Calibration(meta["fit"], meta["calibration"], Cells(cells), info)
+
+
+# ----------------------------------------------------------------------------- multi-DOF
+def _dof_key(c: DofCell) -> str:
+    return f"{c.stage}/{cell_name(c.method, c.ensemble_size)}/{c.inflation!r}"
+
+
+def write_dof(folder: str | Path, dof: Dof, **info: Any) -> None:
+    """Write dof.npz (each cell's scores and seeds) and dof.json (the cells' fields)."""
+    folder = Path(folder)
+    arrays: dict[str, np.ndarray] = {}
+    rows = []
+    for c in dof.cells:
+        if c.stage not in DOF_STAGES:
+            raise ValueError(f"{folder}: a DofCell's stage must be one of {DOF_STAGES}, "
+                             f"got {c.stage!r}")
+        key = _dof_key(c)
+        if f"{key}/seeds" in arrays:
+            raise ValueError(f"{folder}: two cells {key}")
+        arrays |= {f"{key}/{k}": v for k, v in c.scores.items()}
+        arrays[f"{key}/seeds"] = np.asarray(c.seeds)
+        rows.append({"method": c.method, "ensemble_size": c.ensemble_size,
+                     "inflation": c.inflation, "stage": c.stage, "scores": list(c.scores),
+                     "seconds": c.seconds})
+    artifacts.save_npz(folder / "dof.npz", **arrays)
+    artifacts.write_json(folder / "dof.json", info | {
+        "links": dof.links, "steps": dof.steps, "burn_in_steps": dof.burn_in_steps,
+        "dt": dof.dt, "divergence": dof.divergence, "cells": rows})
+
+
+def read_dof(folder: str | Path) -> Dof:
+    """A finished multi-DOF execution."""
+    folder = Path(folder)
+    meta = json.loads(artifacts.verified(folder, "dof.json").read_text())
+    cells = []
+    with np.load(artifacts.verified(folder, "dof.npz")) as data:
+        for row in meta["cells"]:
+            c = DofCell(meta["links"], row["method"], int(row["ensemble_size"]),
+                        float(row["inflation"]), row["stage"], np.array(()), {},
+                        float(row["seconds"]))
+            key = _dof_key(c)
+            cells.append(dataclasses.replace(c, seeds=data[f"{key}/seeds"],
+                                             scores={k: data[f"{key}/{k}"]
+                                                     for k in row["scores"]}))
+    return Dof(meta["links"], Records(cells), meta["steps"], meta["burn_in_steps"], meta["dt"],
+               meta["divergence"])
+
+
+def read_dofs(dof_dir: str | Path, names: Sequence[str] = ()) -> Records[Dof]:
+    """The multi-DOF study's finished executions ``names`` of ``dof_dir`` (all if empty), by
+    number of links."""
+    dof_dir = Path(dof_dir)
+    if not names:
+        names = sorted(p.name for p in dof_dir.iterdir()) if dof_dir.is_dir() else []
+    return Records(sorted((read_dof(dof_dir / n) for n in names), key=lambda d: d.links))

@@ -188,6 +188,30 @@ def links(elem: Check, what: str) -> Check:
     return vector(None, elem, f"positive {what} (one per link)", most=MAX_LINKS)
 
 
+def at_least_one(x: Any) -> float:
+    """A check of a finite number >= 1 (an inflation factor)."""
+    v = _number(x)
+    if not v >= 1.0:
+        raise _Bad("a number >= 1")
+    return v
+
+
+def fraction(x: Any) -> float:
+    """A check of a number strictly between 0 and 1."""
+    v = _number(x)
+    if not 0.0 < v < 1.0:
+        raise _Bad("a number between 0 and 1")
+    return v
+
+
+def link_count(x: Any) -> int:
+    """A check of a number of links, 1 to MAX_LINKS."""
+    v = integer(1)(x)
+    if v > MAX_LINKS:
+        raise _Bad(f"an integer from 1 to {MAX_LINKS}")
+    return v
+
+
 TARGETS = vector(None, vector(2), "hand displacements [dx, dy]", most=MAX_TARGETS)
 SIZES = vector(None, integer(2), "integers >= 2", unique=True)
 LEVELS = vector(None, positive, "positive numbers", unique=True)
@@ -277,6 +301,21 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "ensemble_size": Leaf(integer(2), "members"),
             "seeds": Leaf(integer(2), "runs"),
             "max_evaluations": Leaf(integer(3), "runs"),
+        },
+        "dof": {
+            "links": Leaf(vector(None, link_count, f"numbers of links (1 to {MAX_LINKS})",
+                                 unique=True), "links"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
+            "methods": Leaf(choices(ENSEMBLE_METHODS), "1"),
+            "reference": Leaf(one_of(("ekf", "ukf")), "1"),
+            "seeds": Leaf(integer(2), "runs"),
+            "tuning_seeds": Leaf(integer(1), "runs"),
+            "inflation": Leaf(vector(None, at_least_one, "inflation factors >= 1", unique=True),
+                              "1"),
+            "duration": Leaf(positive, "s"),
+            "burn_in": Leaf(positive, "s"),
+            "divergence": Leaf(positive, "rad/s"),
+            "within": Leaf(fraction, "1"),
         },
         "references": {
             "methods": Leaf(choices(("ekf", "ukf", "baseline")), "1"),
@@ -494,6 +533,7 @@ def check_study(path: Path, v: dict[str, Any], file_duration: float,
             raise ParamsError(f"{path}: key 'study.burn_in': got {st['burn_in']}; expected less "
                               f"than the horizon ({horizon} s{of}) by at least one step of dt = "
                               f"{dt}")
+    _check_dof(path, v["dof"], duration)
     k = len(cal["parameters"])
     for key in ("start", "lower", "upper"):
         if len(cal[key]) != k:
@@ -510,6 +550,22 @@ def check_study(path: Path, v: dict[str, Any], file_duration: float,
             raise ParamsError(f"{path}: key 'calibration.lower': got {short(cal['lower'])}; "
                               f"expected bounds of one sign, the fit keeps each parameter's "
                               f"sign ({name}: {lo} and {hi})")
+
+
+def _check_dof(path: Path, dof: dict[str, Any], duration: float | None) -> None:
+    """The multi-DOF study's cross-checks: inflation 1 (none: the untuned filters) tried
+    first, the burn-in shorter than the study's horizon (``duration``'s when it overrides)."""
+    if dof["inflation"][0] != 1.0:
+        raise ParamsError(f"{path}: key 'dof.inflation': got {short(dof['inflation'])}; "
+                          "expected 1.0 (no inflation: the paper's filters) first")
+    horizon = dof["duration"] if duration is None else min(duration, dof["duration"])
+    if dof["burn_in"] >= horizon:
+        raise ParamsError(f"{path}: key 'dof.burn_in': got {dof['burn_in']}; expected less than "
+                          f"the multi-DOF study's horizon ({horizon} s)")
+    if not any(n < size for n in dof["links"] for size in dof["ensemble_sizes"]):
+        raise ParamsError(f"{path}: key 'dof.ensemble_sizes': got "
+                          f"{short(dof['ensemble_sizes'])}; expected a size above some number "
+                          f"of links ({short(dof['links'])}): a point runs only where N > n")
 
 
 def check_duration(duration: Any, dt: float, where: str) -> float:

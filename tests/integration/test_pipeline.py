@@ -8,7 +8,7 @@ import pytest
 from helpers import STEPS, copy_build, pipeline, tiny_params
 
 from armlib import metrics
-from armlib.pipeline import recording
+from armlib.pipeline import recording, results
 
 RUNS = [f"{sc}-{m}-{n}" for sc in ("free", "reach") for m in ("enkf", "enkf_sr")
         for n in (20, 30)]
@@ -127,6 +127,18 @@ def test_report_holds_every_run_and_no_outside_url(built):
     assert text.count('<div class="heat-maps">') == 12
     assert text.count('<table class="armlib heat">') == 6 * (4 + 8)
     assert set(verdicts) <= {"supported", "contradicted", "not resolved at this number of seeds"}
+    # the multi-DOF study: one execution (3 links, N = 5 and 20), both stages, its summary
+    assert "Multi-DOF: where EnKF-SR" in text and "The multi-DOF study: mean velocity" in text
+    dof = stamp["dof"]
+    assert sorted((v["stage"], v["ensemble_size"]) for v in dof["verdicts"]) == [
+        ("tuned", 5), ("tuned", 20), ("untuned", 5), ("untuned", 20)]
+    assert set(dof["headline"]) == {"untuned", "tuned"} and "3" in dof["headline"]["tuned"]["enkf"]
+    assert sum(s.startswith("Multi-DOF study, ") for s in stamp["summary"]) == 2
+    (got,) = results.read_dofs(out / "dof")
+    assert got.links == 3 and got.steps == STEPS
+    tuned = got.cells.select(stage="tuned")
+    assert len(tuned) == 4 and {c.inflation for c in tuned} <= {1.0, 1.1}
+    assert len(got.cells.select(stage="tuning")) == 2 * 2 * 2  # methods x sizes x factors
 
 
 def test_second_report_does_no_work(built, tmp_path):
@@ -134,7 +146,7 @@ def test_second_report_does_no_work(built, tmp_path):
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     proc = pipeline(params_dir, out)
     assert "executing" not in proc.stdout
-    assert "22 of 22 executions up to date" in proc.stdout and "report up to date" in proc.stdout
+    assert "23 of 23 executions up to date" in proc.stdout and "report up to date" in proc.stdout
     after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     assert after == before  # (the lock file only says who holds it)
 

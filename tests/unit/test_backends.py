@@ -155,7 +155,8 @@ def test_run_and_run_batch_take_the_same_options(setup):
                 if p.kind is p.KEYWORD_ONLY}
 
     assert options(experiment.run) == options(experiment.run_batch) == {
-        "duration": None, "keep_ensembles": False, "backend": "numba", "burn_in_steps": 0}
+        "duration": None, "keep_ensembles": False, "backend": "numba", "burn_in_steps": 0,
+        "inflation": 1.0}
     kw = {"duration": 0.2, "keep_ensembles": True, "backend": "numpy", "burn_in_steps": 5}
     one = experiment.run(setup, "free", "enkf", 10, 4, **kw)
     batch = experiment.run_batch(setup, "free", "enkf", 10, [3, 4], **kw)
