@@ -19,7 +19,9 @@
 # inflation is tuned on the tuning seeds (the factor with the lowest mean velocity RMSE after
 # the burn-in, `dofstudy.best_inflation`), then the method runs on the test seeds untuned (no
 # inflation, the paper's filters) and tuned; the reference runs on the same test seeds.
-# Writes `dof.npz` and `dof.json` through `armlib.pipeline.results` (a `Dof`).
+# Writes `dof.npz` and `dof.json` through `armlib.pipeline.results` (a `Dof`), and a Rerun
+# recording of one run (the first test seed of the last method at the largest N, untuned):
+# `make view RUN=dof-n<links>`.
 
 # %% tags=["parameters"]
 links = 3
@@ -34,6 +36,7 @@ divergence = 0.1           # rad/s
 params_dir = None          # None: the checkout's params/
 output_dir = None          # None: reports/explore/dof
 duration = None            # s; None: study.yaml's dof.duration
+record = True              # a Rerun recording of one run (the last method, largest N)
 inputs_hash = ""
 
 # %%
@@ -79,6 +82,19 @@ for method in methods:
               f"{np.nanmean(dofstudy.velocity_rmse(cells[-1])):.5f} rad/s")
 ref = monte_carlo(reference, max(ensemble_sizes), seeds, 1.0, "untuned")
 print(f"n = {links}, {reference}: {np.nanmean(dofstudy.velocity_rmse(ref)):.5f} rad/s")
+
+# %%
+out_dir.mkdir(parents=True, exist_ok=True)
+if record:
+    from armlib.pipeline import recording
+
+    shown = experiment.run(point, "free", methods[-1], max(ensemble_sizes), seeds[0],
+                           keep_ensembles=True)
+    recording.write_recording(
+        out_dir / "recording.rrd", t=shown.truth.t[1:], truth=shown.truth.x[1:],
+        estimate=shown.result.mean, spread=shown.result.spread, observations=shown.truth.z[1:],
+        arm=point.chain, ensembles=shown.result.ensembles, application_id="armlib",
+        recording_id=f"dof-n{links}", max_ensemble_points=setup.recording.max_ensemble_points)
 
 # %%
 results.write_dof(out_dir, results.Dof(links, results.Records(cells), steps, burn, point.dt,

@@ -393,7 +393,8 @@ else:
 # Each run's executed notebook and Rerun recording; open a recording with `make view RUN=<run>`.
 
 # %%
-display(HTML(provenance.links_table(data, rel="runs", mc=mcs.names())))
+display(HTML(provenance.links_table(data, rel="runs", mc=mcs.names(),
+                                    dof=[f"n{x.links}" for x in dofs])))
 date = artifacts.utc_now()
 display(HTML(provenance.provenance_table(root, data, artifacts.package_versions(), date)))
 

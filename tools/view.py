@@ -20,20 +20,30 @@ import psutil
 from armlib.pipeline.paths import REPORTS
 
 #: The reports folder (ARMLIB_REPORTS overrides it, as the pipeline's --out does).
-RUNS = Path(os.environ.get("ARMLIB_REPORTS") or REPORTS) / "runs"
+OUT = Path(os.environ.get("ARMLIB_REPORTS") or REPORTS)
+RUNS = OUT / "runs"
+#: The multi-DOF study's executions, each with the recording of one run: RUN=dof-n<links>
+DOF = OUT / "dof"
 RERUN = Path(sys.executable).parent / "rerun"
 WEB_PORT, DATA_PORT = 9090, 9876
 
 
+def _recordings() -> dict[str, Path]:
+    """Every recording by its RUN name: the single runs' and the multi-DOF study's."""
+    found = {p.name: p / "recording.rrd" for p in RUNS.glob("*")}
+    found |= {f"dof-{p.name}": p / "recording.rrd" for p in DOF.glob("*")}
+    return {name: path for name, path in sorted(found.items()) if path.is_file()}
+
+
 def _runs() -> list[str]:
-    return sorted(p.name for p in RUNS.glob("*") if (p / "recording.rrd").is_file())
+    return list(_recordings())
 
 
 def _usage(mode: str, run: str) -> int:
     runs = _runs()
     target = "view" if mode == "native" else "view-web"
     if not runs:
-        print(f"no recordings under {RUNS}: run `make report` first")
+        print(f"no recordings under {RUNS} or {DOF}: run `make report` first")
     else:
         what = f"no recording for RUN={run}" if run else "which run?"
         print(f"{what}; usage: make {target} RUN=<run>, one of: {' '.join(runs)}")
@@ -41,8 +51,8 @@ def _usage(mode: str, run: str) -> int:
 
 
 def main(mode: str, run: str) -> int:
-    rrd = RUNS / run / "recording.rrd"
-    if not run or not rrd.is_file():
+    rrd = _recordings().get(run)
+    if not run or rrd is None:
         return _usage(mode, run)
     env = os.environ | {"RERUN_ANALYTICS": "0"}
     if mode == "native":

@@ -91,14 +91,20 @@ def provenance_table(root: Path, runs: Records[SingleRun], versions: Mapping[str
     return html_table(["what", "value"], rows)
 
 
-def links_table(runs: Records[SingleRun], rel: str = "runs", mc: Sequence[str] = ()) -> str:
+def links_table(runs: Records[SingleRun], rel: str = "runs", mc: Sequence[str] = (),
+                dof: Sequence[str] = ()) -> str:
     """Links to each run's executed notebook and recording, and how to view it; with ``mc``
-    (Monte Carlo folder names), also to the Monte Carlo and timing notebooks (mc/, timing/)."""
+    (Monte Carlo folder names), also to the Monte Carlo and timing notebooks (mc/, timing/);
+    with ``dof`` (the multi-DOF study's folders, e.g. 'n3'), to its notebooks and recordings."""
     rows = []
     for n in sorted(r.name for r in runs):
         nb = Raw(f'<a href="{rel}/{n}/estimate.ipynb">estimate.ipynb</a>')
         rrd = Raw(f'<a href="{rel}/{n}/recording.rrd">recording.rrd</a>')
         rows.append([n, nb, rrd, f"make view RUN={n}"])
+    for n in dof:
+        rows.append([f"multi-DOF {n}", Raw(f'<a href="dof/{n}/dof.ipynb">dof.ipynb</a>'),
+                     Raw(f'<a href="dof/{n}/recording.rrd">recording.rrd</a>'),
+                     f"make view RUN=dof-{n}"])
     for n in mc:
         rows.append([f"Monte Carlo {n}", Raw(f'<a href="mc/{n}/montecarlo.ipynb">'
                                              "montecarlo.ipynb</a>"), "—", "—"])

@@ -139,6 +139,9 @@ def test_report_holds_every_run_and_no_outside_url(built):
     tuned = got.cells.select(stage="tuned")
     assert len(tuned) == 4 and {c.inflation for c in tuned} <= {1.0, 1.1}
     assert len(got.cells.select(stage="tuning")) == 2 * 2 * 2  # methods x sizes x factors
+    counts = recording.entity_time_counts(out / "dof" / "n3" / "recording.rrd")  # 3 joints
+    assert counts["state/omega3/truth"] == counts["arm/truth"] == STEPS
+    assert "make view RUN=dof-n3" in text
 
 
 def test_second_report_does_no_work(built, tmp_path):
