@@ -44,8 +44,8 @@ STUDY = (("study", "ensemble_sizes", [20, 30]),
          ("references", "pf_seeds", 3),
          ("dof", "links", [3]),
          ("dof", "ensemble_sizes", [5, 20]),
-         ("dof", "seeds", 3),
-         ("dof", "tuning_seeds", 1),
+         ("dof", "seeds", [4, 3]),
+         ("dof", "tuning_seeds", [1, 1]),
          ("dof", "inflation", [1.0, 1.1]),
          ("dof", "burn_in", 0.2))
 

@@ -18,7 +18,8 @@
 # (`armlib.pipeline.dofgrid`). At each ensemble size N > n, each method's multiplicative
 # inflation is tuned on the tuning seeds (the factor with the lowest mean velocity RMSE after
 # the burn-in, `dofstudy.best_inflation`), then the method runs on the test seeds untuned (no
-# inflation, the paper's filters) and tuned; the reference runs on the same test seeds.
+# inflation, the paper's filters) and tuned; the reference runs on the longest list of test
+# seeds (every size's are its first).
 # Writes `dof.npz` and `dof.json` through `armlib.pipeline.results` (a `Dof`), and a Rerun
 # recording of one run (the first test seed of the last method at the largest N, untuned):
 # `make view RUN=dof-n<links>`.
@@ -28,8 +29,8 @@ links = 3
 ensemble_sizes = [5, 10]
 methods = ["enkf", "enkf_sr"]
 reference = "ukf"
-seeds = [1000, 1001]
-tuning_seeds = [101000]
+seeds = [[1000, 1001, 1002], [1000, 1001]]   # test seeds, per ensemble size
+tuning_seeds = [[101000], [101000]]            # tuning seeds, per ensemble size
 inflation = [1.0, 1.1]
 burn_in = 0.5              # s
 divergence = 0.1           # rad/s
@@ -68,19 +69,19 @@ def monte_carlo(method, size, on, factor, stage):
 
 # %%
 for method in methods:
-    for size in ensemble_sizes:
-        tuning = [monte_carlo(method, size, tuning_seeds, f, "tuning") for f in inflation]
+    for size, test, tune in zip(ensemble_sizes, seeds, tuning_seeds, strict=True):
+        tuning = [monte_carlo(method, size, tune, f, "tuning") for f in inflation]
         best = dofstudy.best_inflation(tuning, divergence)
-        untuned = monte_carlo(method, size, seeds, 1.0, "untuned")
+        untuned = monte_carlo(method, size, test, 1.0, "untuned")
         if best == 1.0:
             cells.append(results.DofCell(links, method, size, 1.0, "tuned", untuned.seeds,
                                          untuned.scores, untuned.seconds))
         else:
-            monte_carlo(method, size, seeds, best, "tuned")
+            monte_carlo(method, size, test, best, "tuned")
         print(f"n = {links}, {method} N = {size}: inflation {best:g}; velocity RMSE after the "
               f"burn-in untuned {np.nanmean(dofstudy.velocity_rmse(untuned)):.5f}, tuned "
               f"{np.nanmean(dofstudy.velocity_rmse(cells[-1])):.5f} rad/s")
-ref = monte_carlo(reference, max(ensemble_sizes), seeds, 1.0, "untuned")
+ref = monte_carlo(reference, max(ensemble_sizes), max(seeds, key=len), 1.0, "untuned")
 print(f"n = {links}, {reference}: {np.nanmean(dofstudy.velocity_rmse(ref)):.5f} rad/s")
 
 # %%
@@ -88,7 +89,7 @@ out_dir.mkdir(parents=True, exist_ok=True)
 if record:
     from armlib.pipeline import recording
 
-    shown = experiment.run(point, "free", methods[-1], max(ensemble_sizes), seeds[0],
+    shown = experiment.run(point, "free", methods[-1], max(ensemble_sizes), seeds[-1][0],
                            keep_ensembles=True)
     recording.write_recording(
         out_dir / "recording.rrd", t=shown.truth.t[1:], truth=shown.truth.x[1:],

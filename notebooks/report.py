@@ -101,7 +101,7 @@ fitted = [(pc.method, pc.ensemble_size) for pc in results.paper_cells(setup.pape
 lines = summary({"default": mcs} | ({"calibrated": cal.cells} if cal else {}), setup.paper,
                 pairing, points, cal.fit if cal else None, ref_cells, pf_cell,
                 study=study_pairing, fitted=fitted)
-lines += dofreport.summary_lines(dof_summaries, dof_verdicts, dg.methods, dg.reference,
+lines += dofreport.summary_lines(dofs, dof_verdicts, dg.methods, dg.reference,
                                  dg.within, table_sizes)
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())} Monte Carlo "
              f"executions: {', '.join(mcs.names())}; {len(points)} study grid points</p>"))
@@ -320,14 +320,16 @@ if "reach" in scenarios:
 if dofs:
     found_sizes = sorted({s.ensemble_size for s in dof_summaries if s.method in dg.methods})
     found_links = [x.links for x in dofs]
-    dofreport.headline_figure(dof_summaries, dg.methods, dg.reference, dg.within, found_sizes)
+    dofreport.headline_figure(dofs, dg.methods, dg.reference, dg.within, found_sizes)
     plt.show()
     dofreport.verdict_figure(dof_verdicts, found_links, found_sizes)
     plt.show()
     display(HTML(dofreport.dof_table(dof_summaries, dof_verdicts, dg.methods, dg.reference)))
     display(HTML(f"<p>{len(dofs)} executions (n = {', '.join(map(str, found_links))}), "
-                 f"{dg.seeds} test seeds per point (the inflation tuned on {dg.tuning_seeds} "
-                 f"others over the factors {', '.join(f'{f:g}' for f in dg.inflation)}), "
+                 f"test seeds per point {', '.join(map(str, dg.seeds))} at N = "
+                 f"{', '.join(map(str, dg.ensemble_sizes))} (the inflation tuned on "
+                 f"{', '.join(map(str, dg.tuning_seeds))} others over the factors "
+                 f"{', '.join(f'{f:g}' for f in dg.inflation)}), "
                  f"{dofs[0].steps} steps of {dofs[0].dt:g} s, the burn-in "
                  f"{dofs[0].burn_in_steps} steps; a run diverged when its filter failed or its "
                  f"velocity RMSE after the burn-in exceeded {dg.divergence:g} rad/s.</p>"))
@@ -409,6 +411,5 @@ artifacts.write_json(Path(output_dir) / "report.json", {
                  **({"reach": rows(reach_verdicts)} if "reach" in scenarios else {})},
     "burn_in_verdicts": rows(burn_verdicts), "calibrated_verdicts": rows(cal_verdicts),
     "summary": lines, "study_points": len(points),
-    "dof": {"headline": dofreport.headline_numbers(dof_summaries, dg.methods, dg.reference,
-                                                   dg.within),
+    "dof": {"headline": dofreport.headline_numbers(dofs, dg.methods, dg.reference, dg.within),
             "verdicts": [dataclasses.asdict(v) for v in dof_verdicts]}})

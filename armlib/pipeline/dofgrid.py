@@ -24,7 +24,7 @@ from armlib.scenario import Noise, Scenario, make_free
 if TYPE_CHECKING:
     from armlib.pipeline.params import FilterOptions, Setup
 
-__all__ = ["ChainSetup", "dof_points", "dof_setup", "free_start", "tuning_seeds"]
+__all__ = ["ChainSetup", "dof_points", "dof_setup", "free_start", "point_seeds"]
 
 #: The tuning seeds start this far after runs.yaml's first_seed: never a test seed.
 TUNING_OFFSET = 100_000
@@ -82,7 +82,15 @@ def dof_points(setup: Setup) -> list[tuple[int, int]]:
     return [(n, size) for n in d.links for size in d.sizes(n)]
 
 
-def tuning_seeds(setup: Setup) -> list[int]:
-    """The seeds the inflation is tuned on (separate from every test seed)."""
-    first = setup.monte_carlo_options.first_seed + TUNING_OFFSET
-    return list(range(first, first + setup.dof.tuning_seeds))
+def point_seeds(setup: Setup, n: int) -> tuple[list[list[int]], list[list[int]]]:
+    """The test seeds and the tuning seeds of each ensemble size run at n links (in the order
+    of ``setup.dof.sizes(n)``): runs.yaml's first_seed on, and TUNING_OFFSET after it; each
+    list the first of the longest, so every cell's seeds are the reference's first."""
+    d = setup.dof
+    first = setup.monte_carlo_options.first_seed
+    counts = dict(zip(d.ensemble_sizes, zip(d.seeds, d.tuning_seeds, strict=True),
+                      strict=True))
+    test = [list(range(first, first + counts[size][0])) for size in d.sizes(n)]
+    tune = [list(range(first + TUNING_OFFSET, first + TUNING_OFFSET + counts[size][1]))
+            for size in d.sizes(n)]
+    return test, tune

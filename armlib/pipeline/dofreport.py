@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 
 from armlib.pipeline.dofstudy import PointSummary, SrVerdict, headline
-from armlib.pipeline.results import METHOD_LABELS
+from armlib.pipeline.results import METHOD_LABELS, Dof, Records
 from armlib.pipeline.tables import Raw, html_table
 
 __all__ = ["STAGES", "dof_table", "headline_figure", "headline_numbers", "summary_lines",
@@ -67,7 +67,7 @@ def dof_table(summaries: Sequence[PointSummary], verdicts: Sequence[SrVerdict],
                       "(mean [95 % interval], mrad/s) with its verdict on 'EnKF-SR lower'")
 
 
-def headline_figure(summaries: Sequence[PointSummary], methods: Sequence[str], reference: str,
+def headline_figure(dofs: Records[Dof], methods: Sequence[str], reference: str,
                     within: float, sizes: Sequence[int]) -> plt.Figure:
     """The smallest N within ``within`` of the reference's RMSE against n, per method and
     stage; a point no N of ``sizes`` reaches is drawn above the grid's largest N."""
@@ -75,7 +75,7 @@ def headline_figure(summaries: Sequence[PointSummary], methods: Sequence[str], r
     top = 1.6 * max(sizes)
     for k, m in enumerate(methods):
         for stage, style in (("untuned", "--"), ("tuned", "-")):
-            found = headline(summaries, m, stage, reference, within)
+            found = headline(dofs, m, stage, reference, within)
             if not found:
                 continue
             ns = np.array(list(found))
@@ -125,23 +125,23 @@ def _points(vs: Sequence[SrVerdict]) -> str:
     return ", ".join(f"({v.links}, {v.ensemble_size})" for v in vs) or "none"
 
 
-def summary_lines(summaries: Sequence[PointSummary], verdicts: Sequence[SrVerdict],
+def summary_lines(dofs: Records[Dof], verdicts: Sequence[SrVerdict],
                   methods: Sequence[str], reference: str, within: float,
                   paper_sizes: Sequence[int]) -> list[str]:
     """The summary's sentences on the multi-DOF study, computed from its results: the headline
     per method and stage, where EnKF-SR's advantage is supported (and contradicted), and what
     that says of the paper's sizes at two links."""
-    if not summaries:
+    if not dofs:
         return ["Multi-DOF study: no results yet."]
     lab, out = METHOD_LABELS, []
-    links = sorted({s.links for s in summaries})
+    links = [d.links for d in dofs]
+    largest = max(c.ensemble_size for d in dofs for c in d.cells if c.method in methods)
     for stage in STAGES:
         parts = []
         for m in methods:
-            found = headline(summaries, m, stage, reference, within)
-            parts.append(f"{lab[m]} " + ", ".join(
-                f"{'>' + str(max(s.ensemble_size for s in summaries)) if v is None else v}"
-                for v in found.values()))
+            found = headline(dofs, m, stage, reference, within)
+            parts.append(f"{lab[m]} " + ", ".join(f"{'>' + str(largest) if v is None else v}"
+                                                   for v in found.values()))
         out.append(f"Multi-DOF study, {STAGES[stage]}: the members needed to come within "
                    f"{100 * within:.0f} % of the {lab[reference]}'s velocity RMSE after the "
                    f"burn-in at n = {', '.join(map(str, links))} links: " + "; ".join(parts)
@@ -170,8 +170,8 @@ def summary_lines(summaries: Sequence[PointSummary], verdicts: Sequence[SrVerdic
     return out
 
 
-def headline_numbers(summaries: Sequence[PointSummary], methods: Sequence[str], reference: str,
+def headline_numbers(dofs: Records[Dof], methods: Sequence[str], reference: str,
                      within: float) -> Mapping[str, Mapping[str, dict[int, int | None]]]:
     """stage -> method -> n -> the headline's N (report.json's record of the figure)."""
-    return {stage: {m: headline(summaries, m, stage, reference, within) for m in methods}
+    return {stage: {m: headline(dofs, m, stage, reference, within) for m in methods}
             for stage in STAGES}

@@ -94,21 +94,29 @@ def point_summaries(dofs: Records[Dof], stages: Sequence[str] = ("untuned", "tun
             if c.stage in stages]
 
 
-def headline(summaries: Sequence[PointSummary], method: str, stage: str, reference: str,
-             within: float) -> dict[int, int | None]:
+def headline(dofs: Records[Dof], method: str, stage: str, reference: str, within: float
+             ) -> dict[int, int | None]:
     """n -> the smallest N at which ``method``'s mean velocity RMSE after the burn-in (stage
-    ``stage``, no seed diverged) is at most (1 + within) times the reference's at n; None where
-    no N of the grid gets there (n without a reference: left out)."""
+    ``stage``, no seed diverged) is at most (1 + within) times the reference's over the same
+    seeds (the first of the reference's); None where no N of the grid gets there (n without a
+    reference: left out). Raises ValueError if a cell's seeds are not the reference's first."""
     out: dict[int, int | None] = {}
-    for n in sorted({s.links for s in summaries}):
-        ref = [s for s in summaries if s.links == n and s.method == reference]
-        if not ref:
+    for d in dofs:
+        ref = d.cells.get(method=reference, stage="untuned")
+        if ref is None:
             continue
-        target = (1.0 + within) * ref[0].rmse_burn_in
-        ok = sorted(s.ensemble_size for s in summaries
-                    if s.links == n and s.method == method and s.stage == stage
-                    and s.divergence_rate == 0.0 and s.rmse_burn_in <= target)
-        out[n] = ok[0] if ok else None
+        out[d.links] = None
+        for c in sorted(d.cells.select(method=method, stage=stage),
+                        key=lambda c: c.ensemble_size):
+            k = len(c.seeds)
+            if not np.array_equal(ref.seeds[:k], c.seeds):
+                raise ValueError(f"n = {d.links}, {c.method} N = {c.ensemble_size}: its seeds "
+                                 f"are not the first of the {reference}'s")
+            if diverged(c, d.divergence).any():
+                continue
+            if np.mean(velocity_rmse(c)) <= (1.0 + within) * np.mean(velocity_rmse(ref)[:k]):
+                out[d.links] = c.ensemble_size
+                break
     return out
 
 

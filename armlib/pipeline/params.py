@@ -195,15 +195,16 @@ class CalibrationOptions:
 @dataclass(frozen=True)
 class DofGrid:
     """study.yaml ``dof``: the multi-DOF study's numbers of links and ensemble sizes (a point
-    runs where N > n), its methods and reference, test and tuning seeds, the inflation factors
-    tried (1 first), its horizon and burn-in, the divergence bound and the headline's margin."""
+    runs where N > n), its methods and reference, the test and tuning seeds per ensemble size,
+    the inflation factors tried (1 first), its horizon and burn-in, the divergence bound and
+    the headline's margin."""
 
     links: tuple[int, ...]
     ensemble_sizes: tuple[int, ...]  # members
     methods: tuple[str, ...]
     reference: str
-    seeds: int  # runs
-    tuning_seeds: int  # runs
+    seeds: tuple[int, ...]  # runs, per ensemble size
+    tuning_seeds: tuple[int, ...]  # runs, per ensemble size
     inflation: tuple[float, ...]
     duration: float  # s
     burn_in: float  # s

@@ -125,15 +125,19 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
 
 def dof_parameters(setup: params.Setup) -> dict[int, dict[str, Any]]:
     """The multi-DOF study's executions, one per number of links: n -> the notebook's
-    parameters (its sizes N > n, the methods and reference, the test seeds (runs.yaml's
-    first_seed on), the tuning seeds, the inflation factors, burn-in and divergence bound)."""
+    parameters (its sizes N > n, the methods and reference, the test and the tuning seeds of
+    each size (``dofgrid.point_seeds``), the inflation factors, burn-in and divergence
+    bound)."""
     d = setup.dof
-    first = setup.monte_carlo_options.first_seed
-    return {n: {"links": n, "ensemble_sizes": list(d.sizes(n)), "methods": list(d.methods),
-                "reference": d.reference, "seeds": list(range(first, first + d.seeds)),
-                "tuning_seeds": dofgrid.tuning_seeds(setup), "inflation": list(d.inflation),
-                "burn_in": d.burn_in, "divergence": d.divergence}
-            for n in d.links if d.sizes(n)}
+    out = {}
+    for n in d.links:
+        if d.sizes(n):
+            seeds, tuning = dofgrid.point_seeds(setup, n)
+            out[n] = {"links": n, "ensemble_sizes": list(d.sizes(n)), "methods": list(d.methods),
+                      "reference": d.reference, "seeds": seeds, "tuning_seeds": tuning,
+                      "inflation": list(d.inflation), "burn_in": d.burn_in,
+                      "divergence": d.divergence}
+    return out
 
 
 def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:

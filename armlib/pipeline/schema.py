@@ -308,8 +308,8 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "ensemble_sizes": Leaf(SIZES, "members"),
             "methods": Leaf(choices(ENSEMBLE_METHODS), "1"),
             "reference": Leaf(one_of(("ekf", "ukf")), "1"),
-            "seeds": Leaf(integer(2), "runs"),
-            "tuning_seeds": Leaf(integer(1), "runs"),
+            "seeds": Leaf(vector(None, integer(2), "integers >= 2"), "runs"),
+            "tuning_seeds": Leaf(vector(None, integer(1), "integers >= 1"), "runs"),
             "inflation": Leaf(vector(None, at_least_one, "inflation factors >= 1", unique=True),
                               "1"),
             "duration": Leaf(positive, "s"),
@@ -555,6 +555,11 @@ def check_study(path: Path, v: dict[str, Any], file_duration: float,
 def _check_dof(path: Path, dof: dict[str, Any], duration: float | None) -> None:
     """The multi-DOF study's cross-checks: inflation 1 (none: the untuned filters) tried
     first, the burn-in shorter than the study's horizon (``duration``'s when it overrides)."""
+    for key in ("seeds", "tuning_seeds"):
+        if len(dof[key]) != len(dof["ensemble_sizes"]):
+            raise ParamsError(f"{path}: key 'dof.{key}': got {short(dof[key])}; expected "
+                              f"{len(dof['ensemble_sizes'])} counts, one per ensemble size "
+                              f"({short(dof['ensemble_sizes'])})")
     if dof["inflation"][0] != 1.0:
         raise ParamsError(f"{path}: key 'dof.inflation': got {short(dof['inflation'])}; "
                           "expected 1.0 (no inflation: the paper's filters) first")

@@ -49,9 +49,13 @@ def test_the_grid_runs_only_sizes_above_the_links(setup):
     assert all(size > n for n, size in pts)
     assert (16, 10) not in pts and (16, 20) in pts and (2, 5) in pts
     assert len(pts) == sum(len(setup.dof.sizes(n)) for n in setup.dof.links)
-    tuning = dofgrid.tuning_seeds(setup)
     first = setup.monte_carlo_options.first_seed
-    assert not set(tuning) & set(range(first, first + setup.dof.seeds))
+    test, tuning = dofgrid.point_seeds(setup, 16)  # N = 20, 50, 100, 200, 300
+    counts = dict(zip(setup.dof.ensemble_sizes, setup.dof.seeds, strict=True))
+    assert [len(s) for s in test] == [counts[n] for n in setup.dof.sizes(16)]
+    longest = max(test, key=len)
+    assert longest[0] == first and all(s == longest[:len(s)] for s in test)  # prefixes
+    assert not {s for t in tuning for s in t} & set(longest)
 
 
 def _edit(tmp_path, key, value):
@@ -60,6 +64,9 @@ def _edit(tmp_path, key, value):
     shutil.copytree(params.DEFAULT_FOLDER, folder)
     data = yaml.safe_load((folder / "study.yaml").read_text())
     data["dof"][key]["value"] = value
+    if key == "ensemble_sizes":  # one seed count per size
+        data["dof"]["seeds"]["value"] = [4] * len(value)
+        data["dof"]["tuning_seeds"]["value"] = [2] * len(value)
     (folder / "study.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
     return folder
 
@@ -71,6 +78,7 @@ def _edit(tmp_path, key, value):
     ("burn_in", 2.0, "expected less than the multi-DOF study's horizon (2.0 s)"),
     ("ensemble_sizes", [2], "expected a size above some number of links"),
     ("within", 1.5, "a number between 0 and 1"),
+    ("seeds", [10, 10], "expected 7 counts, one per ensemble size"),
 ])
 def test_a_bad_dof_section_is_one_line_naming_file_and_key(tmp_path, key, value, expected):
     folder = _edit(tmp_path, key, value)
@@ -174,11 +182,23 @@ def test_headline_and_verdicts_on_known_cells():
              _cell(vel(base + 0.0004), "enkf_sr", 50, seeds=seeds)]  # equal: not resolved
     cells += [dataclasses.replace(c, stage="tuned") for c in cells[1:]]
     dof = results.Dof(2, results.Records(cells), 100, 10, 0.01, 0.1)
-    summaries = dofstudy.point_summaries(results.Records([dof]))
-    assert dofstudy.headline(summaries, "enkf", "untuned", "ukf", 0.05) == {2: 50}
-    assert dofstudy.headline(summaries, "enkf_sr", "untuned", "ukf", 0.05) == {2: 50}
-    assert dofstudy.headline(summaries, "enkf_sr", "untuned", "ukf", 0.15) == {2: 10}
-    assert dofstudy.headline(summaries, "enkf", "untuned", "ukf", 0.01) == {2: None}
+    dofs = results.Records([dof])
+    assert dofstudy.headline(dofs, "enkf", "untuned", "ukf", 0.05) == {2: 50}
+    assert dofstudy.headline(dofs, "enkf_sr", "untuned", "ukf", 0.05) == {2: 50}
+    assert dofstudy.headline(dofs, "enkf_sr", "untuned", "ukf", 0.15) == {2: 10}
+    assert dofstudy.headline(dofs, "enkf", "untuned", "ukf", 0.01) == {2: None}
+    # against the reference on the cell's own seeds: 3 seeds where the UKF is low
+    few = [dataclasses.replace(cells[0], scores={k: np.r_[v[:3] * 0.9, v[3:]] for k, v in
+                                                 cells[0].scores.items()})]
+    few += [dataclasses.replace(c, seeds=seeds[:3],
+                                scores={k: v[:3] for k, v in c.scores.items()})
+            for c in cells[1:5]]
+    assert dofstudy.headline(results.Records([dataclasses.replace(
+        dof, cells=results.Records(few))]), "enkf_sr", "untuned", "ukf", 0.05) == {2: None}
+    summaries = dofstudy.point_summaries(dofs)
+    assert {(s.method, s.ensemble_size, s.stage) for s in summaries} >= {("ukf", 50, "untuned")}
+    assert summaries[1].rmse_burn_in == pytest.approx(0.014) and summaries[1].seeds == 6
+    assert summaries[1].seconds_per_step == pytest.approx(0.5 / (6 * 100))
     verdicts = {v.ensemble_size: v for v in dofstudy.sr_verdicts(results.Records([dof]),
                                                                    "untuned")}
     assert verdicts[10].verdict == "supported"
