@@ -157,19 +157,21 @@ class FiniteDifference:
 class EstimatedVelocity:
     """An online estimator of the registry per seed (``online.Estimator``, its first guess
     from z_0 as in ``experiment.run``), on the controller's model of the arm; its analysis
-    mean's velocities. A FilterError ends that seed's estimates (NaN from then on)."""
+    mean's velocities. A FilterError ends that seed's estimates (NaN from then on).
+    exact_obs_cov: EnKF-SR's innovation covariance (N-1) R instead of the sampled one."""
 
     def __init__(self, method: str, n_members: int, model: Arm, noise: Noise, dt: float, *,
-                 backend: str = "numpy", label: str | None = None):
+                 backend: str = "numpy", label: str | None = None, exact_obs_cov: bool = False):
         self.method, self.n_members, self.noise = method, n_members, noise
         self.transition = ArmTransition(model, float(dt))
-        self.backend = backend
+        self.backend, self.exact_obs_cov = backend, exact_obs_cov
         self.name = label or f"{method}-{n_members}"
 
     def start(self, z0, x0, rngs):
         self.estimators = [Estimator(self.method, self.transition, self.noise, self.n_members,
-                                     g, z, backend=self.backend) for z, g in zip(z0, rngs,
-                                                                                 strict=True)]
+                                     g, z, backend=self.backend,
+                                     exact_obs_cov=self.exact_obs_cov)
+                           for z, g in zip(z0, rngs, strict=True)]
         self.failed = np.zeros(len(rngs), dtype=bool)
         guess = np.stack([e.ensemble.mean(0) if e.ensemble is not None
                           else np.linalg.pinv(self.noise.H) @ z

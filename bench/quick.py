@@ -47,13 +47,18 @@ STUDY = (("study", "ensemble_sizes", [20, 30]),
          ("dof", "seeds", [4, 3]),
          ("dof", "tuning_seeds", [1, 1]),
          ("dof", "inflation", [1.0, 1.1]),
-         ("dof", "burn_in", 0.2))
+         ("dof", "burn_in", 0.2),
+         ("closed_loop", "ensemble_sizes", [20, 30]),
+         ("closed_loop", "seeds", 3),
+         ("closed_loop", "duration", 1.0),
+         ("closed_loop", "kd_iterations", 2),
+         ("closed_loop", "kd_seeds", 2))
 
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:
     """Copy the params folder ``source`` to ``folder`` (which must not exist) with a few dozen
-    members (20 and 30) and a handful of seeds, a 2 x 2 study and a short calibration: the
-    whole pipeline in seconds. Returns ``folder``."""
+    members (20 and 30) and a handful of seeds, a 2 x 2 study, a short calibration and a
+    1 s closed loop on 3 seeds: the whole pipeline in seconds. Returns ``folder``."""
     folder = Path(folder)
     shutil.copytree(source, folder)
     for name, edits in (("runs.yaml", RUNS), ("study.yaml", STUDY)):

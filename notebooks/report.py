@@ -37,6 +37,7 @@ study = []                # study execution folders; [] means every folder in st
 calibration_dir = None    # None: REPORTS/calibration
 dof_dir = None            # None: REPORTS/dof
 dof = []                  # multi-DOF execution folders; [] means every folder in dof_dir
+closedloop_dir = None     # None: REPORTS/closedloop
 output_dir = None         # None: REPORTS/explore/report (a hand-run report never touches make's)
 execution = {}            # how the pipeline ran the executions (set by the pipeline)
 inputs_hash = ""
@@ -56,6 +57,8 @@ from armlib.pipeline import (
     dofreport,
     dofstudy,
     figures,
+    loopclaims,
+    loopreport,
     maps,
     params,
     paths,
@@ -103,6 +106,12 @@ lines = summary({"default": mcs} | ({"calibrated": cal.cells} if cal else {}), s
                 study=study_pairing, fitted=fitted)
 lines += dofreport.summary_lines(dofs, dof_verdicts, dg.methods, dg.reference,
                                  dg.within, table_sizes)
+closedloop_dir = Path(closedloop_dir) if closedloop_dir else reports_dir / "closedloop"
+loop = (results.read_closed_loop(closedloop_dir)
+        if (closedloop_dir / artifacts.MANIFEST).exists() else None)
+loop_summaries = loopclaims.summaries(loop) if loop else []
+loop_verdicts = loopclaims.verdicts(loop) if loop else []
+lines += loopreport.summary_lines(loop, loop_summaries, loop_verdicts)
 display(HTML(f"<p>{len(data)} single runs: {', '.join(names)}; {len(mcs.names())} Monte Carlo "
              f"executions: {', '.join(mcs.names())}; {len(points)} study grid points</p>"))
 
@@ -337,6 +346,28 @@ else:
     display(HTML("<p>No multi-DOF results yet.</p>"))
 
 # %% [markdown]
+# ## The closed loop: what each velocity estimate does to the arm's tracking
+#
+# The paper estimates the velocities for control but never closes the loop. Here a
+# computed-torque controller (`armlib.control`, gains in `params/study.yaml`'s `closed_loop`)
+# tracks the reach scenario's planned joint motion; the angle it feeds back is the measured
+# one for every source alike, so that the loops differ only in the velocity: the truth (the
+# ideal), each online estimator, or the finite difference of the measured angles. Every source
+# runs on the same seeds (the same process and measurement noise: paired differences), with
+# the exact arm model and with the controller's and the estimators' model off (masses and
+# viscosity scaled); the largest stable derivative gain of each source is found by bisection.
+
+# %%
+if loop:
+    loopreport.loop_figure(loop, loop_summaries)
+    plt.show()
+    display(HTML(loopreport.loop_table(loop, loop_summaries)))
+    display(HTML("<p>" + " ".join(loopreport.summary_lines(loop, loop_summaries,
+                                                           loop_verdicts)) + "</p>"))
+else:
+    display(HTML("<p>No closed-loop results yet.</p>"))
+
+# %% [markdown]
 # ## Set-up: every parameter, from the paper or assumed
 #
 # From `params/`. The paper gives the model's structure (eqs. 1-34) and Table 1's ensemble sizes;
@@ -396,7 +427,8 @@ else:
 
 # %%
 display(HTML(provenance.links_table(data, rel="runs", mc=mcs.names(),
-                                    dof=[f"n{x.links}" for x in dofs])))
+                                    dof=[f"n{x.links}" for x in dofs],
+                                    closed_loop=loop is not None)))
 date = artifacts.utc_now()
 display(HTML(provenance.provenance_table(root, data, artifacts.package_versions(), date)))
 
@@ -412,4 +444,5 @@ artifacts.write_json(Path(output_dir) / "report.json", {
     "burn_in_verdicts": rows(burn_verdicts), "calibrated_verdicts": rows(cal_verdicts),
     "summary": lines, "study_points": len(points),
     "dof": {"headline": dofreport.headline_numbers(dofs, dg.methods, dg.reference, dg.within),
-            "verdicts": [dataclasses.asdict(v) for v in dof_verdicts]}})
+            "verdicts": [dataclasses.asdict(v) for v in dof_verdicts]},
+    "closed_loop": loopreport.report_entry(loop, loop_summaries, loop_verdicts)})

@@ -51,3 +51,21 @@ dof:
   burn_in:        {value: 0.5, unit: s, source: "assumed: the RMSE after the burn-in starts here (the transient from the first guess' zero velocities is over within a tenth of a second at two links)"}
   divergence:     {value: 0.1, unit: rad/s, source: "assumed: a run diverged when its filter raises a FilterError or its velocities' RMSE after the burn-in exceeds this: twenty times a converged filter's (about 0.005 rad/s), a tenth of the initial velocities"}
   within:         {value: 0.05, unit: "1", source: "assumed: the headline counts a method's mean velocity RMSE after the burn-in as the reference's when within this fraction of it"}
+# The closed loop (docs/setup.md, "The closed loop"): a computed-torque controller tracking the
+# reach scenario's planned joint motion, the angle fed back from the measurements (eq. 5), the
+# velocity from each estimator (armlib.control). Every estimator on the same seeds (common
+# random numbers), with the exact arm model and with the model error; the largest stable Kd
+# per estimator by bisection.
+closed_loop:
+  kp:             {value: [158.0, 158.0], unit: 1/s^2, source: "assumed: kp = w^2 with w = 2 pi 2 Hz = 12.6 rad/s per joint, a tracking bandwidth well below the 100 Hz sampling (w dt = 0.13) and the EnKF's velocity noise"}
+  kd:             {value: [25.1, 25.1], unit: 1/s, source: "assumed: kd = 2 zeta w with zeta = 1 (critically damped error dynamics, no overshoot), far below the sampled loop's limit 2 / dt = 200 1/s"}
+  estimators:     {value: [truth, enkf, enkf_sr, ukf, ekf, baseline, finite_difference], unit: "1", source: "assumed: the ideal (the plant's own velocity), the paper's two filters, the references of the study, and the plain finite difference of the measured angles a controller without a filter would use"}
+  ensemble_sizes: {value: [200, 300], unit: members, source: "paper Table 1: enkf and enkf_sr run at each; ukf, ekf and baseline once, their first guess drawn from the largest"}
+  seeds:          {value: 10, unit: runs, source: "assumed: runs.yaml's monte_carlo.first_seed onwards, the same for every estimator (paired, common random numbers); few, to keep the loop's share of the build under a minute of CPU"}
+  duration:       {value: 4.0, unit: s, source: "assumed: the reach scenario's four out-and-back reaches (4 x (0.7 s move + 0.3 s hold)), 400 steps"}
+  model_error:    {value: 1.1, unit: "1", source: "assumed: the controller's and the estimators' arm model has both masses and the viscosity B scaled by this (+10 %, a patient's arm known only roughly); the plant keeps arm.yaml's"}
+  kd_low:         {value: 5.0, unit: 1/s, source: "assumed: the Kd bisection's lower end (a fifth of the nominal kd)"}
+  kd_high:        {value: 400.0, unit: 1/s, source: "assumed: the Kd bisection's upper end, twice the ideal loop's limit 2 / dt"}
+  kd_iterations:  {value: 5, unit: "1", source: "assumed: bisection steps on a log scale: the bracket 5-400 1/s narrowed to a factor 80^(1/32) = 1.15"}
+  kd_seeds:       {value: 3, unit: runs, source: "assumed: the bisection's seeds, the loop's first: a gain is stable when none of them diverges (fewer seeds keep the cost down)"}
+  bound:          {value: 0.5, unit: rad, source: "assumed: a loop diverged once a joint's tracking error passes this (armlib.control.DIVERGED_BOUND), a hundred times the converged loops' error"}

@@ -24,14 +24,18 @@ OUT = Path(os.environ.get("ARMLIB_REPORTS") or REPORTS)
 RUNS = OUT / "runs"
 #: The multi-DOF study's executions, each with the recording of one run: RUN=dof-n<links>
 DOF = OUT / "dof"
+#: The closed loop's execution, with the recording of one loop: RUN=closedloop
+CLOSED_LOOP = OUT / "closedloop"
 RERUN = Path(sys.executable).parent / "rerun"
 WEB_PORT, DATA_PORT = 9090, 9876
 
 
 def _recordings() -> dict[str, Path]:
-    """Every recording by its RUN name: the single runs' and the multi-DOF study's."""
+    """Every recording by its RUN name: the single runs', the multi-DOF study's and the closed
+    loop's."""
     found = {p.name: p / "recording.rrd" for p in RUNS.glob("*")}
     found |= {f"dof-{p.name}": p / "recording.rrd" for p in DOF.glob("*")}
+    found["closedloop"] = CLOSED_LOOP / "recording.rrd"
     return {name: path for name, path in sorted(found.items()) if path.is_file()}
 
 

@@ -38,6 +38,7 @@ from armlib.pipeline.schema import (
     SCHEMA,
     ParamsError,
     check_arms,
+    check_closed_loop,
     check_duration,
     check_horizon,
     check_noise,
@@ -51,9 +52,9 @@ from armlib.pipeline.schema import (
 from armlib.scenario import Noise, Scenario, make_free, make_reach
 
 __all__ = ["DEFAULT_FOLDER", "MAX_STEPS", "SCENARIOS", "SECTIONS", "CalibrationOptions",
-           "DofGrid", "FilterOptions", "Limits", "MonteCarlo", "MonteCarloOptions",
-           "ParamsError", "Point", "RecordingOptions", "References", "Run", "Setup",
-           "StudyGrid", "Sweep", "Table1", "check_duration", "check_run", "default_point",
+           "ClosedLoopOptions", "DofGrid", "FilterOptions", "Limits", "MonteCarlo",
+           "MonteCarloOptions", "ParamsError", "Point", "RecordingOptions", "References", "Run",
+           "Setup", "StudyGrid", "Sweep", "Table1", "check_duration", "check_run", "default_point",
            "load", "section_values", "study_points", "variant"]
 
 
@@ -228,6 +229,28 @@ class References:
     pf_seeds: int  # runs
 
 
+@dataclass(frozen=True)
+class ClosedLoopOptions:
+    """study.yaml ``closed_loop``: the computed-torque loop on the reach scenario's plan
+    (armlib.control): its PD gains per joint, the velocity sources compared (the ensemble
+    filters at each ensemble size, the others once), its seeds (first_seed onwards) and
+    horizon, the model error's factor on the model's masses and viscosity, the Kd bisection's
+    bracket, iterations and seeds (the first of the loop's), the divergence bound."""
+
+    kp: tuple[float, ...]  # 1/s^2, per joint
+    kd: tuple[float, ...]  # 1/s, per joint
+    estimators: tuple[str, ...]
+    ensemble_sizes: tuple[int, ...]  # members
+    seeds: int  # runs
+    duration: float  # s
+    model_error: float
+    kd_low: float  # 1/s
+    kd_high: float  # 1/s
+    kd_iterations: int
+    kd_seeds: int  # runs
+    bound: float  # rad
+
+
 #: file -> section -> (the Setup field holding it, its class).
 SECTIONS: dict[str, dict[str, tuple[str, type]]] = {
     "runs.yaml": {"table1": ("table1", Table1), "filter": ("filter", FilterOptions),
@@ -237,7 +260,8 @@ SECTIONS: dict[str, dict[str, tuple[str, type]]] = {
     "study.yaml": {"study": ("study_grid", StudyGrid),
                    "calibration": ("calibration", CalibrationOptions),
                    "dof": ("dof", DofGrid),
-                   "references": ("references", References)},
+                   "references": ("references", References),
+                   "closed_loop": ("closed_loop", ClosedLoopOptions)},
 }
 
 
@@ -263,9 +287,9 @@ class Setup:
     ``duration`` (s), ``scenario_args`` (scenario -> its keys) and ``scenario(name)``;
     noise.yaml: ``noise``; runs.yaml: ``table1``, ``filter``, ``recording``,
     ``monte_carlo_options``, ``sweep``, ``limits``; study.yaml: ``study_grid``,
-    ``calibration``, ``dof``, ``references``; paper.yaml: ``paper`` (as read). The executions they
-    make: ``runs`` (the single runs) and ``monte_carlo``. ``raw`` is every file as read (the
-    set-up table shows its values as written).
+    ``calibration``, ``dof``, ``references``, ``closed_loop``; paper.yaml: ``paper`` (as
+    read). The executions they make: ``runs`` (the single runs) and ``monte_carlo``. ``raw``
+    is every file as read (the set-up table shows its values as written).
     """
 
     folder: Path
@@ -288,6 +312,7 @@ class Setup:
     calibration: CalibrationOptions
     dof: DofGrid
     references: References
+    closed_loop: ClosedLoopOptions
     paper: dict[str, Any]
     table: tuple[dict[str, str], ...] = field(default=())
     raw: dict[str, Any] = field(default_factory=dict)
@@ -385,6 +410,8 @@ def load(folder: str | Path | None = None, *, duration: float | None = None) -> 
     check_plan(folder, values, cells, duration, n["H"].shape[0])
     check_study(folder / "study.yaml", values["study.yaml"], s["duration"], duration,
                 raw["paper.yaml"])
+    check_closed_loop(folder / "study.yaml", values["study.yaml"]["closed_loop"], s["dt"],
+                      s["duration"])
     seed_lists: dict[int, tuple[int, ...]] = {}  # one tuple per length, shared by the cells
     for n_seeds in {k for per in cells.values() for k in per.values()}:
         seed_lists[n_seeds] = tuple(range(mc["first_seed"], mc["first_seed"] + n_seeds))

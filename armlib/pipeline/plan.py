@@ -14,13 +14,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from armlib import methods
 from armlib.pipeline import artifacts, dofgrid, params, paths
 from armlib.pipeline.sources import code_hash
 
 ROOT, NOTEBOOKS, TEMPLATES = paths.ROOT, paths.NOTEBOOKS, paths.TEMPLATES
 
-__all__ = ["NOTEBOOKS", "ROOT", "TEMPLATES", "Job", "calibration_parameters", "dof_parameters",
-           "jobs",
+__all__ = ["NOTEBOOKS", "ROOT", "TEMPLATES", "Job", "calibration_parameters",
+           "closed_loop_parameters", "dof_parameters", "jobs",
            "notebook_hash", "reference_cells", "report_job", "study_groups"]
 
 
@@ -64,7 +65,7 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
     """Every execution of ``setup``: the single runs (Table 1 cells on each scenario, with
     figures and recordings), the Monte Carlo executions (one per method and N, the reference
     estimators' too), the parameter study (one per row of grid points), the calibration, the
-    timing."""
+    timing, the closed loop."""
     model = ("arm.yaml:paper", "scenario.yaml", "noise.yaml", "runs.yaml:filter")
     base = {"params_dir": str(setup.folder.resolve()), "duration": duration}
     out = []
@@ -83,6 +84,8 @@ def jobs(setup: params.Setup, duration: float | None = None) -> list[Job]:
                  "study.yaml:dof")
     for n, parameters in sorted(dof_parameters(setup).items(), reverse=True):
         add(f"dof-n{n}", NOTEBOOKS / "dof.py", parameters, f"dof/n{n}", parts=dof_model)
+    add("closedloop", NOTEBOOKS / "closedloop.py", closed_loop_parameters(setup), "closedloop",
+        parts=(*model, "study.yaml:closed_loop"))
     for run in setup.runs:
         add(run.name, NOTEBOOKS / "estimate.py",
             {"scenario": run.scenario, "method": run.method,
@@ -138,6 +141,25 @@ def dof_parameters(setup: params.Setup) -> dict[int, dict[str, Any]]:
                       "inflation": list(d.inflation), "burn_in": d.burn_in,
                       "divergence": d.divergence}
     return out
+
+
+def closed_loop_parameters(setup: params.Setup) -> dict[str, Any]:
+    """The closed-loop execution's parameters (study.yaml's closed_loop): its cells (each
+    source, the ensemble filters (enkf, enkf_sr, pf) at each ensemble size, the others once
+    with ensemble size 0, their first guess drawn from the largest size), the gains, its
+    seeds (first_seed onwards) and the bisection's (the first of them), the horizon, the
+    model error, the Kd bracket and iterations, the divergence bound."""
+    cl = setup.closed_loop
+    first = setup.monte_carlo_options.first_seed
+    sized = (*methods.ENSEMBLE_METHODS, "pf")
+    cells = [{"source": s, "ensemble_size": n} for s in cl.estimators
+             for n in (cl.ensemble_sizes if s in sized else (0,))]
+    return {"cells": cells, "kp": list(cl.kp), "kd": list(cl.kd),
+            "first_guess_members": max(cl.ensemble_sizes),
+            "seeds": list(range(first, first + cl.seeds)),
+            "kd_seeds": list(range(first, first + cl.kd_seeds)), "horizon": cl.duration,
+            "model_error": cl.model_error, "kd_low": cl.kd_low, "kd_high": cl.kd_high,
+            "kd_iterations": cl.kd_iterations, "bound": cl.bound}
 
 
 def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:
@@ -211,6 +233,7 @@ def report_job(setup: params.Setup, run_jobs: list[Job], out: Path,
         "dof_dir": str(out / "dof"),
         "dof": [Path(j.folder).name for j in run_jobs if j.folder.startswith("dof/")],
         "calibration_dir": str(out / "calibration"),
+        "closedloop_dir": str(out / "closedloop"),
         "execution": execution or {},
     }
     bench = out / "bench.json"

@@ -92,10 +92,11 @@ def provenance_table(root: Path, runs: Records[SingleRun], versions: Mapping[str
 
 
 def links_table(runs: Records[SingleRun], rel: str = "runs", mc: Sequence[str] = (),
-                dof: Sequence[str] = ()) -> str:
+                dof: Sequence[str] = (), closed_loop: bool = False) -> str:
     """Links to each run's executed notebook and recording, and how to view it; with ``mc``
     (Monte Carlo folder names), also to the Monte Carlo and timing notebooks (mc/, timing/);
-    with ``dof`` (the multi-DOF study's folders, e.g. 'n3'), to its notebooks and recordings."""
+    with ``dof`` (the multi-DOF study's folders, e.g. 'n3'), to its notebooks and recordings;
+    with ``closed_loop``, to the closed loop's (closedloop/)."""
     rows = []
     for n in sorted(r.name for r in runs):
         nb = Raw(f'<a href="{rel}/{n}/estimate.ipynb">estimate.ipynb</a>')
@@ -105,6 +106,11 @@ def links_table(runs: Records[SingleRun], rel: str = "runs", mc: Sequence[str] =
         rows.append([f"multi-DOF {n}", Raw(f'<a href="dof/{n}/dof.ipynb">dof.ipynb</a>'),
                      Raw(f'<a href="dof/{n}/recording.rrd">recording.rrd</a>'),
                      f"make view RUN=dof-{n}"])
+    if closed_loop:
+        rows.append(["closed loop", Raw('<a href="closedloop/closedloop.ipynb">'
+                                        "closedloop.ipynb</a>"),
+                     Raw('<a href="closedloop/recording.rrd">recording.rrd</a>'),
+                     "make view RUN=closedloop"])
     for n in mc:
         rows.append([f"Monte Carlo {n}", Raw(f'<a href="mc/{n}/montecarlo.ipynb">'
                                              "montecarlo.ipynb</a>"), "—", "—"])

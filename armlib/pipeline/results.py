@@ -7,7 +7,8 @@ Method, ensemble size, scenario and set-up are fields; ``Records`` selects by th
 (``cells.get(method="enkf", ensemble_size=200, scenario="free")``, ``cells.sizes("enkf")``).
 
 This module alone writes and reads the files (mc.json / mc.npz, metrics.json / trajectory.npz,
-study.json / study.npz, calibration.json / calibration.npz, timing.json / timing.npz): how the
+study.json / study.npz, calibration.json / calibration.npz, timing.json / timing.npz, dof.json /
+dof.npz, closedloop.json / closedloop.npz): how the
 arrays are keyed inside them is its own business. Writing goes through ``artifacts.save_npz``
 and ``artifacts.write_json``, reading through ``artifacts.verified`` (the folder's manifest).
 """
@@ -28,12 +29,14 @@ from armlib.methods import METHODS
 from armlib.pipeline import artifacts
 from armlib.pipeline.params import Point
 
-__all__ = ["DOF_STAGES", "METHOD_LABELS", "Calibration", "Cell", "Cells", "Dof", "DofCell",
-           "PaperCell", "Records", "SingleRun", "Study", "StudyPoint", "TimedCell", "Timing",
-           "cell_name", "merge_cells", "paper_cells", "read_calibration", "read_cells",
-           "read_dof", "read_dofs", "read_monte_carlo", "read_run", "read_runs",
-           "read_studies", "read_study", "read_timing", "write_calibration", "write_dof",
-           "write_monte_carlo", "write_run", "write_study", "write_timing"]
+__all__ = ["DOF_STAGES", "LOOP_SCORES", "METHOD_LABELS", "Calibration", "Cell", "Cells",
+           "ClosedLoop", "Dof", "DofCell", "KdMargin", "LoopCell", "PaperCell", "Records",
+           "SingleRun", "Study", "StudyPoint", "TimedCell", "Timing", "cell_name",
+           "loop_label", "merge_cells", "paper_cells", "read_calibration", "read_cells",
+           "read_closed_loop", "read_dof", "read_dofs", "read_monte_carlo", "read_run",
+           "read_runs", "read_studies", "read_study", "read_timing", "write_calibration",
+           "write_closed_loop", "write_dof", "write_monte_carlo", "write_run", "write_study",
+           "write_timing"]
 
 #: method name -> its label in tables and figures (e.g. 'enkf_sr' -> 'EnKF-SR')
 METHOD_LABELS = {name: m.label for name, m in METHODS.items()}
@@ -227,6 +230,83 @@ class Dof:
     burn_in_steps: int
     dt: float
     divergence: float
+
+
+#: The closed loop's per-seed scores (``control.scores``): name -> its unit
+LOOP_SCORES = {"joint_rms": "rad", "hand_rms_mm": "mm", "effort": "N m", "chatter": "N m/s",
+               "velocity_rmse": "rad/s", "diverged": "1"}
+
+
+def loop_label(source: str, ensemble_size: int) -> str:
+    """A closed-loop velocity source's label, e.g. 'EnKF-SR, N = 300', 'UKF', 'truth',
+    'finite difference' (ensemble_size 0: not an ensemble filter)."""
+    if source in METHOD_LABELS:
+        label = METHOD_LABELS[source]
+        return f"{label}, N = {ensemble_size}" if ensemble_size else label
+    return source.replace("_", " ")
+
+
+@dataclass(frozen=True, eq=False)
+class LoopCell:
+    """One closed-loop batch (armlib.control): the velocity source ('truth',
+    'finite_difference' or a method of the registry) at ``ensemble_size`` members (0: not an
+    ensemble filter), the model's mass and viscosity factor (1: the exact arm), the seeds
+    (S,), the per-seed ``control.scores`` (LOOP_SCORES: joint_rms (S, 2) rad, hand_rms_mm (S,),
+    effort (S, 2) N m, chatter (S, 2) N m/s, velocity_rmse (S, 2) rad/s, diverged (S,) bool),
+    the batch's CPU seconds and ``trace``: the first seed's hand distance from the planned
+    path (T,) mm at steps 1..T (NaN after a divergence)."""
+
+    source: str
+    ensemble_size: int
+    model_error: float
+    seeds: np.ndarray
+    scores: Mapping[str, np.ndarray]
+    seconds: float
+    trace: np.ndarray
+
+    @property
+    def label(self) -> str:
+        """The source's label (``loop_label``)."""
+        return loop_label(self.source, self.ensemble_size)
+
+
+@dataclass(frozen=True)
+class KdMargin:
+    """The largest stable derivative gain of one velocity source (``control.largest_stable_kd``,
+    both joints, the nominal model, kp kept): ``stable`` the largest kd found stable and
+    ``unstable`` the smallest found unstable (1/s; nan, kd_low: not even kd_low is stable;
+    kd_high, inf: kd_high is), over ``seeds``."""
+
+    source: str
+    ensemble_size: int
+    stable: float
+    unstable: float
+    seeds: tuple[int, ...]
+
+    @property
+    def label(self) -> str:
+        """The source's label (``loop_label``)."""
+        return loop_label(self.source, self.ensemble_size)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """The closed-loop execution: its cells (every source with the exact model and with the
+    model error), the Kd margins, the gains kp (2,) 1/s^2 and kd (2,) 1/s, the time step (s),
+    the steps of a loop, the divergence bound (rad), the model error's factor and the Kd
+    bisection's bracket (1/s) and iterations."""
+
+    cells: Records[LoopCell]
+    margins: Records[KdMargin]
+    kp: np.ndarray
+    kd: np.ndarray
+    dt: float
+    steps: int
+    bound: float
+    model_error: float
+    kd_low: float
+    kd_high: float
+    kd_iterations: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -551,3 +631,62 @@ def read_dofs(dof_dir: str | Path, names: Sequence[str] = ()) -> Records[Dof]:
     if not names:
         names = sorted(p.name for p in dof_dir.iterdir()) if dof_dir.is_dir() else []
     return Records(sorted((read_dof(dof_dir / n) for n in names), key=lambda d: d.links))
+
+
+# ----------------------------------------------------------------------------- closed loop
+def _loop_key(c: LoopCell) -> str:
+    return f"{cell_name(c.source, c.ensemble_size)}/{c.model_error!r}"
+
+
+def _finite_or_text(x: float) -> float | str:
+    """A margin as JSON holds it: a finite number, or 'nan' / 'inf' as text."""
+    return float(x) if np.isfinite(x) else str(float(x))
+
+
+def write_closed_loop(folder: str | Path, loop: ClosedLoop, **info: Any) -> None:
+    """Write closedloop.npz (each cell's scores, seeds and trace) and closedloop.json (the
+    cells' fields, the margins, the gains and settings)."""
+    folder = Path(folder)
+    arrays: dict[str, np.ndarray] = {}
+    rows = []
+    for c in loop.cells:
+        key = _loop_key(c)
+        if f"{key}/seeds" in arrays:
+            raise ValueError(f"{folder}: two closed-loop cells {key}")
+        arrays |= {f"{key}/{k}": np.asarray(v) for k, v in c.scores.items()}
+        arrays[f"{key}/seeds"] = np.asarray(c.seeds)
+        arrays[f"{key}/trace"] = np.asarray(c.trace)
+        rows.append({"source": c.source, "ensemble_size": c.ensemble_size,
+                     "model_error": c.model_error, "scores": list(c.scores),
+                     "seconds": c.seconds})
+    margins = [{"source": m.source, "ensemble_size": m.ensemble_size,
+                "stable": _finite_or_text(m.stable), "unstable": _finite_or_text(m.unstable),
+                "seeds": list(m.seeds)} for m in loop.margins]
+    artifacts.save_npz(folder / "closedloop.npz", **arrays)
+    artifacts.write_json(folder / "closedloop.json", info | {
+        "cells": rows, "margins": margins, "kp": np.asarray(loop.kp).tolist(),
+        "kd": np.asarray(loop.kd).tolist(), "dt": loop.dt, "steps": loop.steps,
+        "bound": loop.bound, "model_error": loop.model_error, "kd_low": loop.kd_low,
+        "kd_high": loop.kd_high, "kd_iterations": loop.kd_iterations})
+
+
+def read_closed_loop(folder: str | Path) -> ClosedLoop:
+    """A finished closed-loop execution."""
+    folder = Path(folder)
+    meta = json.loads(artifacts.verified(folder, "closedloop.json").read_text())
+    cells = []
+    with np.load(artifacts.verified(folder, "closedloop.npz")) as data:
+        for row in meta["cells"]:
+            c = LoopCell(row["source"], int(row["ensemble_size"]), float(row["model_error"]),
+                         np.array(()), {}, float(row["seconds"]), np.array(()))
+            key = _loop_key(c)
+            cells.append(dataclasses.replace(c, seeds=data[f"{key}/seeds"],
+                                             trace=data[f"{key}/trace"],
+                                             scores={k: data[f"{key}/{k}"]
+                                                     for k in row["scores"]}))
+    margins = [KdMargin(m["source"], int(m["ensemble_size"]), float(m["stable"]),
+                        float(m["unstable"]), tuple(m["seeds"])) for m in meta["margins"]]
+    return ClosedLoop(Records(cells), Records(margins), np.array(meta["kp"]),
+                      np.array(meta["kd"]), meta["dt"], meta["steps"], meta["bound"],
+                      meta["model_error"], meta["kd_low"], meta["kd_high"],
+                      meta["kd_iterations"])

@@ -24,7 +24,8 @@ from armlib.methods import ENSEMBLE_METHODS, METHODS
 from armlib.pipeline.yamlread import ReadError, read_yaml
 
 __all__ = ["ARM_LISTS", "MAX_LINKS", "MAX_STEPS", "MAX_TARGETS", "N_STATE", "SCENARIOS",
-           "SCHEMA", "Leaf", "ParamsError", "check_arms", "check_duration", "check_horizon",
+           "LOOP_SOURCES", "SCHEMA", "Leaf", "ParamsError", "check_arms", "check_closed_loop",
+           "check_duration", "check_horizon",
            "check_leaf", "check_noise", "check_study", "check_timing", "hashable", "links",
            "read_files", "read_paper", "short"]
 
@@ -218,6 +219,9 @@ LEVELS = vector(None, positive, "positive numbers", unique=True)
 VALUES = vector(None, _number, "numbers", unique=True)
 BOUNDS = vector(None, nonzero, "nonzero numbers", most=len(PARAMETERS))
 FIT_UNIT = "rad, rad/s per step, rad/s"
+#: The closed loop's velocity sources: the plant's own velocity, a finite difference of the
+#: measured angles, or an online estimator of the registry (armlib.control)
+LOOP_SOURCES = ("truth", "finite_difference", *METHODS)
 SCHEMA: dict[str, dict[str, Any]] = {
     "arm.yaml": {
         "paper": {"m": Leaf(links(positive, "masses"), "kg"),
@@ -323,6 +327,20 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "seeds": Leaf(integer(2), "runs"),
             "pf_particles": Leaf(SIZES, "particles"),
             "pf_seeds": Leaf(integer(2), "runs"),
+        },
+        "closed_loop": {
+            "kp": Leaf(vector(2, positive, "positive numbers (one per joint)"), "1/s^2"),
+            "kd": Leaf(vector(2, positive, "positive numbers (one per joint)"), "1/s"),
+            "estimators": Leaf(choices(LOOP_SOURCES), "1"),
+            "ensemble_sizes": Leaf(SIZES, "members"),
+            "seeds": Leaf(integer(2), "runs"),
+            "duration": Leaf(positive, "s"),
+            "model_error": Leaf(positive, "1"),
+            "kd_low": Leaf(positive, "1/s"),
+            "kd_high": Leaf(positive, "1/s"),
+            "kd_iterations": Leaf(integer(1), "1"),
+            "kd_seeds": Leaf(integer(1), "runs"),
+            "bound": Leaf(positive, "rad"),
         },
     },
 }
@@ -571,6 +589,28 @@ def _check_dof(path: Path, dof: dict[str, Any], duration: float | None) -> None:
         raise ParamsError(f"{path}: key 'dof.ensemble_sizes': got "
                           f"{short(dof['ensemble_sizes'])}; expected a size above some number "
                           f"of links ({short(dof['links'])}): a point runs only where N > n")
+
+
+def check_closed_loop(path: Path, loop: dict[str, Any], dt: float, file_duration: float
+                      ) -> None:
+    """study.yaml's closed-loop cross-checks: its horizon a whole number of steps of dt within
+    scenario.yaml's duration (the reach's plan), the Kd bracket ordered, the bisection's seeds
+    the first of the loop's, the model error a factor other than 1."""
+    check_duration(loop["duration"], dt, f"{path}: key 'closed_loop.duration'")
+    if loop["duration"] > file_duration:
+        raise ParamsError(f"{path}: key 'closed_loop.duration': got {loop['duration']}; expected "
+                          f"at most scenario.yaml's duration ({file_duration} s): the loop "
+                          "tracks the reach scenario's plan")
+    if loop["kd_low"] >= loop["kd_high"]:
+        raise ParamsError(f"{path}: key 'closed_loop.kd_high': got {loop['kd_high']}; expected "
+                          f"more than kd_low ({loop['kd_low']} 1/s)")
+    if loop["kd_seeds"] > loop["seeds"]:
+        raise ParamsError(f"{path}: key 'closed_loop.kd_seeds': got {loop['kd_seeds']}; "
+                          f"expected at most closed_loop.seeds ({loop['seeds']}): the "
+                          "bisection runs on the loop's first seeds")
+    if loop["model_error"] == 1.0:
+        raise ParamsError(f"{path}: key 'closed_loop.model_error': got 1.0; expected a factor "
+                          "other than 1 (1 is the nominal model, run anyway)")
 
 
 def check_duration(duration: Any, dt: float, where: str) -> float:
