@@ -112,9 +112,10 @@ for factor in models:
                                            np.array(seeds), sc, seconds, hand_error(run)))
         if factor == 1.0 and c == recorded:
             shown = run
+        hand = sc["hand_rms_mm"][~sc["diverged"]]
         print(f"model x{factor:g}, {loop_cells[-1].label}: hand RMS "
-              f"{np.nanmean(sc['hand_rms_mm']):.3f} mm, {int(sc['diverged'].sum())} of "
-              f"{len(seeds)} diverged, {seconds:.2f} s CPU")
+              f"{f'{hand.mean():.3f} mm' if len(hand) else '–'}, "
+              f"{int(sc['diverged'].sum())} of {len(seeds)} diverged, {seconds:.2f} s CPU")
 
 # %%
 margins = []
