@@ -52,7 +52,8 @@ STUDY = (("study", "ensemble_sizes", [20, 30]),
          ("closed_loop", "seeds", 3),
          ("closed_loop", "duration", 1.0),
          ("closed_loop", "kd_iterations", 2),
-         ("closed_loop", "kd_seeds", 2))
+         ("closed_loop", "kd_seeds", 2),
+         ("closed_loop", "kd_duration", 0.5))
 
 
 def write_quick_copy(source: str | Path, folder: str | Path) -> Path:

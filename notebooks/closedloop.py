@@ -21,7 +21,8 @@
 # source runs on the same seeds (common random numbers: the same process and measurement
 # noise), once with the exact arm model and once with the controller's and the estimator's
 # model off by `model_error` (masses and viscosity scaled); then the largest stable `kd` of each
-# source by bisection (the exact model, the first `kd_seeds` seeds).
+# source by bisection (the exact model, the first `kd_seeds` seeds, the plan's first
+# `kd_horizon` s).
 # Writes `closedloop.npz` and `closedloop.json` through `armlib.pipeline.results` (a
 # `ClosedLoop`), and a Rerun recording of one loop (`make view RUN=closedloop`).
 
@@ -38,6 +39,7 @@ model_error = 1.1          # the model's masses and viscosity scaled by this
 kd_low = 5.0               # 1/s
 kd_high = 400.0            # 1/s
 kd_iterations = 2
+kd_horizon = 0.5           # s; the bisection's horizon (the plan's first part)
 bound = 0.5                # rad
 params_dir = None          # None: the checkout's params/
 output_dir = None          # None: reports/explore/closedloop
@@ -61,8 +63,9 @@ setup = params.load(params_dir)
 arm, noise, dt = setup.arm, setup.noise, setup.dt
 reach = setup.scenario_args["reach"]
 steps_horizon = horizon if duration is None else min(duration, horizon)
-plan = control.reach_plan(arm, reach["theta0"], reach["targets"], reach["move_time"],
-                          reach["hold_time"], dt, steps_horizon)
+plan, kd_plan = (control.reach_plan(arm, reach["theta0"], reach["targets"],
+                                    reach["move_time"], reach["hold_time"], dt, h)
+                 for h in (steps_horizon, min(kd_horizon, steps_horizon)))
 gains = control.Gains(np.array(kp), np.array(kd))
 B = np.asarray(arm.B, dtype=float)
 models = {1.0: arm, model_error: dataclasses.replace(
@@ -83,11 +86,11 @@ def source(name, size, model):
                                      backend=experiment.BACKEND, exact_obs_cov=exact)
 
 
-def loop(name, size, factor, on, loop_gains=gains):
+def loop(name, size, factor, on, loop_gains=gains, loop_plan=plan):
     """The closed loop of source ``name`` over the seeds ``on`` (common random numbers)."""
     pairs = [experiment.generators(s) for s in on]
     model = models[factor]
-    return control.closed_loop(arm, plan, loop_gains, noise, source(name, size, model),
+    return control.closed_loop(arm, loop_plan, loop_gains, noise, source(name, size, model),
                                [p[0] for p in pairs], [p[1] for p in pairs], model=model,
                                bound=bound)
 
@@ -123,7 +126,7 @@ for c in cells:
     start = time.process_time()
     stable, unstable = control.largest_stable_kd(
         lambda k, c=c: not loop(c["source"], c["ensemble_size"], 1.0, kd_seeds,
-                                gains.with_kd(k)).diverged.any(),
+                                gains.with_kd(k), kd_plan).diverged.any(),
         kd_low, kd_high, kd_iterations)
     margins.append(results.KdMargin(c["source"], c["ensemble_size"], stable, unstable,
                                     tuple(kd_seeds)))
@@ -158,6 +161,6 @@ if record and shown is not None and np.isfinite(shown.x[0]).all():
 results.write_closed_loop(
     out_dir, results.ClosedLoop(results.Records(loop_cells), results.Records(margins),
                                 np.array(kp), np.array(kd), dt, plan.steps, bound, model_error,
-                                kd_low, kd_high, kd_iterations),
+                                kd_low, kd_high, kd_iterations, kd_plan.steps),
     inputs_hash=inputs_hash, versions=artifacts.package_versions(), date=artifacts.utc_now())
 print(f"wrote {out_dir}")

@@ -68,4 +68,5 @@ closed_loop:
   kd_high:        {value: 400.0, unit: 1/s, source: "assumed: the Kd bisection's upper end, twice the ideal loop's limit 2 / dt"}
   kd_iterations:  {value: 5, unit: "1", source: "assumed: bisection steps on a log scale: the bracket 5-400 1/s narrowed to a factor 80^(1/32) = 1.15"}
   kd_seeds:       {value: 3, unit: runs, source: "assumed: the bisection's seeds, the loop's first: a gain is stable when none of them diverges (fewer seeds keep the cost down)"}
+  kd_duration:    {value: 2.0, unit: s, source: "assumed: the bisection's horizon, the first two reaches (half the cost of the whole horizon): an unstable loop passes the bound within a few dozen steps, except just past its limit, where the error grows too slowly to pass it in 2 s (measured: the filters' margins read 202-231 1/s over 2 s, 176-202 over 4 s, one bisection step apart; the truth's and the baseline's the same)"}
   bound:          {value: 0.5, unit: rad, source: "assumed: a loop diverged once a joint's tracking error passes this (armlib.control.DIVERGED_BOUND), a hundred times the converged loops' error"}

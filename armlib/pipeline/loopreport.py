@@ -77,7 +77,8 @@ def loop_table(loop: ClosedLoop, summaries: Sequence[LoopSummary]) -> str:
         f"not diverge [95 % interval]; a loop diverged once a joint's error passed "
         f"{loop.bound:g} rad; the largest stable kd by bisection between {loop.kd_low:g} and "
         f"{loop.kd_high:g} 1/s ({loop.kd_iterations} steps, kp kept, the exact model, "
-        f"{len(loop.margins[0].seeds) if loop.margins else 0} seeds)"))
+        f"{len(loop.margins[0].seeds) if loop.margins else 0} seeds, the plan's first "
+        f"{loop.kd_steps * loop.dt:g} s)"))
 
 
 def loop_figure(loop: ClosedLoop, summaries: Sequence[LoopSummary]) -> plt.Figure:

@@ -235,7 +235,7 @@ class ClosedLoopOptions:
     (armlib.control): its PD gains per joint, the velocity sources compared (the ensemble
     filters at each ensemble size, the others once), its seeds (first_seed onwards) and
     horizon, the model error's factor on the model's masses and viscosity, the Kd bisection's
-    bracket, iterations and seeds (the first of the loop's), the divergence bound."""
+    bracket, iterations, seeds (the first of the loop's) and horizon, the divergence bound."""
 
     kp: tuple[float, ...]  # 1/s^2, per joint
     kd: tuple[float, ...]  # 1/s, per joint
@@ -248,6 +248,7 @@ class ClosedLoopOptions:
     kd_high: float  # 1/s
     kd_iterations: int
     kd_seeds: int  # runs
+    kd_duration: float  # s
     bound: float  # rad
 
 

@@ -148,7 +148,7 @@ def closed_loop_parameters(setup: params.Setup) -> dict[str, Any]:
     source, the ensemble filters (enkf, enkf_sr, pf) at each ensemble size, the others once
     with ensemble size 0, their first guess drawn from the largest size), the gains, its
     seeds (first_seed onwards) and the bisection's (the first of them), the horizon, the
-    model error, the Kd bracket and iterations, the divergence bound."""
+    model error, the Kd bracket, iterations and horizon, the divergence bound."""
     cl = setup.closed_loop
     first = setup.monte_carlo_options.first_seed
     sized = (*methods.ENSEMBLE_METHODS, "pf")
@@ -159,7 +159,8 @@ def closed_loop_parameters(setup: params.Setup) -> dict[str, Any]:
             "seeds": list(range(first, first + cl.seeds)),
             "kd_seeds": list(range(first, first + cl.kd_seeds)), "horizon": cl.duration,
             "model_error": cl.model_error, "kd_low": cl.kd_low, "kd_high": cl.kd_high,
-            "kd_iterations": cl.kd_iterations, "bound": cl.bound}
+            "kd_iterations": cl.kd_iterations, "kd_horizon": cl.kd_duration,
+            "bound": cl.bound}
 
 
 def reference_cells(setup: params.Setup) -> list[params.MonteCarlo]:

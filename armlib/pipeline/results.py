@@ -294,7 +294,7 @@ class ClosedLoop:
     """The closed-loop execution: its cells (every source with the exact model and with the
     model error), the Kd margins, the gains kp (2,) 1/s^2 and kd (2,) 1/s, the time step (s),
     the steps of a loop, the divergence bound (rad), the model error's factor and the Kd
-    bisection's bracket (1/s) and iterations."""
+    bisection's bracket (1/s), iterations and steps (the plan's first)."""
 
     cells: Records[LoopCell]
     margins: Records[KdMargin]
@@ -307,6 +307,7 @@ class ClosedLoop:
     kd_low: float
     kd_high: float
     kd_iterations: int
+    kd_steps: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -667,7 +668,8 @@ def write_closed_loop(folder: str | Path, loop: ClosedLoop, **info: Any) -> None
         "cells": rows, "margins": margins, "kp": np.asarray(loop.kp).tolist(),
         "kd": np.asarray(loop.kd).tolist(), "dt": loop.dt, "steps": loop.steps,
         "bound": loop.bound, "model_error": loop.model_error, "kd_low": loop.kd_low,
-        "kd_high": loop.kd_high, "kd_iterations": loop.kd_iterations})
+        "kd_high": loop.kd_high, "kd_iterations": loop.kd_iterations,
+        "kd_steps": loop.kd_steps})
 
 
 def read_closed_loop(folder: str | Path) -> ClosedLoop:
@@ -689,4 +691,4 @@ def read_closed_loop(folder: str | Path) -> ClosedLoop:
     return ClosedLoop(Records(cells), Records(margins), np.array(meta["kp"]),
                       np.array(meta["kd"]), meta["dt"], meta["steps"], meta["bound"],
                       meta["model_error"], meta["kd_low"], meta["kd_high"],
-                      meta["kd_iterations"])
+                      meta["kd_iterations"], meta["kd_steps"])

@@ -340,6 +340,7 @@ SCHEMA: dict[str, dict[str, Any]] = {
             "kd_high": Leaf(positive, "1/s"),
             "kd_iterations": Leaf(integer(1), "1"),
             "kd_seeds": Leaf(integer(1), "runs"),
+            "kd_duration": Leaf(positive, "s"),
             "bound": Leaf(positive, "rad"),
         },
     },
@@ -594,8 +595,9 @@ def _check_dof(path: Path, dof: dict[str, Any], duration: float | None) -> None:
 def check_closed_loop(path: Path, loop: dict[str, Any], dt: float, file_duration: float
                       ) -> None:
     """study.yaml's closed-loop cross-checks: its horizon a whole number of steps of dt within
-    scenario.yaml's duration (the reach's plan), the Kd bracket ordered, the bisection's seeds
-    the first of the loop's, the model error a factor other than 1."""
+    scenario.yaml's duration (the reach's plan), the Kd bracket ordered, the bisection's
+    horizon (whole steps) at most the loop's and its seeds the first of the loop's, the model
+    error a factor other than 1."""
     check_duration(loop["duration"], dt, f"{path}: key 'closed_loop.duration'")
     if loop["duration"] > file_duration:
         raise ParamsError(f"{path}: key 'closed_loop.duration': got {loop['duration']}; expected "
@@ -604,6 +606,10 @@ def check_closed_loop(path: Path, loop: dict[str, Any], dt: float, file_duration
     if loop["kd_low"] >= loop["kd_high"]:
         raise ParamsError(f"{path}: key 'closed_loop.kd_high': got {loop['kd_high']}; expected "
                           f"more than kd_low ({loop['kd_low']} 1/s)")
+    check_duration(loop["kd_duration"], dt, f"{path}: key 'closed_loop.kd_duration'")
+    if loop["kd_duration"] > loop["duration"]:
+        raise ParamsError(f"{path}: key 'closed_loop.kd_duration': got {loop['kd_duration']}; "
+                          f"expected at most closed_loop.duration ({loop['duration']} s)")
     if loop["kd_seeds"] > loop["seeds"]:
         raise ParamsError(f"{path}: key 'closed_loop.kd_seeds': got {loop['kd_seeds']}; "
                           f"expected at most closed_loop.seeds ({loop['seeds']}): the "

@@ -31,7 +31,7 @@ def _cell(source, size, hand, model=1.0, seeds=SEEDS, diverged=None):
 def _loop(cells, margins=()):
     return results.ClosedLoop(results.Records(cells), results.Records(margins),
                               np.array([158.0, 158.0]), np.array([25.1, 25.1]), 0.01, 7, 0.5,
-                              1.1, 5.0, 400.0, 3)
+                              1.1, 5.0, 400.0, 3, 5)
 
 
 # a known noise: the paired differences below are a constant shift plus it
@@ -74,7 +74,7 @@ def test_the_records_round_trip(tmp_path):
     np.testing.assert_array_equal([m.unstable for m in back.margins], [210.0, 5.0, np.inf])
     assert back.kp.tolist() == [158.0, 158.0] and back.kd.tolist() == [25.1, 25.1]
     assert (back.dt, back.steps, back.bound, back.model_error, back.kd_low, back.kd_high,
-            back.kd_iterations) == (0.01, 7, 0.5, 1.1, 5.0, 400.0, 3)
+            back.kd_iterations, back.kd_steps) == (0.01, 7, 0.5, 1.1, 5.0, 400.0, 3, 5)
     assert back.cells.get(source="enkf_sr", ensemble_size=300).label == "EnKF-SR, N = 300"
     assert back.cells.get(source="finite_difference").label == "finite difference"
     # the file is the manifest's: an edited npz is refused
@@ -169,6 +169,7 @@ def _edit(tmp_path, key, value):
     ("kd_seeds", 11, "expected at most closed_loop.seeds (10)"),
     ("duration", 4.005, "expected a whole number of time steps of dt = 0.01 s"),
     ("duration", 20.0, "expected at most scenario.yaml's duration (10.0 s)"),
+    ("kd_duration", 5.0, "expected at most closed_loop.duration (4.0 s)"),
 ])
 def test_a_bad_closed_loop_value_is_one_line_naming_file_and_key(tmp_path, key, value, expected):
     folder = _edit(tmp_path, key, value)
