@@ -120,7 +120,7 @@ def loop_figure(loop: ClosedLoop, summaries: Sequence[LoopSummary]) -> plt.Figur
 def _mm(v: LoopVerdict) -> str:
     if not np.isfinite(v.low):
         return f"{v.a_label}: {v.verdict}"
-    return (f"{v.a_label} {v.mean:+.2f} mm [{v.low:+.2f}, {v.high:+.2f}] "
+    return (f"{v.a_label}: {v.mean:+.2f} mm [{v.low:+.2f}, {v.high:+.2f}] "
             f"({v.verdict.split(' at ')[0]})")
 
 
@@ -133,14 +133,15 @@ def summary_lines(loop: ClosedLoop | None, summaries: Sequence[LoopSummary],
         return ["Closed loop: no results yet."]
     exact = [s for s in summaries if s.model_error == 1.0]
     seeds = exact[0].seeds if exact else 0
-    ran = [f"{s.label} {s.hand_rms_mm.mean:.2f}" for s in exact if np.isfinite(s.hand_rms_mm.mean)]
+    ran = [f"{s.label}: {s.hand_rms_mm.mean:.2f}" for s in exact
+           if np.isfinite(s.hand_rms_mm.mean)]
     lost = [f"{s.label} on {s.diverged} of {s.seeds}" for s in exact if s.diverged]
     fd = [v for v in verdicts if v.kind == "vs_fd"]
     better = [v for v in fd if v.verdict == "supported"]
     sr = [v for v in verdicts if v.kind == "sr_vs_enkf" and v.a_model == 1.0]
     out = [f"Closed loop (computed torque on the reach plan, {loop.steps * loop.dt:g} s, {seeds} "
            f"seeds, the measured angle fed back): the hand's RMS distance from the planned path "
-           f"is, in mm, " + ", ".join(ran) + "."
+           "is, in mm, " + "; ".join(ran) + "."
            + (f" The loop diverged with {'; '.join(lost)} seeds." if lost else "")
            + (" Against the finite difference (source − finite difference): "
               + "; ".join(_mm(v) for v in fd)
@@ -149,7 +150,7 @@ def summary_lines(loop: ClosedLoop | None, summaries: Sequence[LoopSummary],
                f"N = {v.a_size}: {v.mean:+.3f} mm [{v.low:+.3f}, {v.high:+.3f}] "
                f"({v.verdict.split(' at ')[0]})" if np.isfinite(v.low)
                else f"N = {v.a_size}: {v.verdict}" for v in sr) + "." if sr else "")]
-    margins = [f"{m.label} {_margin(m)}" for m in loop.margins]
+    margins = [f"{m.label}: {_margin(m)}" for m in loop.margins]
     if margins:
         out.append("The largest stable kd (1/s, kp kept; the ideal sampled loop's limit is "
                    f"2 / dt = {2 / loop.dt:g}): " + "; ".join(margins) + ".")

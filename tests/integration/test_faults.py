@@ -95,7 +95,7 @@ def _interrupt(params_dir: Path, out: Path, signum: int) -> int:
     assert proc.returncode == 128 + signum, (rest, err)
     assert "Traceback" not in rest + err and err.strip() == "", err
     last = rest.strip().splitlines()[-1]
-    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 23 executions finished, the rest "
+    found = re.fullmatch(r"\[pipeline\] interrupted; (\d+) of 24 executions finished, the rest "
                          r"will run next time", last)
     assert found, last
     assert not (out / ".tmp").exists()
@@ -144,9 +144,9 @@ def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one
     # 2. Ctrl-C (exit 130), then SIGTERM (exit 143), each resuming the one before
     first = _interrupt(params_dir, out, signal.SIGINT)
     second = _interrupt(params_dir, out, signal.SIGTERM)
-    assert second > first > 23 - 8  # each finished at least one more single run
+    assert second > first > 24 - 8  # each finished at least one more single run
     done = {name for name, seed in _run_seeds(out).items() if seed == 2}
-    assert changed <= done and len(done) == second - (23 - 8)
+    assert changed <= done and len(done) == second - (24 - 8)
 
     # 3. finished Monte Carlo cells damaged meanwhile (a file gone, cut, edited; a manifest
     # that is not JSON): the next build executes what is missing and what is damaged, says
@@ -155,8 +155,8 @@ def test_killed_then_interrupted_builds_keep_every_result_whole_and_the_next_one
     for name, (file, damage, _) in DAMAGES.items():
         damage(out / "mc" / name / file)
     again = pipeline(params_dir, out)
-    todo = 23 - second + len(DAMAGES)
-    assert f"{todo} of 23 executions to run ({23 - todo} up to date)" in again.stdout
+    todo = 24 - second + len(DAMAGES)
+    assert f"{todo} of 24 executions to run ({24 - todo} up to date)" in again.stdout
     for name, (file, _, says) in DAMAGES.items():
         path = out / "mc" / name / file
         assert f"[pipeline] mc-{name}: {path} {says}; executing it again" in again.stdout

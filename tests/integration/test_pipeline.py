@@ -8,7 +8,7 @@ import pytest
 from helpers import STEPS, copy_build, pipeline, tiny_params
 
 from armlib import metrics
-from armlib.pipeline import recording, results
+from armlib.pipeline import loopclaims, recording, results
 
 RUNS = [f"{sc}-{m}-{n}" for sc in ("free", "reach") for m in ("enkf", "enkf_sr")
         for n in (20, 30)]
@@ -142,6 +142,23 @@ def test_report_holds_every_run_and_no_outside_url(built):
     counts = recording.entity_time_counts(out / "dof" / "n3" / "recording.rrd")  # 3 joints
     assert counts["state/omega3/truth"] == counts["arm/truth"] == STEPS
     assert "make view RUN=dof-n3" in text
+    # the closed loop: its section, table and sentences, report.json's verdicts, its records
+    assert "The closed loop: what each velocity estimate" in text
+    assert "The closed loop: computed torque" in text and "make view RUN=closedloop" in text
+    loop = stamp["closed_loop"]
+    assert {v["kind"] for v in loop["verdicts"]} == {"sr_vs_enkf", "vs_fd", "model_error"}
+    assert sorted(v["a_size"] for v in loop["verdicts"] if v["kind"] == "sr_vs_enkf") == [
+        20, 20, 30, 30]  # exact and wrong model
+    assert {v["verdict"] for v in loop["verdicts"]} <= {
+        "supported", "contradicted", "not resolved at this number of seeds",
+        loopclaims.NO_VERDICT}
+    assert len(loop["kd_margins"]) == 9 and len(loop["hand_rms_mm"]) == 2 * 9
+    assert sum(s.startswith("Closed loop (computed torque") for s in stamp["summary"]) == 1
+    closed = results.read_closed_loop(out / "closedloop")
+    assert closed.steps == STEPS and len(closed.cells) == 2 * 9
+    assert all(len(c.seeds) == 3 and c.trace.shape == (STEPS,) for c in closed.cells)
+    counts = recording.entity_time_counts(out / "closedloop" / "recording.rrd")
+    assert counts["arm/truth"] == STEPS
 
 
 def test_second_report_does_no_work(built, tmp_path):
@@ -149,7 +166,7 @@ def test_second_report_does_no_work(built, tmp_path):
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     proc = pipeline(params_dir, out)
     assert "executing" not in proc.stdout
-    assert "23 of 23 executions up to date" in proc.stdout and "report up to date" in proc.stdout
+    assert "24 of 24 executions up to date" in proc.stdout and "report up to date" in proc.stdout
     after = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
     assert after == before  # (the lock file only says who holds it)
 
