@@ -11,7 +11,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCES = ("estimate.py", "montecarlo.py", "timing.py", "report.py", "study.py", "calibration.py",
-           "explore.py")
+           "explore.py", "dof.py", "closedloop.py")
 
 
 def test_only_py_sources_are_committed():
