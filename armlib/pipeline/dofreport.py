@@ -32,7 +32,7 @@ def dof_table(summaries: Sequence[PointSummary], verdicts: Sequence[SrVerdict],
               methods: Sequence[str], reference: str) -> str:
     """One row per (n, N): the reference's mean velocity RMSE after the burn-in (mrad/s), each
     method's untuned and tuned (with its inflation), the divergence rates, the untuned
-    consistency, the cost per step, and the paired verdicts EnKF-SR − EnKF."""
+    spread/RMSE ratio, the cost per step, and the paired verdicts EnKF-SR − EnKF."""
     found = _by(summaries)
     vs = {(v.links, v.ensemble_size, v.stage): v for v in verdicts}
     ref = {s.links: s for s in summaries if s.method == reference}
@@ -53,7 +53,7 @@ def dof_table(summaries: Sequence[PointSummary], verdicts: Sequence[SrVerdict],
                     f"{1e3 * t.rmse_burn_in:.3f} ({t.inflation:g})" if t else "–",
                     f"{100 * u.divergence_rate:.0f} / {100 * t.divergence_rate:.0f} %"
                     if u and t else "–",
-                    f"{u.consistency:.2f}" if u else "–",
+                    f"{u.spread_ratio:.2f}" if u else "–",
                     f"{1e6 * u.seconds_per_step:.0f}" if u else "–"]
         for st in STAGES:
             v = vs.get((n, size, st))
@@ -72,7 +72,7 @@ def headline_figure(dofs: Records[Dof], methods: Sequence[str], reference: str,
     """The smallest N within ``within`` of the reference's RMSE against n, per method and
     stage; a point no N of ``sizes`` reaches is drawn above the grid's largest N."""
     fig, ax = plt.subplots(figsize=(6.5, 4), constrained_layout=True)
-    top = 1.6 * max(sizes)
+    top, links = 1.6 * max(sizes), np.array([d.links for d in dofs])
     for k, m in enumerate(methods):
         for stage, style in (("untuned", "--"), ("tuned", "-")):
             found = headline(dofs, m, stage, reference, within)
@@ -80,14 +80,19 @@ def headline_figure(dofs: Records[Dof], methods: Sequence[str], reference: str,
                 continue
             ns = np.array(list(found))
             ys = np.array([top if v is None else v for v in found.values()], float)
-            ax.plot(ns * (1 + 0.02 * k), ys, style, marker="o", color=f"C{k + 1}",
+            shift = 1 + 0.025 * (2 * k + (stage == "tuned"))  # side by side where they agree
+            ax.plot(ns * shift, ys, style, marker="o", ms=4, color=f"C{k + 1}",
                     label=f"{METHOD_LABELS[m]}, {STAGES[stage]}")
             none = np.array([v is None for v in found.values()])
             if none.any():
-                ax.plot(ns[none] * (1 + 0.02 * k), ys[none], "^", ms=9, color=f"C{k + 1}")
+                ax.plot(ns[none] * shift, ys[none], "^", ms=9, color=f"C{k + 1}")
+            links = ns
     ax.axhline(max(sizes), color="grey", lw=0.8, ls=":")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.minorticks_off()
+    ax.set_xticks(list(links), [str(n) for n in links])
+    ax.set_yticks(list(sizes), [str(n) for n in sizes])
     ax.set_xlabel("links n (state 2n, n angles measured)")
     ax.set_ylabel("smallest N within the margin")
     ax.set_title(f"Members needed to come within {100 * within:.0f} % of the "
@@ -110,19 +115,23 @@ def verdict_figure(verdicts: Sequence[SrVerdict], links: Sequence[int], sizes: S
             if v.stage == stage and v.links in links and v.ensemble_size in sizes:
                 i, j = list(sizes).index(v.ensemble_size), list(links).index(v.links)
                 grid[i, j] = _VERDICT_CODES.get(v.verdict, 3)
-                ax.text(j, i, f"{1e3 * v.mean:+.2f}", ha="center", va="center", fontsize=7)
+                ax.text(j, i, f"{1e3 * v.mean:+.2f}" + ("†" if v.diverged else ""),
+                        ha="center", va="center", fontsize=7)
         ax.imshow(grid, cmap=_COLOURS, vmin=0, vmax=3, origin="lower", aspect="auto")
         ax.set_xticks(range(len(links)), [str(n) for n in links])
         ax.set_yticks(range(len(sizes)), [str(n) for n in sizes])
         ax.set_xlabel("links n")
         ax.set_ylabel("ensemble size N")
-        ax.set_title(f"EnKF-SR − EnKF, {STAGES[stage]}\ngreen: EnKF-SR lower (supported), red: "
-                     "higher, grey: not resolved", fontsize=9)
+        ax.set_title(f"EnKF-SR − EnKF (mrad/s), {STAGES[stage]}\ngreen: EnKF-SR lower "
+                     "(supported), red: higher, grey: not resolved; †: runs diverged",
+                     fontsize=9)
     return fig
 
 
 def _points(vs: Sequence[SrVerdict]) -> str:
-    return ", ".join(f"({v.links}, {v.ensemble_size})" for v in vs) or "none"
+    return ", ".join(f"({v.links}, {v.ensemble_size})" + (
+        f" ({100 * v.diverged:.0f} % of the seeds diverged)" if v.diverged else "")
+        for v in vs) or "none"
 
 
 def summary_lines(dofs: Records[Dof], verdicts: Sequence[SrVerdict],

@@ -55,8 +55,10 @@ def best_inflation(tuning: Sequence[DofCell], bound: float) -> float:
 @dataclass(frozen=True)
 class PointSummary:
     """One method at one point and stage: the mean velocity RMSE after the burn-in and over
-    every step (rad/s, over the seeds whose filter ran), the mean consistency ratio of the
-    velocities after the burn-in (spread / RMSE), the share of diverged seeds, the filter's
+    every step (rad/s, over the seeds whose filter ran), the velocities' spread over their
+    RMSE after the burn-in (sqrt(sum_j spread_j^2 / sum_j rmse_j^2) per seed, from the scores'
+    consistency ratios rmse_j^2 / spread_j^2; 1: consistent, below: overconfident), its mean
+    over the seeds that ran, the share of diverged seeds, the filter's
     wall seconds per step of one run, the inflation and the number of seeds."""
 
     links: int
@@ -66,7 +68,7 @@ class PointSummary:
     inflation: float
     rmse_burn_in: float
     rmse: float
-    consistency: float
+    spread_ratio: float
     divergence_rate: float
     seconds_per_step: float
     seeds: int
@@ -75,14 +77,15 @@ class PointSummary:
 def _summary(cell: DofCell, steps: int, bound: float) -> PointSummary:
     after, every = velocity_rmse(cell), velocity_rmse(cell, "rmse")
     ran = np.isfinite(after)
-    cons = np.asarray(cell.scores.get("consistency_burn_in", np.full((len(after), 1), np.nan)),
-                      float)[:, cell.links:]
+    mse = np.asarray(cell.scores["rmse_burn_in"], float)[:, cell.links:] ** 2
+    ratio = np.asarray(cell.scores["consistency_burn_in"], float)[:, cell.links:]  # e^2 / s^2
+    spread_ratio = np.sqrt(np.sum(mse / ratio, axis=1) / np.sum(mse, axis=1))
 
     def mean(x: np.ndarray) -> float:  # over the seeds whose filter ran
         return float(np.mean(x[ran])) if ran.any() else float("nan")
 
     return PointSummary(cell.links, cell.method, cell.ensemble_size, cell.stage, cell.inflation,
-                        mean(after), mean(every), mean(np.mean(cons, axis=1)),
+                        mean(after), mean(every), mean(spread_ratio),
                         float(np.mean(diverged(cell, bound))),
                         cell.seconds / max(1, int(ran.sum()) * steps), len(after))
 
@@ -123,8 +126,9 @@ def headline(dofs: Records[Dof], method: str, stage: str, reference: str, within
 @dataclass(frozen=True)
 class SrVerdict:
     """The paired difference EnKF-SR − EnKF of the velocity RMSE after the burn-in at one point
-    and stage (rad/s): its mean, 95 % interval over the n seeds both filters ran, and the
-    verdict on the claim that it is negative."""
+    and stage (rad/s): its mean, 95 % interval over the n seeds both filters ran, the verdict
+    on the claim that it is negative, and the share of those seeds on which either filter
+    diverged (``diverged``: past the bound; a verdict there compares failures)."""
 
     links: int
     ensemble_size: int
@@ -134,6 +138,7 @@ class SrVerdict:
     high: float
     n: int
     verdict: str
+    diverged: float
 
 
 def sr_verdicts(dofs: Records[Dof], stage: str, methods: tuple[str, str] = ("enkf", "enkf_sr")
@@ -152,10 +157,12 @@ def sr_verdicts(dofs: Records[Dof], stage: str, methods: tuple[str, str] = ("enk
                 raise ValueError(f"n = {d.links}, N = {size}, {stage}: the two methods were "
                                  "not run on the same seeds")
             diff = velocity_rmse(mod) - velocity_rmse(base)
-            diff = diff[np.isfinite(diff)]
-            if len(diff) < 2:
+            ran = np.isfinite(diff)
+            if ran.sum() < 2:
                 continue
-            mean, low, high = mean_interval(diff)
+            mean, low, high = mean_interval(diff[ran])
+            either = (diverged(mod, d.divergence) | diverged(base, d.divergence))[ran]
             out.append(SrVerdict(d.links, size, stage, float(mean), float(low), float(high),
-                                 len(diff), verdict(low, high, "negative")))
+                                 int(ran.sum()), verdict(low, high, "negative"),
+                                 float(np.mean(either))))
     return out

@@ -199,11 +199,23 @@ def test_headline_and_verdicts_on_known_cells():
     assert {(s.method, s.ensemble_size, s.stage) for s in summaries} >= {("ukf", 50, "untuned")}
     assert summaries[1].rmse_burn_in == pytest.approx(0.014) and summaries[1].seeds == 6
     assert summaries[1].seconds_per_step == pytest.approx(0.5 / (6 * 100))
+    assert summaries[1].spread_ratio == pytest.approx(1.0)
+    over = dataclasses.replace(cells[1], scores=dict(cells[1].scores) | {
+        "consistency_burn_in": np.full((6, 4), 4.0)})  # errors twice the spread
+    (s,) = dofstudy.point_summaries(results.Records([dataclasses.replace(
+        dof, cells=results.Records([over]))]))
+    assert s.spread_ratio == pytest.approx(0.5)
     verdicts = {v.ensemble_size: v for v in dofstudy.sr_verdicts(results.Records([dof]),
                                                                    "untuned")}
     assert verdicts[10].verdict == "supported"
     assert verdicts[10].mean == pytest.approx(-0.003) and verdicts[10].n == 6
     assert verdicts[50].verdict.startswith("not resolved")
+    assert verdicts[10].diverged == 0.0
+    lost = dataclasses.replace(cells[1], scores={k: np.r_[v[:2] + 1.0, v[2:]] for k, v in
+                                                 cells[1].scores.items()})  # past 0.1 rad/s
+    (v,) = dofstudy.sr_verdicts(results.Records([dataclasses.replace(
+        dof, cells=results.Records([lost, cells[2]]))]), "untuned")
+    assert v.diverged == pytest.approx(2 / 6) and v.mean < verdicts[10].mean
     shifted = dataclasses.replace(cells[2], seeds=seeds + 1)
     dof2 = results.Dof(2, results.Records([cells[1], shifted]), 100, 10, 0.01, 0.1)
     with pytest.raises(ValueError, match="not run on the same seeds"):
