@@ -768,6 +768,16 @@ def _split(out_dir: Path, timings: dict) -> dict:
     return split
 
 
+def execution_groups(timings: dict) -> dict[str, float]:
+    """Seconds per group of executions (the first part of each output folder: runs, mc,
+    study, dof, calibration, closedloop, timing, report), largest first."""
+    groups: dict[str, float] = {}
+    for folder, seconds in timings["executions"].items():
+        key = folder.split("/")[0]
+        groups[key] = groups.get(key, 0.0) + seconds
+    return dict(sorted(groups.items(), key=lambda kv: -kv[1]))
+
+
 def section_pipeline(setup, cfg, out):
     """A full `make report` from a warm environment into a fresh folder, then a no-op one."""
     import subprocess
@@ -802,9 +812,14 @@ def pipeline_summary(reports: Path, full: float, noop: float, *, quick: bool) ->
     total = sum(split.values())
     for k, v in split.items():
         print(f"  {k:32s} {v:7.1f} s of work ({100 * v / total:4.1f} %)")
+    groups = execution_groups(timings)
+    print("  by execution group (seconds of the executions, their share):")
+    whole = sum(groups.values())
+    for k, v in groups.items():
+        print(f"    {k:30s} {v:7.1f} s ({100 * v / whole:4.1f} %)")
     return {"full_seconds": full, "noop_seconds": noop, "quick": quick,
             "executions": len(timings["executions"]), "jobs": timings["jobs"],
-            "work_seconds": split,
+            "work_seconds": split, "group_seconds": groups,
             "study": {"executions": len(study), "seconds": sum(study),
                       "per_minute": 60 * len(study) / max(sum(study), 1e-9)}}
 

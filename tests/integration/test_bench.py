@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from helpers import bench_module
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,4 +80,10 @@ def test_bench_pipeline_summary_of_a_build(built, capsys):
     assert summary["study"]["executions"] == sum(k.startswith("study/")
                                                  for k in timings["executions"])
     assert summary["study"]["executions"] > 0
-    assert "nothing changed 1.00 s" in capsys.readouterr().out
+    groups = summary["group_seconds"]  # the multi-DOF study's and the closed loop's shares
+    assert {"runs", "mc", "study", "dof", "closedloop", "calibration", "report"} <= set(groups)
+    assert sum(groups.values()) == pytest.approx(sum(timings["executions"].values()))
+    assert groups["dof"] == pytest.approx(sum(v for k, v in timings["executions"].items()
+                                              if k.startswith("dof/")))
+    printed = capsys.readouterr().out
+    assert "nothing changed 1.00 s" in printed and "by execution group" in printed
