@@ -184,8 +184,9 @@ def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
     assert proc.returncode == 1
     # Every filter fails on these params; the first of them to start (by the last build's
     # times, so any of them) stops the build and names itself. The derivative of the measured
-    # angles (baseline) has no first guess: if it came first it finished, and only its folder
-    # and the timings changed, to a complete new result.
+    # angles (baseline) has no first guess, and the closed loop counts a seed whose filter
+    # fails as diverged: if either came first it finished, and only its folder and the
+    # timings changed, to a complete new result.
     found = re.fullmatch(r"error: run (\S+) failed: FilterError: \w+: step 0: forecast "
                          r"[^\n]*not finite[^\n]*\n  see (\S+)\n", proc.stderr)
     assert found, proc.stderr
@@ -193,12 +194,14 @@ def test_failed_run_names_itself_and_keeps_the_report(built, tmp_path):
     assert notebook.startswith(f"{out / 'failed' / first}/") and notebook.endswith(".ipynb")
     assert "FilterError" in Path(notebook).read_text()
     finished = re.findall(r"\[pipeline\] \[\d+/\d+\] (\S+): done in ", proc.stdout)
-    assert set(finished) <= {"mc-baseline-20"}, finished
-    if finished:
-        assert artifacts.check_manifest(out / "mc" / "baseline-20") is None
+    folders = {"mc-baseline-20": Path("mc", "baseline-20"), "closedloop": Path("closedloop")}
+    assert set(finished) <= set(folders), finished
+    for name in finished:
+        assert artifacts.check_manifest(out / folders[name]) is None
 
     def kept(p: Path) -> bool:
-        return not finished or p.parent != Path("mc", "baseline-20") and p.name != "timings.json"
+        return not finished or (p.name != "timings.json"
+                                and all(p.parent != folders[name] for name in finished))
 
     # every earlier result exactly as it was
     assert {p: b for p, b in _snapshot(out).items() if kept(p)} == \

@@ -100,4 +100,6 @@ def test_a_full_disk_fails_in_one_line_within_seconds(tmp_path, small_disk):
     assert time.monotonic() - start < 240  # no hang: the first write that does not fit fails
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "No space left on device" in proc.stderr and "Traceback" not in proc.stderr
-    assert re.match(r"error: run free-enkf-\d+ failed: ", proc.stderr), proc.stderr
+    # the first execution to write a recording (the largest files) names itself
+    assert re.match(r"error: run (free-enkf-\d+|closedloop|dof-n\d+) failed: ", proc.stderr), \
+        proc.stderr

@@ -84,7 +84,7 @@ def test_view_without_a_display_points_to_view_web(built):
                           timeout=60)
     assert proc.returncode == 2  # an unknown run: the runs there are listed
     assert proc.stdout.startswith("no recording for RUN=nope; usage: make view RUN=<run>, one "
-                                  "of: free-enkf-20 ")
+                                  "of: closedloop dof-n3 free-enkf-20 ")  # every recording
     proc = subprocess.run([*view, "free-enkf-20"], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=60)
     assert proc.returncode == 2
