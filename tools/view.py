@@ -77,6 +77,8 @@ def main(mode: str, run: str) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)  # even where it came ignored (a job started with & by a
+    # shell without job control inherits SIGINT ignored, and Python then keeps it so)
     try:
         return proc.wait()
     except KeyboardInterrupt:
