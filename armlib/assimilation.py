@@ -104,7 +104,10 @@ class Method:
     whole run instead; options are assimilate's keyword arguments (keep_ensembles,
     exact_obs_cov, backend); and ``online(transition, H, Q, R, ensemble (N, n), rng)`` ->
     an ``Online``, the same estimator one observation at a time (``armlib.online``), giving
-    the whole run's numbers step by step; None: it has no per-step form.
+    the whole run's numbers step by step; None: it has no per-step form. many_states: the
+    estimator evaluates the transition on many states each step (the particle filter's
+    particles), so ``filters.assimilate`` and ``online.Estimator`` hand it the transition
+    evaluated by the backend's RK4 (``backends.transition``).
     """
 
     name: str
@@ -113,6 +116,7 @@ class Method:
     kernel: str | None = None
     run: Callable[..., Assimilation] | None = None
     online: Callable[..., Online] | None = None
+    many_states: bool = False
 
     def __post_init__(self) -> None:
         if (self.analysis is None) == (self.run is None):

@@ -19,20 +19,23 @@ What a name gives:
   (``draw(out)``, ``g.standard_normal(out=out)``'s numbers), or None (numpy's own);
 - ``rk4``: the arm's RK4 over a batch (``arm.rk4_arm``; armlib.compiled's ``rk4_arm``);
 - ``chain_rk4``: the n-link arm's (``chain.rk4_chain``; armlib.compiled's ``rk4_chain``);
+- ``transition``: an arm's transition evaluated by the backend's RK4 (for a method that runs
+  it on many states, the particle filter);
 - ``prepare``: compile (or load from the cache) the backend's kernels now.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from types import ModuleType
 
-from armlib.arm import ArmRK4, rk4_arm
+from armlib.arm import ArmRK4, ArmTransition, rk4_arm
 from armlib.assimilation import NumpyStep
 from armlib.chain import rk4_chain
 
 __all__ = ["BACKENDS", "chain_rk4", "check", "compiled", "normals", "online_step", "prepare",
-           "rk4", "step_factory", "whole_run"]
+           "rk4", "step_factory", "transition", "whole_run"]
 
 #: The backends' names.
 BACKENDS = ("numpy", "numba")
@@ -117,6 +120,15 @@ def chain_rk4(backend: str) -> Callable[..., object]:
     if check(backend) == "numpy":
         return rk4_chain
     return compiled().rk4_chain
+
+
+def transition(transition: Callable, backend: str) -> Callable:
+    """``transition`` evaluated by the backend's RK4: an ``arm.ArmTransition`` with its rk4
+    replaced by ``rk4(backend)`` (the same numbers to ~1e-16 per step); any other transition
+    (a chain's from ``Scenario.transition_on`` has its backend's already) as it is."""
+    if isinstance(transition, ArmTransition):
+        return dataclasses.replace(transition, rk4=rk4(backend))
+    return transition
 
 
 def prepare(backend: str) -> None:

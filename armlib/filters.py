@@ -115,8 +115,9 @@ def assimilate(
     per-step loop; False always runs the per-step loop (one step call per step, ``step_loop``);
     True requires the whole run (a one-line ValueError where there is none). Both paths draw
     the same noise in the same order and give the same numbers to the bit. A reference method
-    (one with a whole-run function of its own) is handed everything; it runs whole, so
-    whole_run=False is a ValueError for it.
+    (one with a whole-run function of its own) is handed everything (one with ``many_states``,
+    the particle filter, its transition evaluated by the backend's RK4: ``backends.transition``);
+    it runs whole, so whole_run=False is a ValueError for it.
 
     inflation (>= 1) and rotate, for the ensemble filters: after each analysis the anomalies
     are scaled by ``inflation`` and, for enkf_sr with ``rotate``, mixed by a random
@@ -139,6 +140,8 @@ def assimilate(
         if whole_run is False:
             raise ValueError(f"method {spec.name!r} runs only as a whole run of its own; "
                              "whole_run=False applies to the ensemble filters")
+        if spec.many_states:
+            transition = backends.transition(transition, backend)
         return spec.run(transition, H, Q, R, ensemble, observations, rng,
                         keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov,
                         backend=backend)

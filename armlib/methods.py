@@ -12,7 +12,7 @@ run is a loop over those steps, except the baseline's, vectorized in time to the
 
 - ``pf``: a bootstrap particle filter (``armlib.particle``), the ensemble size as its particle
   count, with roughening (the arm's process noise is too small to keep resampled particles
-  apart without it);
+  apart without it); its particles' forecast by the backend's RK4 (``many_states``);
 - ``ekf``, ``ukf``: the extended and unscented Kalman filters (``armlib.kalman``), started from
   the first-guess ensemble's mean and covariance;
 - ``baseline``: no filter: the velocities differentiated from the measured angles by a causal
@@ -144,7 +144,7 @@ def _ukf_online(*args: Any) -> _KalmanOnline:
 METHODS = Registry([
     Method("enkf", "EnKF", analysis_enkf, "stochastic"),
     Method("enkf_sr", "EnKF-SR", analysis_enkf_sr, "square_root"),
-    Method("pf", "PF", run=_pf, online=_ParticlesOnline),
+    Method("pf", "PF", run=_pf, online=_ParticlesOnline, many_states=True),
     Method("ekf", "EKF", run=_ekf, online=_ekf_online),
     Method("ukf", "UKF", run=_ukf, online=_ukf_online),
     Method("baseline", "no filter", run=_baseline, online=_BaselineOnline),

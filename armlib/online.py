@@ -147,6 +147,9 @@ class Estimator:
                 self.spec, transition, problem.H, problem.R, problem.q_factor,
                 problem.r_factor, rng, exact_obs_cov=exact_obs_cov)
         elif self.spec.online is not None:
+            # the transition the reference steps evaluate (the backend's RK4 for many states)
+            self._reference = (backends.transition(transition, backend)
+                               if self.spec.many_states else transition)
             self._online = self.spec.online(transition, H, noise.Q, noise.R, ensemble, rng)
             self._online_draws = getattr(self._online, "draws", True)  # Online.draws
         else:
@@ -265,8 +268,8 @@ class Estimator:
             out = Estimate(mean.copy(), spread.copy())
             self._noise.done(k)
         else:
-            f = self.transition if stages is None else functools.partial(self.transition,
-                                                                         tau=stages)
+            f = (self._reference if stages is None
+                 else functools.partial(self._reference, tau=stages))
             state = self.rng.bit_generator.state if self._online_draws else None
             try:
                 self._state, mean, spread = self._online(self._state, f, k, z)

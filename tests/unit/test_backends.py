@@ -75,9 +75,12 @@ def test_every_method_and_backend_after_importing_filters_alone(tmp_path):
     for method in methods:
         here = run(method, "numpy")
         np.testing.assert_array_equal(got[f"{method}-numpy"], here)  # the same bits
-        if method in ("enkf", "enkf_sr"):
+        if method in ("enkf", "enkf_sr") or filters.METHODS[method].many_states:
+            # compiled analyses, or (pf) the particles' forecast by the compiled RK4
             np.testing.assert_allclose(got[f"{method}-numba"], here, rtol=1e-12, atol=1e-12)
-        else:  # the references run their own numpy code whatever the backend
+            if method == "pf":
+                assert not np.array_equal(got[f"{method}-numba"], here)  # the RK4 did change
+        else:  # the other references run their own numpy code whatever the backend
             np.testing.assert_array_equal(got[f"{method}-numba"], here)
 
 
