@@ -53,6 +53,12 @@ def test_a_changed_number_and_a_changed_array_are_found(tmp_path, capsys):
     assert "rmse_mean.omega1" in out and "array free/rmse: differs" in out
     assert "2 differences" in out
     assert compare.main([str(old), str(new), "--rtol", "1e-6"]) == 0  # within a tolerance
+    capsys.readouterr()
+    # absolutely: the array's 1e-9 (at 7.0) passes atol 1e-8, not 1e-10
+    assert compare.main([str(old), str(new), "--atol", "1e-8"]) == 0
+    assert compare.main([str(old), str(new), "--atol", "1e-10"]) == 1
+    out = capsys.readouterr().out
+    assert "absolute 1e-09" in out and "1 differences (within rtol 0, atol 1e-10)" in out
 
 
 def test_a_missing_file_fails(tmp_path, capsys):
