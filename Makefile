@@ -89,9 +89,10 @@ XDIST := -n 2 --dist loadgroup
 test: $(KERNELS_STAMP) lint
 	@$(PY) -m pytest -q $(XDIST)
 
-# The unit tests alone (seconds): the edit-run loop.
+# The unit tests but the slow ones (pytest -m slow: fresh interpreters, property searches, the
+# symbolic derivation, published benchmarks; make test runs them): the edit-run loop, seconds.
 test-fast: $(KERNELS_STAMP)
-	@$(PY) -m pytest -q $(XDIST) tests/unit
+	@$(PY) -m pytest -q $(XDIST) -m "not slow" tests/unit
 
 lint: $(KERNELS_STAMP)
 	@$(VENV)/bin/ruff check armlib tests tools notebooks bench

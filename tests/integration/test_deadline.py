@@ -18,7 +18,7 @@ from helpers import DURATION, copy_with_stale_runs, pipeline
 from armlib.pipeline import artifacts, driver, params, paths, plan
 from armlib.pipeline.executors import EXECUTION_VARIABLE, kill_tree
 
-TIMEOUT = 30  # s: --execution-timeout of the SIGSTOP build (a tiny single run takes a few)
+TIMEOUT = 20  # s: --execution-timeout of the SIGSTOP build (a tiny single run takes 2-4 s)
 
 
 def _kernel_of(*names: str, within: float = 240.0) -> tuple[str, psutil.Process]:

@@ -58,6 +58,7 @@ def _here():
     return namespace["run"]
 
 
+@pytest.mark.slow
 def test_every_method_and_backend_after_importing_filters_alone(tmp_path):
     methods = tuple(filters.METHODS)  # every method of the registry, in one fresh process
     assert len(methods) == 6
@@ -84,6 +85,7 @@ def test_every_method_and_backend_after_importing_filters_alone(tmp_path):
             np.testing.assert_array_equal(got[f"{method}-numba"], here)
 
 
+@pytest.mark.slow
 def test_without_numba_backend_numba_is_a_one_line_error():
     out = _fresh("""
         import sys
@@ -118,6 +120,7 @@ def test_without_numba_backend_numba_is_a_one_line_error():
         assert 'backend="numpy", which works without it' in message
 
 
+@pytest.mark.slow
 def test_whole_run_argument():
     run = _here()
     # the default is the whole run where there is one; False the per-step loop: the same bits

@@ -362,6 +362,7 @@ def _chain_problem(n: int, steps: int, members: int):
     return sc.transition, noise.H, noise.Q, noise.R, ens, truth.z[1:], truth.x
 
 
+@pytest.mark.slow
 def test_the_filters_run_on_a_three_link_arm_with_its_angles_observed():
     from armlib import filters
     from armlib.compiled.chain import rk4_chain
@@ -413,6 +414,7 @@ def test_the_free_scenario_and_the_truth_of_a_chain():
         scenario.make_free(chain, (0.3, 0.5), (1.0, -1.0), 0.01, 0.5)
 
 
+@pytest.mark.slow
 def test_the_reach_scenario_of_a_chain():
     from armlib import scenario
 

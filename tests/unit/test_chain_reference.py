@@ -102,6 +102,7 @@ def sympy_three_links():
     return (sm.lambdify(args, lm.mass_matrix, "numpy"), sm.lambdify(args, lm.forcing, "numpy"))
 
 
+@pytest.mark.slow
 def test_the_chain_agrees_with_a_symbolic_derivation_of_three_links():
     mass, forcing = sympy_three_links()
     rng = np.random.default_rng(3)

@@ -54,6 +54,7 @@ def test_plant_step_is_the_arms_rk4_per_seed(arm):
         assert np.array_equal(out[s], rk4_arm(x[s], arm, DT, np.repeat(tau[s][None], 3, 0)))
 
 
+@pytest.mark.slow
 def test_the_ideal_loop_tracks_and_its_stability_limit_is_two_over_dt(arm):
     """With the true velocity, the exact model and almost no noise the computed torque makes
     the error a sampled double integrator under PD: e_{k+1} = e_k + dt e'_k + dt^2 a_k / 2,

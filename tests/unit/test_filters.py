@@ -239,6 +239,7 @@ def test_whole_run_method_is_dispatched(monkeypatch):
     assert tuple(Registry([mean_of_z, METHODS["enkf"]])) == ("mean_of_z", "enkf")
 
 
+@pytest.mark.slow
 def test_the_core_and_the_dispatcher_import_no_numba():
     # Nothing below armlib.compiled in the import map imports it (test_layers checks that);
     # armlib.filters and armlib.scenario load it only when backend="numba" is asked for.
@@ -250,6 +251,7 @@ def test_the_core_and_the_dispatcher_import_no_numba():
     assert out.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_every_method_is_registered_in_one_place():
     from armlib import methods
 

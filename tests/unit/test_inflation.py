@@ -45,6 +45,7 @@ def _rmse(method, n_members, inflation, rotate, seed=3, steps=STEPS, burn_in=BUR
     return np.sqrt(np.mean((out.mean - truth[1:]) ** 2, axis=-1))[burn_in:].mean()
 
 
+@pytest.mark.slow
 def test_the_published_lorenz96_scores_with_inflation_and_rotation():
     enkf = _rmse("enkf", 40, 1.06, False)
     sr = _rmse("enkf_sr", 24, 1.013, True)
@@ -73,6 +74,7 @@ def test_a_rotation_keeps_the_mean_and_the_covariance():
     assert not np.allclose(b, 1.1 * a)  # the members were mixed
 
 
+@pytest.mark.slow
 def test_the_options_leave_the_filters_noise_alone_and_are_checked():
     rng = np.random.default_rng(5)
     truth = rng.standard_normal((30, NX))

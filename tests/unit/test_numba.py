@@ -138,6 +138,7 @@ def test_fault_messages_match_numpy(m):
 
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
 def test_whole_run_matches_numpy_single(setup, method):
     sc, obs, ens, rngs = arm_problem(setup, "free", 300, [1], 10.0)  # the paper's 1000 steps

@@ -130,6 +130,7 @@ def _yaml_values():
         max_leaves=12)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(file=st.sampled_from(["arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml"]),
        path_choice=st.integers(0, 10**6), value=_yaml_values(), mode=st.sampled_from(
@@ -352,6 +353,7 @@ def test_memory_answer_is_the_same_whatever_the_machine_says(folder, tmp_path, m
     assert _answers(folder, roomy, over) == before
 
 
+@pytest.mark.slow
 def test_check_never_asks_the_machine_for_its_memory(tmp_path):
     """`python -m armlib.pipeline check` (make check) opens no /proc/meminfo and asks sysconf
     for no page count (physical or available memory): the process fails if it tries."""
@@ -427,6 +429,7 @@ def test_pipeline_check_prints_the_line_and_exits_2(folder, bomb, duration, expe
         ["error: " + expected.format(folder=folder)]
 
 
+@pytest.mark.slow
 def test_pipeline_check_as_a_process_prints_the_line_and_exits_2(folder):
     (folder / "arm.yaml").write_text(BOMB)
     proc = subprocess.run([sys.executable, "-m", "armlib.pipeline", "check", "--params",
@@ -461,6 +464,7 @@ def test_inputs_hash_follows_values_not_sources(folder):
     assert params.load(folder).inputs_hash("noise.yaml") != before.inputs_hash("noise.yaml")
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(file=st.sampled_from(["arm.yaml", "scenario.yaml", "noise.yaml", "runs.yaml",
                              "paper.yaml"]),

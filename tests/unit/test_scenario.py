@@ -53,6 +53,7 @@ def test_simulate_batch_equals_single(setup):
     np.testing.assert_array_equal(batch.z[1], single.z)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
 def test_filters_on_the_free_arm_with_300_members(setup, method):
     out = experiment.run(setup, "free", method, 300, seed=1)

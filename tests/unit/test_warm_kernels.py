@@ -5,9 +5,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_warm_kernels_runs_without_reading_params():
     hook = ("import os, runpy, sys\n"
             f"params = {str(ROOT / 'params')!r}\n"
