@@ -75,7 +75,7 @@ def _edit(tmp_path, key, value):
     ("inflation", [1.1, 1.0], "expected 1.0 (no inflation: the paper's filters) first"),
     ("inflation", [1.0, 0.9], "inflation factors >= 1"),
     ("links", [2, 21], "numbers of links (1 to 20)"),
-    ("burn_in", 2.0, "expected less than the multi-DOF study's horizon (2.0 s)"),
+    ("burn_in", 1.5, "expected less than the multi-DOF study's horizon (1.5 s)"),
     ("ensemble_sizes", [2], "expected a size above some number of links"),
     ("within", 1.5, "a number between 0 and 1"),
     ("seeds", [10, 10], "expected 7 counts, one per ensemble size"),
