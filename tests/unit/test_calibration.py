@@ -23,6 +23,7 @@ def _evaluate(base, names, duration=2.0, ensemble_size=50):
     return evaluate
 
 
+@pytest.mark.slow
 def test_fit_recovers_planted_initial_velocities(base):
     # the synthetic paper: our Monte Carlo at known initial velocities (one of them negative)
     names = ("omega0_1", "omega0_2")
@@ -54,6 +55,7 @@ def test_fit_flags_a_bound_and_a_singular_jacobian():
     assert fit.values[1] == pytest.approx(-1.0)
 
 
+@pytest.mark.slow
 def test_fit_recovers_known_noise_levels(base):
     names = ("r_sd", "q_sd")
     known = np.array([0.01, 0.004])

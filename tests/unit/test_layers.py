@@ -7,6 +7,8 @@ import re
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "armlib"
 
@@ -172,6 +174,7 @@ def test_no_import_circles():
     assert _circles(_graph()) == []
 
 
+@pytest.mark.slow
 def test_the_library_imports_only_its_packages():
     _, allowed = _map()
     assert _foreign({name: _imports(path) for name, path in MODULES.items()}, allowed) == []

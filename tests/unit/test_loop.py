@@ -181,6 +181,7 @@ def test_a_bad_closed_loop_value_is_one_line_naming_file_and_key(tmp_path, key, 
     assert expected in text
 
 
+@pytest.mark.slow
 def test_the_plan_runs_the_closed_loop_once_and_hands_it_to_the_report(tmp_path):
     setup = params.load()
     cl = setup.closed_loop

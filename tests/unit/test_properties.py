@@ -2,6 +2,7 @@
 random ensembles; the posterior covariance identity and the mean update hold every time."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -33,6 +34,7 @@ def _kalman(x, h, r, z):
     return x.mean(0) + k @ (z - h @ x.mean(0)), p - k @ h @ p
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(problems(), st.booleans())
 def test_sr_posterior_is_the_kalman_update_of_its_prior(problem, exact):

@@ -205,6 +205,7 @@ def test_link_count_and_arm_type_checked(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n", [1, 20])
 def test_one_and_twenty_links(tmp_path: Path, n: int) -> None:
     path = tmp_path / f"chain{n}.rrd"

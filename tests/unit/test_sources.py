@@ -40,10 +40,12 @@ def _edit(path: Path) -> None:
     path.write_text(path.read_text() + "\n# an edit\n")
 
 
+@pytest.mark.slow
 def test_the_copy_hashes_like_the_checkout(package):
     assert _hashes(package) == _hashes(paths.PACKAGE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("edited", ["filters.py", "analysis.py", "compiled/stepper.py"])
 def test_a_filter_edit_reruns_the_runs_and_the_report(package, edited):
     # armlib.compiled is imported inside a function (backends.compiled): it counts
@@ -53,6 +55,7 @@ def test_a_filter_edit_reruns_the_runs_and_the_report(package, edited):
     assert all(a != b for a, b in zip(after, before, strict=True))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("edited", ["pipeline/htmlexport.py", "pipeline/tables.py",
                                     "pipeline/templates/offline/index.html.j2"])
 def test_a_report_edit_reruns_only_the_report(package, edited):
