@@ -45,8 +45,10 @@ def _stop(proc: subprocess.Popen) -> None:
     proc.wait(timeout=30)
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def cluster():
+    """A scheduler and three one-thread workers for the module's tests (the first test kills
+    one of them; the deadline test after it needs only one)."""
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     scheduler = _start("scheduler", "--host", "127.0.0.1", "--port", str(port),
@@ -152,8 +154,8 @@ def test_a_task_past_its_deadline_is_stopped_on_its_worker(cluster, tmp_path):
         start = time.monotonic()
         with pytest.raises(ExecutionTimedOut):
             executor.execute(nb, tmp_path / "out" / "sleep.ipynb", {}, tmp_path,
-                             name="sleeper", timeout=15)
-        assert time.monotonic() - start < 45
+                             name="sleeper", timeout=10)
+        assert time.monotonic() - start < 40
         # its kernel was killed on its worker: the task ends there too, soon (before the fix it
         # slept on, its kernel listed as running "sleeper")
         deadline = time.monotonic() + 30
