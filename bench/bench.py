@@ -891,7 +891,8 @@ def verdicts(out):
         check("make report with nothing changed < 2 s", p["noop_seconds"] < 2.0,
               f"{p['noop_seconds']:.2f} s")
         if not p["quick"]:
-            check("full warm rebuild, the study included, <= 5 minutes", p["full_seconds"] <= 300.0,
+            check("full warm rebuild, the study, the multi-DOF study and the closed loop "
+                  "included, <= 7 minutes", p["full_seconds"] <= 420.0,
                   f"{p['full_seconds']:.1f} s")
     return lines
 
