@@ -21,6 +21,6 @@ sweep:
   methods:        {value: [enkf, enkf_sr], unit: "1", source: "paper sections 3 and 4"}
   ensemble_sizes: {value: [10, 20, 50, 100, 200, 300, 500, 1000, 3000], unit: members, source: "assumed: roughly log-spaced from 10 to 3000, with the paper's 200 and 300 (more: add sizes here)"}
   seeds:          {value: 20, unit: runs, source: "assumed: seeds per sweep point (Table 1 cells keep monte_carlo.seeds)"}
-  timing_repeats: {value: 3, unit: runs, source: "assumed: single runs timed per sweep point"}
+  timing_repeats: {value: 2, unit: runs, source: "assumed: single runs timed per sweep point (a cost-against-N curve on a log scale; the timing runs alone, so each run here is wall time of the build)"}
 limits:
   memory: {value: 8, unit: GiB, source: "assumed: the memory every execution's estimate must fit in (armlib.pipeline.memory), stated here rather than read from the machine so that every machine gives the same answer; raise it on a larger machine"}
