@@ -27,7 +27,7 @@ FOLDERS = ("runs", "mc", "study", "calibration", "dof", "closedloop")
 #: JSON keys (at any depth) that measure the machine or the build, not the numbers.
 SKIPPED = {"date", "versions", "inputs_hash", "params_hash", "filter_seconds",
            "filter_cpu_seconds", "batch_seconds_per_run_step", "cpu_seconds", "fit_seconds",
-           "manifest", "recording"}
+           "manifest", "recording", "seconds"}
 #: npz arrays that are wall or CPU times.
 TIMED = ("batch_seconds", "seconds", "wall_seconds")
 
