@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import optimize
 
 from armlib import experiment
 from armlib.scenario import Noise
@@ -182,10 +181,14 @@ def fit(evaluate: Evaluate, targets: Sequence[float], start: Sequence[float],
     def residual(logs: np.ndarray) -> np.ndarray:
         return (model(logs)[0] - targets) / targets
 
+    # scipy.optimize is imported here, where it is used: the pipeline imports this module for
+    # noise_variant on every build, and a build with nothing to do would pay 0.5 s for it
+    from scipy.optimize import least_squares
+
     x0 = np.clip(np.log(np.abs(start)), lo + 1e-9, hi - 1e-9)
-    res = optimize.least_squares(residual, x0, bounds=(lo, hi), diff_step=diff_step,
-                                 x_scale=1.0, max_nfev=max_evaluations, xtol=tolerance,
-                                 ftol=tolerance, gtol=tolerance)
+    res = least_squares(residual, x0, bounds=(lo, hi), diff_step=diff_step, x_scale=1.0,
+                        max_nfev=max_evaluations, xtol=tolerance, ftol=tolerance,
+                        gtol=tolerance)
     mean, sem = model(res.x)
     jac = res.jac * targets[:, None]  # d model / d log|value|: the residuals' Jacobian unscaled
     pinv = np.linalg.pinv(jac)
