@@ -110,3 +110,18 @@ def arm_problem(setup, scenario: str, n_members: int, seeds: list[int], duration
     ens = np.stack([first_guess(truth.z[i, 0], setup.noise, n_members, p[1])
                     for i, p in enumerate(pairs)])
     return sc, truth.z[:, 1:], ens, lambda: [generators(s)[1] for s in seeds]
+
+
+def blueprint_rows(path: Path) -> list[str]:
+    """A Rerun recording's blueprint rows ("<entity> <row>"), with the row ids and the
+    wall-clock log_time removed, sorted (independent of the order they were written in)."""
+    import rerun as rr
+
+    reader = rr.chunk.RrdReader(str(path))
+    (store,) = reader.blueprints()
+    rows = []
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        keep = [n for n in batch.schema.names if n not in ("rerun.controls.RowId", "log_time")]
+        rows.append(f"{chunk.entity_path} {batch.select(keep).to_pylist()}")
+    return sorted(rows)

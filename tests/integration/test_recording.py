@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from helpers import blueprint_rows
 
 rr = pytest.importorskip("rerun")
 
@@ -173,7 +174,7 @@ def test_ensemble_points(rrd: Path, tmp_path: Path, run: dict[str, np.ndarray]) 
     assert "arm/ensemble" not in counts
     assert not [e for e in counts if e.startswith("phase/")]
     assert "error/omega1/error" in counts  # the error views need no ensemble
-    blueprint = "\n".join(_blueprint_rows(without))
+    blueprint = "\n".join(blueprint_rows(without))
     assert "phase/" not in blueprint
 
 
@@ -194,20 +195,10 @@ def test_phase_scatter_centred_in_own_units(rrd: Path, run: dict[str, np.ndarray
     assert recording.phase_bounds(np.zeros((3, 4)))["theta2_omega2"] == (k, k)
 
 
-def _blueprint_rows(path: Path) -> list[str]:
-    """Blueprint rows with row ids and the wall-clock log_time removed, order-independent."""
-    reader = rr.chunk.RrdReader(str(path))
-    (store,) = reader.blueprints()
-    rows = []
-    for chunk in reader.stream(store=store):
-        batch = chunk.to_record_batch()
-        keep = [n for n in batch.schema.names if n not in ("rerun.controls.RowId", "log_time")]
-        rows.append(f"{chunk.entity_path} {batch.select(keep).to_pylist()}")
-    return sorted(rows)
 
 
 def test_blueprint_layout(rrd: Path) -> None:
-    rows = "\n".join(_blueprint_rows(rrd))
+    rows = "\n".join(blueprint_rows(rrd))
     assert "'ViewBlueprint:class_identifier': ['2D']" in rows
     assert rows.count("'ViewBlueprint:space_origin': ['arm']") == 2  # one per tab
     for name in ("omega1", "omega2", "theta1", "theta2"):
@@ -239,7 +230,7 @@ def test_same_inputs_same_content(rrd: Path, tmp_path: Path, run: dict[str, np.n
         # rerun 0.41 stamps time-based random row/chunk ids (see the module docstring): the
         # recording store must still compare equal, and the blueprint equal up to log_time.
         recording.compare(rrd, again)
-        assert _blueprint_rows(rrd) == _blueprint_rows(again)
+        assert blueprint_rows(rrd) == blueprint_rows(again)
     other = synthetic_run(seed=1)
     different = tmp_path / "different.rrd"
     recording.write_recording(different, arm=ARM, **other)
@@ -489,7 +480,7 @@ def test_recording_name_and_view_titles(rrd: Path) -> None:
     names = [r["RecordingInfo:name"] for c in rows for r in c.to_record_batch().to_pylist()
              if "RecordingInfo:name" in r]
     assert names == [["run"]]
-    blueprint = "\n".join(_blueprint_rows(rrd))
+    blueprint = "\n".join(blueprint_rows(rrd))
     for title in ("arm (m, y up)", "omega1 (rad/s)", "omega2 (rad/s)", "theta1 (rad)"):
         assert f"'{title}'" in blueprint, title
     names = {tuple(_static_rows(rrd, f"state/omega1/{leaf}")["SeriesLines:names"])
@@ -525,5 +516,5 @@ def test_error_axes_fit_the_later_steps(rrd: Path, run: dict[str, np.ndarray]) -
     assert bounds["omega1"] < 0.1 * 2 * spread[0, 2]
     zero = np.zeros((4, 4))
     assert recording.error_bounds(zero, zero, zero) == dict.fromkeys(recording.STATE_NAMES, 1.0)
-    rows = "\n".join(_blueprint_rows(rrd))
+    rows = "\n".join(blueprint_rows(rrd))
     assert rows.count("ScalarAxis:range") >= 4  # one per error view

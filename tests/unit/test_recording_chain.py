@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import blueprint_rows
 
 rr = pytest.importorskip("rerun")
 
@@ -100,15 +101,6 @@ def _static(path: Path, entity: str) -> dict[str, list]:
     return rows
 
 
-def _blueprint(path: Path) -> str:
-    reader = rr.chunk.RrdReader(str(path))
-    (store,) = reader.blueprints()
-    rows = []
-    for chunk in reader.stream(store=store):
-        batch = chunk.to_record_batch()
-        keep = [n for n in batch.schema.names if n not in ("rerun.controls.RowId", "log_time")]
-        rows.append(str(batch.select(keep).to_pylist()))
-    return "\n".join(rows)
 
 
 def test_three_links_verify_and_hold_every_joints_entities(rrd: Path) -> None:
@@ -150,7 +142,7 @@ def test_joints_are_named_and_flipped_for_display(rrd: Path) -> None:
 
 
 def test_three_links_layout(rrd: Path) -> None:
-    rows = _blueprint(rrd)
+    rows = "\n".join(blueprint_rows(rrd))
     for name in CHAIN.state_names:
         assert f"'ViewBlueprint:space_origin': ['state/{name}']" in rows
         assert f"'ViewBlueprint:space_origin': ['error/{name}']" in rows
