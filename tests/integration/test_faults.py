@@ -81,15 +81,16 @@ def _kill_after_the_first_execution(params_dir: Path, out: Path) -> str:
 
 
 def _interrupt(params_dir: Path, out: Path, signum: int) -> int:
-    """Start a build, send ``signum`` to its process group once an execution has finished
-    (as a terminal's Ctrl-C does), and check the one line it ends with. Returns how many
+    """Start a build, send ``signum`` to its process group as soon as an execution has
+    finished (as a terminal's Ctrl-C does), and check the one line it ends with. Returns how many
     executions were finished."""
     mark = f"{os.getpid()}-{signum}"
     proc = _start(params_dir, out, mark, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     for line in proc.stdout:
         if re.search(r"\] \S+: done in ", line):
             break
-    time.sleep(1.0)  # the next executions are running now
+    # at once: the execution beside it is running, and the rest must still be to do (a tiny
+    # single run takes under a second on a fast machine: a second's wait let all finish)
     os.killpg(proc.pid, signum)
     rest, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signum, (rest, err)
