@@ -111,7 +111,8 @@ def assimilate(
     algorithm compiled; a one-line ImportError if numba is not installed). whole_run, for the
     ensemble filters: None (default) runs the backend's whole run (all T steps, noise
     included, in one compiled call per batch member) where it has one for this problem ("numba"
-    with a ``scenario.ArmTransition``, diagonal Q and R and distinct Generators), else the
+    with a ``scenario.ArmTransition`` or a ``chain.ChainTransition`` whose rk4 is the compiled
+    one, ``Scenario.transition_on("numba")``'s; diagonal Q and R; distinct Generators), else the
     per-step loop; False always runs the per-step loop (one step call per step, ``step_loop``);
     True requires the whole run (a one-line ValueError where there is none). Both paths draw
     the same noise in the same order and give the same numbers to the bit. A reference method
@@ -166,8 +167,9 @@ def assimilate(
         if whole_run:
             raise ValueError(
                 f"whole_run=True: backend {backend!r} has no whole run for this problem "
-                "(backend 'numba' has one for a scenario.ArmTransition, a method with a "
-                "compiled kernel, diagonal Q and R and one Generator per batch member)")
+                "(backend 'numba' has one for a scenario.ArmTransition or a ChainTransition "
+                "with the compiled RK4, a method with a compiled kernel, diagonal Q and R "
+                "and one Generator per batch member)")
     step = backends.step_factory(backend)(spec, transition, problem.H, problem.R,
                                           exact_obs_cov=exact_obs_cov)
     return step_loop(spec, step, problem, keep_ensembles=keep_ensembles, post=post)

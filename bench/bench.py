@@ -54,7 +54,10 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            and 7 a Python loop over the members calling pinocchio's ``aba`` (an RK4 of four
            calls a member, the chain built joint by joint as the tests build it), its ratio to
            the compiled step; alternating rounds. Optional: pinocchio (a test dependency)
-           missing, that part is skipped with a line saying so.
+           missing, that part is skipped with a line saying so. Then the enkf filter step
+           (N = 300, the multi-DOF study's free chain) against n: the compiled whole run, the
+           compiled per-step path and the numpy path, with growth exponents, and at n = 2 the
+           two-link arm's own whole run (what its closed forms are worth).
 - explorer: the explorer's update (``armlib.pipeline.explorer.View.update``, what one change of
            a control costs in ``make explore``: the controls checked, both methods run on one
            seed, the figure redrawn and rendered to PNG) end to end, 20 times per control
@@ -905,6 +908,7 @@ FULL = {"N": 300, "steps": 1000, "filterpy_steps": 40, "repeats": 5, "seed": 1,
         "online_N": 300, "online_steps": 10_000, "online_loop": 10_000,
         "chain_N": 300, "chain_links": [2, 3, 4, 7, 12, 16], "chain_pinocchio_links": [3, 7],
         "chain_steps": {"compiled": 50, "numpy": 10, "pinocchio": 3},
+        "chain_filter_steps": {"compiled": 50, "numpy": 10},
         "explorer_repeats": 20, "explorer_duration": None,
         "observations": [16, 40], "observations_N": 40, "observations_steps": 100,
         "pipeline_quick": False}
@@ -916,6 +920,7 @@ QUICK = {"N": 30, "steps": 20, "filterpy_steps": 3, "repeats": 1, "seed": 1,
          "online_N": 30, "online_steps": 200, "online_loop": 100,
          "chain_N": 30, "chain_links": [2, 3, 7], "chain_pinocchio_links": [3, 7],
          "chain_steps": {"compiled": 2, "numpy": 1, "pinocchio": 1},
+         "chain_filter_steps": {"compiled": 3, "numpy": 2},
          "explorer_repeats": 2, "explorer_duration": 0.5,
          "observations": [4], "observations_N": 10, "observations_steps": 5,
          "pipeline_quick": True}

@@ -2,6 +2,12 @@
 compiled (armlib.compiled.chain) and numpy (armlib.chain), and a Python loop over the members
 calling pinocchio's aba at n = 3 and 7 (what a user would otherwise write). Target: the
 compiled step at least 10 x the pinocchio loop at n = 7.
+
+Then the whole filter step (enkf, N members, the multi-DOF study's free chain and noise at n
+links, ``dofgrid.dof_setup``) against n: the compiled whole run (``whole_run=True``), the
+compiled per-step path (``whole_run=False``) and the numpy path, each one's growth in n; at
+n = 2 also the two-link arm's own whole run (the paper's arm, its closed-form RK4 and
+unrolled analysis), which says what the two-link specialisation is worth.
 """
 
 from __future__ import annotations
@@ -72,6 +78,70 @@ def _steps(fn, k):
     return (lambda: [fn() for _ in range(k)]), k
 
 
+def _filter_problem(setup, n, steps, n_members):
+    """(transition by backend, noise, observations (T, m), first guess (N, 2n)) of the study's
+    free chain at n links over ``steps`` steps; n = 0: the two-link arm's free scenario."""
+    from armlib.pipeline.dofgrid import dof_setup
+    from armlib.scenario import first_guess, simulate
+
+    point = setup if n == 0 else dof_setup(setup, n)
+    sc = point.scenario("free", (steps + 0.5) * setup.dt)  # steps whole steps
+    truth = simulate(sc, point.noise, np.random.default_rng(n))
+    ens = first_guess(truth.z[0], point.noise, n_members, np.random.default_rng(100 + n))
+    return sc.transition_on, point.noise, truth.z[1:steps + 1], ens
+
+
+def filter_steps(setup, cfg, alternating_us) -> dict:
+    """The enkf filter step at N = chain_N against n (chain_links): the compiled whole run, the
+    compiled per-step path, the numpy path; the two-link arm's whole run beside n = 2."""
+    from armlib import filters
+
+    n_members, steps, repeats = cfg["chain_N"], cfg["chain_filter_steps"], cfg["repeats"]
+
+    def run(problem, backend, whole_run, k):
+        transition_on, noise, obs, ens = problem
+        return lambda: filters.assimilate("enkf", transition_on(backend), noise.H, noise.Q,
+                                          noise.R, ens, obs[:k], np.random.default_rng(0),
+                                          backend=backend, whole_run=whole_run)
+
+    rows = {}
+    for n in cfg["chain_links"]:
+        problem = _filter_problem(setup, n, steps["compiled"], n_members)
+        fns = {"whole": (run(problem, "numba", True, steps["compiled"]), steps["compiled"]),
+               "per_step": (run(problem, "numba", False, steps["compiled"]), steps["compiled"]),
+               "numpy": (run(problem, "numpy", None, steps["numpy"]), steps["numpy"])}
+        if n == 2:
+            arm = _filter_problem(setup, 0, steps["compiled"], n_members)
+            fns["two_link"] = (run(arm, "numba", True, steps["compiled"]), steps["compiled"])
+        for fn, _ in fns.values():  # compiled, warm
+            fn()
+        r = alternating_us(fns, 1, repeats)
+        r["ratios"] = {f"{k}_over_whole": r[k]["min_us"] / r["whole"]["min_us"]
+                       for k in fns if k != "whole"}
+        rows[n] = r
+    log_n = np.log(np.array(list(rows), dtype=float))
+    growth = {p: float(np.polyfit(log_n, np.log([r[p]["min_us"] for r in rows.values()]), 1)[0])
+              for p in ("whole", "per_step", "numpy")}
+    print(f"\nthe enkf filter step of the study's free chain (N = {n_members}, n angles "
+          "measured): whole = the compiled whole run, per_step = whole_run=False, numpy = the "
+          "numpy path; two_link = the paper's arm's own whole run (closed forms); alternating "
+          "rounds, us per step, best (median)")
+    names = ("whole", "per_step", "numpy", "two_link")
+    print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
+          + "".join(f"{k + '/whole':>16s}" for k in names[1:]))
+    for n, r in rows.items():
+        cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:8.1f})" if k in r else "-"
+                 for k in names]
+        ratios = [f"{r['ratios'][f'{k}_over_whole']:.2f}x" if k in r else "-"
+                  for k in names[1:]]
+        print(f"{n:3d}" + "".join(f"{c:>22s}" for c in cells)
+              + "".join(f"{c:>16s}" for c in ratios))
+    print(f"growth in n (n = {min(rows)}..{max(rows)}): "
+          + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
+    return {"N": n_members, "method": "enkf", "points": {str(n): r for n, r in rows.items()},
+            "growth_exponent": growth}
+
+
 def section_chain(setup, cfg, out, *, alternating_us) -> None:
     """The n-link chain's RK4 step of a whole ensemble against n: armlib.compiled.chain's
     (a loop over the members inside the kernel) and armlib.chain's (numpy on the (N, 2n)
@@ -140,6 +210,7 @@ def section_chain(setup, cfg, out, *, alternating_us) -> None:
                           for n, r in rows.items() if "pinocchio" in r)
               + "; numpy's: " + ", ".join(f"{r['max_abs_diff_vs_compiled']['numpy']:.1e}"
                                           for r in rows.values()))
+    out["chain"]["filter_step"] = filter_steps(setup, cfg, alternating_us)
 
 
 def verdicts(out, check) -> None:

@@ -2,9 +2,9 @@
 
 ``backend="numba"`` of ``filters.assimilate``, ``scenario.simulate`` and armlib.experiment's
 runs is this package: ``armlib.backends`` imports it on first use and takes from it the fused
-step (``Stepper``), the arm's whole run (``assimilate_whole``), the online estimator's fused
-step (``fused_online_step``) and its draws (``normal_draws``), the arm's RK4 (``rk4_arm``) and
-the n-link arm's (``rk4_chain``).
+step (``Stepper``), the whole run of the two-link arm or an n-link chain
+(``assimilate_whole``), the online estimator's fused step (``fused_online_step``) and its
+draws (``normal_draws``), the arm's RK4 (``rk4_arm``) and the n-link arm's (``rk4_chain``).
 Importing it registers nothing anywhere. Modules:
 
 - ``trig``: fdlibm's sin and cos, which vectorize, and libm's fallback;
@@ -15,7 +15,8 @@ Importing it registers nothing anywhere. Modules:
 - ``linalg``: m x m symmetric eigen-decomposition and inverse without LAPACK;
 - ``analysis`` (and ``unrolled``, its n = 4, m = 2 member passes): both analyses' passes;
 - ``stepper``: the fused step and the drop-in compiled analyses;
-- ``whole_run``: the arm's whole assimilation, noise drawn inside, one call per batch member;
+- ``whole_run``: the whole assimilation of the two-link arm or an n-link chain, noise drawn
+  inside, one call per batch member;
 - ``online_step``: one step of the arm's assimilation in one call (armlib.online's latency);
 - ``normals``: a Generator's standard normals in compiled code, numpy's bit for bit;
 - ``chain``: the n-link arm's dynamics (armlib.chain) for one state.

@@ -28,7 +28,7 @@ from armlib import chain as maths
 from armlib.chain import Chain
 from armlib.compiled import jit  # noqa: F401  (registers armlib.chain's link-first functions)
 
-__all__ = ["coriolis_matrix", "energies", "forward_dynamics", "hand_jacobian",
+__all__ = ["chain_parameters", "coriolis_matrix", "energies", "forward_dynamics", "hand_jacobian",
            "inverse_dynamics", "mass_matrix", "rk4_chain"]
 
 
@@ -80,7 +80,7 @@ def _rk4_rows(m, L, Lg, I, B, gravity, x, tau, dt):  # noqa: E741
 _PARAMETERS: dict[Chain, tuple[np.ndarray, ...]] = {}
 
 
-def _parameters(chain: Chain) -> tuple[np.ndarray, ...]:
+def chain_parameters(chain: Chain) -> tuple[np.ndarray, ...]:
     """(m, L, Lg, I, B) of the chain as the kernels take them, made once per chain (a Chain is
     frozen); never modified."""
     prm = _PARAMETERS.get(chain)
@@ -102,7 +102,7 @@ def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = N
                          "takes complex ones (complex-step derivatives)")
     stages = maths.rk4_arguments(chain, x, tau)
     rows = np.ascontiguousarray(x.reshape(-1, 2 * n), dtype=float)
-    out = _rk4_rows(*_parameters(chain), float(chain.gravity), rows, stages, float(dt))
+    out = _rk4_rows(*chain_parameters(chain), float(chain.gravity), rows, stages, float(dt))
     return out.reshape(x.shape)
 
 
@@ -117,26 +117,26 @@ def _vector(chain: Chain, name: str, value: np.ndarray) -> np.ndarray:
 def forward_dynamics(chain: Chain, theta: np.ndarray, omega: np.ndarray,
                      tau: np.ndarray) -> np.ndarray:
     """omega_dot = M^-1 (tau - h - B omega) (n,) of one state: ``armlib.chain.forward_dynamics``."""
-    return _forward_dynamics(*_parameters(chain), float(chain.gravity),
+    return _forward_dynamics(*chain_parameters(chain), float(chain.gravity),
                              _vector(chain, "theta", theta), _vector(chain, "omega", omega),
                              _vector(chain, "tau", tau))
 
 
 def mass_matrix(chain: Chain, theta: np.ndarray) -> np.ndarray:
     """M(theta) (n, n) by the composite rigid body algorithm: ``armlib.chain.mass_matrix``."""
-    return _mass_matrix(*_parameters(chain)[:4], _vector(chain, "theta", theta))
+    return _mass_matrix(*chain_parameters(chain)[:4], _vector(chain, "theta", theta))
 
 
 def coriolis_matrix(chain: Chain, theta: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """C(theta, omega) (n, n), Christoffel form: ``armlib.chain.coriolis_matrix``."""
-    return _coriolis_matrix(*_parameters(chain)[:3], _vector(chain, "theta", theta),
+    return _coriolis_matrix(*chain_parameters(chain)[:3], _vector(chain, "theta", theta),
                             _vector(chain, "omega", omega))
 
 
 def inverse_dynamics(chain: Chain, theta: np.ndarray, omega: np.ndarray,
                      omega_dot: np.ndarray) -> np.ndarray:
     """M omega_dot + h (n,) by recursive Newton-Euler: ``armlib.chain.inverse_dynamics``."""
-    return _inverse_dynamics(*_parameters(chain)[:4], float(chain.gravity),
+    return _inverse_dynamics(*chain_parameters(chain)[:4], float(chain.gravity),
                              _vector(chain, "theta", theta), _vector(chain, "omega", omega),
                              _vector(chain, "omega_dot", omega_dot))
 
@@ -144,10 +144,10 @@ def inverse_dynamics(chain: Chain, theta: np.ndarray, omega: np.ndarray,
 def energies(chain: Chain, theta: np.ndarray, omega: np.ndarray) -> tuple[float, float]:
     """(kinetic, potential) energy of one state (J): ``armlib.chain.kinetic_energy`` and
     ``potential_energy``."""
-    return _energies(*_parameters(chain)[:4], float(chain.gravity), _vector(chain, "theta", theta),
-                     _vector(chain, "omega", omega))
+    return _energies(*chain_parameters(chain)[:4], float(chain.gravity),
+                     _vector(chain, "theta", theta), _vector(chain, "omega", omega))
 
 
 def hand_jacobian(chain: Chain, theta: np.ndarray) -> np.ndarray:
     """d(hand)/d(theta) (2, n), rows x and y: ``armlib.chain.hand_jacobian``."""
-    return _hand_jacobian(_parameters(chain)[1], _vector(chain, "theta", theta))
+    return _hand_jacobian(chain_parameters(chain)[1], _vector(chain, "theta", theta))

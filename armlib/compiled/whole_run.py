@@ -1,13 +1,17 @@
-"""The whole assimilation of the arm in one compiled call per batch member: all T steps.
+"""The whole assimilation of an arm in one compiled call per batch member: all T steps.
 
-``assimilate_whole`` is the "numba" backend's whole run (``backends.whole_run``): for an
-``arm.ArmTransition`` it runs every step (process and observation noise, RK4 forecast,
-finiteness checks, analysis, mean and spread) inside ``run_member``, which draws the noise
-from the member's own ``numpy.random.Generator`` in compiled code. numba's normal draws are
-NumPy's, bit for bit, and they come in ``assimilation.NoiseStream``'s order: per member, per
-chunk of ``assimilation.NOISE_CHUNK`` steps, first the chunk's process-noise normals
-(k, N, q), then its observation normals (k, N, r). So the results (and the Generators' states
-after the run) are the per-step path's to the last bit.
+``assimilate_whole`` is the "numba" backend's whole run (``backends.whole_run``): for the
+two-link arm's ``arm.ArmTransition`` and for an n-link ``chain.ChainTransition`` evaluated by
+the compiled RK4 (``Scenario.transition_on("numba")``'s) it runs every step (process and
+observation noise, RK4 forecast, finiteness checks, analysis, mean and spread) inside
+``run_member``, which draws the noise from the member's own ``numpy.random.Generator`` in
+compiled code. The two-link arm's forecast is the fused step's (``stepper.one_ensemble``'s
+RK4, armlib.arm's closed form); a chain's is ``armlib.chain.rk4_into`` member by member, the
+very loop of ``armlib.compiled.chain.rk4_chain``, then ``+ w``, as the per-step path adds it.
+numba's normal draws are NumPy's, bit for bit, and they come in ``assimilation.NoiseStream``'s
+order: per member, per chunk of ``assimilation.NOISE_CHUNK`` steps, first the chunk's process-
+noise normals (k, N, q), then its observation normals (k, N, r). So the results (and the
+Generators' states after the run) are the per-step path's to the last bit.
 
 The step itself is ``stepper.one_ensemble``, the fused step's body, and the noise is
 ``draws @ factor.T`` as numpy's ``matmul`` gives it. That product is exact, whatever the order
@@ -27,14 +31,19 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit, typeof, types
 
+from armlib import chain as chain_maths
 from armlib.analysis import FilterError
 from armlib.arm import ArmTransition
 from armlib.assimilation import NOISE_CHUNK, Method
+from armlib.chain import ChainTransition
 from armlib.compiled import analysis, threads
 from armlib.compiled.analysis import OK
 from armlib.compiled.arm import cached_parameters
+from armlib.compiled.chain import chain_parameters
+from armlib.compiled.chain import rk4_chain as compiled_rk4_chain
 from armlib.compiled.jit import compiled
 from armlib.compiled.stepper import (
+    CHECK_FORECAST,
     KERNELS,
     RK4_FORECAST,
     compiled_method,
@@ -68,20 +77,43 @@ def scaled_noise(d, column, scale, out):
             out[i, j] = 0.0 + d[i, c] * scale[j] if c >= 0 else 0.0
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def chain_forecast(m, L, Lg, I, B, gravity, x, w, tau, dt, work, theta, omega):  # noqa: E741
+    """x <- rk4(x) + w for a chain's members x (N, 2n), in place: ``armlib.chain.rk4_into``
+    member by member (m, L, Lg, I (n,), B (n, n) the chain's; tau (3, n) stage torques; work:
+    ``rk4_work``'s scratch; theta, omega (n,) scratch: a member's state, contiguous), then the
+    process noise w (N, 2n)."""
+    n = theta.shape[0]
+    for i in range(x.shape[0]):
+        for j in range(n):
+            theta[j] = x[i, j]
+            omega[j] = x[i, n + j]
+        chain_maths.rk4_into(m, L, Lg, I, B, gravity, theta, omega, tau, dt, work, theta, omega)
+        for j in range(n):
+            x[i, j] = theta[j] + w[i, j]
+            x[i, n + j] = omega[j] + w[i, n + j]
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, dt, sr, exact,
-               mean, spread, kept, keep, draw_w, draw_v, w, v, fault):
+def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, m, L, Lg, I,  # noqa: E741
+               B, gravity, dt, sr, exact, mean, spread, kept, keep, draw_w, draw_v, w, v, fault):
     """All T steps of one ensemble x (N, n), in place. Returns a status (OK or the fault's).
 
     g: the member's Generator; z: (T, m) observations; q_column, q_scale (n,) and r_column,
     r_scale (m,): the noise factors Q = L L^T (n, q) and R's (m, r) as ``sparse_rows`` gives them;
-    taus: (T, 3, 2) stage torques, or (1, 3, 2) zeros for the free arm (tau_stages None);
-    prm: (7,) arm_parameters; mean, spread: (T, n) out; kept: (T, N, n) out if ``keep``.
-    Scratch: draw_w (chunk, N, q), draw_v (chunk, N, r), w (N, n), v (N, m). fault: (1,) <- the
-    step of a fault; the run stops there (the Generator has drawn that step's chunk).
+    taus: (T, 3, j) stage torques of the j joints, or (1, 3, j) zeros for a free arm
+    (tau_stages None). The model: a chain's m, L, Lg, I (j,), B (j, j) and gravity; or, if
+    they are empty (j = 0), the two-link arm of prm (7,) (arm_parameters). mean, spread:
+    (T, n) out; kept: (T, N, n) out if ``keep``. Scratch: draw_w (chunk, N, q), draw_v
+    (chunk, N, r), w (N, n), v (N, m). fault: (1,) <- the step of a fault; the run stops there
+    (the Generator has drawn that step's chunk).
     """
     steps, chunk = z.shape[0], draw_w.shape[0]
     flags = np.zeros(3, dtype=np.int64)
+    joints = m.shape[0]
+    is_chain = joints > 0
+    work = chain_maths.rk4_work(np.zeros(joints))
+    theta, omega = np.empty(joints), np.empty(joints)
     for start in range(0, steps, chunk):
         k = min(chunk, steps - start)
         _draw(g, draw_w, k)  # assimilation.NoiseStream's order: the chunk's w, then its v
@@ -91,8 +123,11 @@ def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, d
             scaled_noise(draw_w[i], q_column, q_scale, w)
             scaled_noise(draw_v[i], r_column, r_scale, v)
             tau = taus[step] if taus.shape[0] == steps else taus[0]
-            one_ensemble(x, w, v, z[step], H, R, tau, prm, dt, RK4_FORECAST, sr, exact,
-                         mean[step], spread[step], flags)
+            if is_chain:
+                chain_forecast(m, L, Lg, I, B, gravity, x, w, tau, dt, work, theta, omega)
+            one_ensemble(x, w, v, z[step], H, R, tau, prm, dt,
+                         CHECK_FORECAST if is_chain else RK4_FORECAST, sr, exact, mean[step],
+                         spread[step], flags)
             status = one_status(flags)
             if status != OK:
                 fault[0] = step
@@ -105,11 +140,12 @@ def run_member(g, x, z, q_column, q_scale, r_column, r_scale, H, R, taus, prm, d
 def _signature():
     """run_member's one signature: the Generator type, then arrays of layout 'A'."""
     a1, a2, a3 = (types.Array(types.float64, d, "A") for d in (1, 2, 3))
+    c1, c2 = types.Array(types.float64, 1, "C"), types.Array(types.float64, 2, "C")
     i1 = types.Array(types.int64, 1, "A")
     gen = typeof(np.random.default_rng(0))
-    return types.int64(gen, a2, a2, i1, a1, i1, a1, a2, a2, a3, a1, types.float64,
-                       types.boolean, types.boolean, a2, a2, a3, types.boolean, a3, a3, a2, a2,
-                       i1)
+    return types.int64(gen, a2, a2, i1, a1, i1, a1, a2, a2, a3, a1, c1, c1, c1, c1, c2,
+                       types.float64, types.float64, types.boolean, types.boolean, a2, a2, a3,
+                       types.boolean, a3, a3, a2, a2, i1)
 
 
 RUN_SIG = _signature()
@@ -144,22 +180,43 @@ def _redraw(rngs, states, fault_step: int, steps: int, shapes) -> None:
                 g.standard_normal((k, *shape))
 
 
+def _model(transition, n: int) -> tuple | None:
+    """run_member's model arguments (taus, prm, (m, L, Lg, I, B), gravity, dt) for ``transition`` on
+    states (..., n), or None if the whole run does not apply to it: an ``arm.ArmTransition``
+    (n = 4), or a ``chain.ChainTransition`` whose RK4 is the compiled one (the per-step path
+    calls that very RK4, so the two give the same bits; a numpy RK4 is the per-step path's)."""
+    if isinstance(transition, ArmTransition) and n == 4:
+        joints, prm = 2, cached_parameters(transition.arm)
+        links, gravity = (*(np.zeros(0) for _ in range(4)), np.zeros((0, 0))), 0.0
+    elif (isinstance(transition, ChainTransition) and transition.rk4 is compiled_rk4_chain
+          and n == 2 * transition.chain.n):
+        joints, prm = transition.chain.n, np.zeros(7)
+        links, gravity = chain_parameters(transition.chain), float(transition.chain.gravity)
+    else:
+        return None
+    taus = np.zeros((1, 3, joints)) if transition.tau_stages is None else owned(
+        transition.tau_stages)
+    return taus, prm, links, gravity, float(transition.dt)
+
+
 def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
                      q_factor: np.ndarray, r_factor: np.ndarray, ensemble: np.ndarray,
                      observations: np.ndarray, rngs: Sequence[np.random.Generator], *,
                      keep_ensembles: bool = False, exact_obs_cov: bool = False):
     """``filters.assimilate``'s run in one compiled call per member, or None if it does not apply.
 
-    method: a registry entry; transition: applies if an arm.ArmTransition (n = 4);
+    method: a registry entry; transition: applies if an arm.ArmTransition (n = 4) or a
+    chain.ChainTransition with the compiled RK4 (n = 2 x its links);
     H (m, n), R (m, m); q_factor (n, q), r_factor (m, r): assimilation.noise_factor of Q and R;
     ensemble (..., N, n), observations (..., T, m); rngs: one Generator per batch member.
     Returns (mean, spread, ensembles or None) shaped as an ``assimilation.Assimilation``'s. Raises
     FilterError at the first faulty step (the lowest cause code among the members there).
     """
-    if (method.kernel not in KERNELS or not isinstance(transition, ArmTransition)
-            or H.shape[1] != 4 or not exact_product(q_factor) or not exact_product(r_factor)
-            or not _distinct(rngs)):
+    model = _model(transition, H.shape[1])
+    if (method.kernel not in KERNELS or model is None or not exact_product(q_factor)
+            or not exact_product(r_factor) or not _distinct(rngs)):
         return None
+    taus, prm, links, gravity, dt = model
     spec = compiled_method(method)
     *batch, n_members, n = ensemble.shape
     batch, steps, m = tuple(batch), observations.shape[-2], H.shape[0]
@@ -169,9 +226,6 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
     (q_column, q_scale), (r_column, r_scale) = sparse_rows(q_factor), sparse_rows(r_factor)
     q, r = q_factor.shape[1], r_factor.shape[1]
     H, R = owned(H), owned(R)
-    taus = np.zeros((1, 3, 2)) if transition.tau_stages is None else owned(
-        transition.tau_stages)
-    prm, dt = cached_parameters(transition.arm), float(transition.dt)
     sr, exact = KERNELS[spec.kernel], bool(exact_obs_cov)
     mean, spread = np.empty((n_batch, steps, n)), np.empty((n_batch, steps, n))
     kept = np.empty((n_batch, steps, n_members, n)) if keep_ensembles else None
@@ -187,7 +241,7 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
         out = []
         for b in range(lo, hi):
             status = kernel(rngs[b], x[b], z[b], q_column, q_scale, r_column, r_scale, H, R,
-                            taus, prm, dt, sr, exact, mean[b], spread[b],
+                            taus, prm, *links, gravity, dt, sr, exact, mean[b], spread[b],
                             no_kept if kept is None else kept[b],
                             kept is not None, draw_w, draw_v, w, v, fault)
             out.append((status, int(fault[0])))

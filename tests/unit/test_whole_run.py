@@ -4,13 +4,16 @@ Both draw the same normals from the same Generators in the same order, so every 
 the Generators' states after the run, must be equal to the last bit.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from helpers import arm_problem
 
-from armlib import compiled, filters
+from armlib import chain, compiled, filters
 from armlib.compiled import whole_run
 from armlib.filters import FilterError
+from armlib.pipeline import dofgrid
 
 
 def _one(g):
@@ -122,3 +125,53 @@ def test_whole_run_declines_what_it_cannot_do_exactly(setup):
                              backend="numba")
     ref = filters.assimilate(*args, [np.random.default_rng(i) for i in range(2)])
     np.testing.assert_allclose(got.mean, ref.mean, rtol=1e-10, atol=1e-12)
+
+
+def _chain_problem(setup, links, n_members, seeds, duration, driven):
+    """The multi-DOF study's free chain at ``links`` links (dofgrid.dof_setup), as arm_problem
+    gives the arm's; ``driven``: with random stage torques (T, 3, n) in its transition."""
+    point = dofgrid.dof_setup(setup, links)
+    sc, obs, ens, rngs = arm_problem(point, "free", n_members, seeds, duration)
+    transition = sc.transition_on("numba")
+    if driven:
+        taus = np.random.default_rng(7).normal(0.0, 0.5, (sc.steps, 3, links))
+        transition = dataclasses.replace(transition, tau_stages=taus)
+    return transition, point.noise, obs, ens, rngs
+
+
+@pytest.mark.parametrize("method", ["enkf", "enkf_sr"])
+@pytest.mark.parametrize("exact", [False, True])
+def test_a_chain_s_whole_run_is_the_step_path_to_the_bit(setup, method, exact):
+    # three links free, one seed; four links driven, a batch of two; 120 steps (two chunks)
+    for links, seeds, driven in ((3, [1], False), (4, [2, 3], True)):
+        transition, n_, obs, ens, rngs = _chain_problem(setup, links, 12, seeds, 1.2, driven)
+        single = len(seeds) == 1
+        args = (method, transition, n_.H, n_.Q, n_.R, ens[0] if single else ens,
+                obs[0] if single else obs)
+        whole, step, g_whole, g_step = _both(*args, rngs=rngs, keep_ensembles=True,
+                                             exact_obs_cov=exact)
+        assert whole.mean.shape[-1] == 2 * links
+        np.testing.assert_array_equal(whole.mean, step.mean)
+        np.testing.assert_array_equal(whole.spread, step.spread)
+        np.testing.assert_array_equal(whole.ensembles, step.ensembles)
+        _same_states(g_whole, g_step)
+        # and it is the filter: the numpy path's numbers to rounding (grown over 120 steps)
+        ref = filters.assimilate(*args, _one(rngs()), exact_obs_cov=exact)
+        np.testing.assert_allclose(whole.mean, ref.mean, rtol=1e-7, atol=1e-7)
+
+
+def test_a_chain_s_whole_run_declines_the_numpy_rk4(setup):
+    transition, n_, obs, ens, rngs = _chain_problem(setup, 3, 8, [1], 0.2, False)
+    numpy_rk4 = dataclasses.replace(transition, rk4=chain.rk4_chain)
+    qf, rf = filters.noise_factor(n_.Q), filters.noise_factor(n_.R)
+    method = filters.METHODS["enkf"]
+    assert whole_run.assimilate_whole(method, numpy_rk4, n_.H, n_.R, qf, rf, ens, obs,
+                                      rngs()) is None
+    assert whole_run.assimilate_whole(method, transition, n_.H[:, :4], n_.R, qf, rf, ens, obs,
+                                      rngs()) is None  # states that are not the chain's
+    args = ("enkf", numpy_rk4, n_.H, n_.Q, n_.R, ens[0], obs[0])
+    with pytest.raises(ValueError, match="whole_run=True: backend 'numba' has no whole run"):
+        filters.assimilate(*args, rngs()[0], backend="numba", whole_run=True)
+    got = filters.assimilate(*args, rngs()[0], backend="numba")  # the per-step path
+    step = filters.assimilate(*args, rngs()[0], backend="numba", whole_run=False)
+    np.testing.assert_array_equal(got.mean, step.mean)
