@@ -1,8 +1,9 @@
 """Numba's on-disk cache for armlib.compiled, invalidated when any of the maths' sources changes.
 
 numba keys a cached kernel to its own source file only, but these kernels compile functions
-of armlib.arm, armlib.algebra and armlib.analysis too: this locator stamps a kernel with every
-one of those files and of this package, so an edit to the maths recompiles them. The n-link
+of armlib.arm, armlib.algebra, armlib.analysis and armlib.chain too: this locator stamps a
+kernel with every one of those files and of this package, so an edit to the maths recompiles
+them (the whole run, ``whole_run.py``, steps a chain with armlib.chain's RK4). The n-link
 kernels (``chain.py``) compile armlib.chain only: they are stamped with it, their own file and
 the two that make them (``jit``, this one), and an edit to them recompiles nothing else.
 """
@@ -18,8 +19,13 @@ _PACKAGE = Path(__file__).resolve().parent
 _N_LINK = (_PACKAGE.parent / "chain.py", _PACKAGE / "chain.py", _PACKAGE / "jit.py",
            _PACKAGE / "_cache.py")
 _TWO_LINK = (_PACKAGE.parent / "arm.py", _PACKAGE.parent / "algebra.py",
-             _PACKAGE.parent / "analysis.py",
+             _PACKAGE.parent / "analysis.py", _PACKAGE.parent / "chain.py",
              *(f for f in sorted(_PACKAGE.glob("*.py")) if f.name != "chain.py"))
+
+
+def sources(py_file: str | Path) -> tuple[Path, ...]:
+    """The source files a kernel defined in ``py_file`` (of this package) is stamped with."""
+    return _N_LINK if Path(py_file).name == "chain.py" else _TWO_LINK
 
 
 class _Stamped:
@@ -27,8 +33,7 @@ class _Stamped:
 
     def get_source_stamp(self) -> tuple:
         """(mtime, size) of every source the kernel compiles."""
-        sources = _N_LINK if Path(self._py_file).name == "chain.py" else _TWO_LINK
-        return tuple((st.st_mtime, st.st_size) for st in map(os.stat, sources))
+        return tuple((st.st_mtime, st.st_size) for st in map(os.stat, sources(self._py_file)))
 
     @classmethod
     def from_function(cls, py_func, py_file):

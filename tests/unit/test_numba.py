@@ -1,10 +1,14 @@
 """The backend "numba" (armlib.compiled) against the pure-numpy reference, on the same seeds."""
 
+import ast
+from pathlib import Path
+
 import numpy as np
 import pytest
 from helpers import arm_problem
 
 from armlib import compiled, filters
+from armlib.compiled import _cache
 from armlib.filters import FilterError
 from armlib.scenario import ArmTransition
 
@@ -249,3 +253,26 @@ def test_normal_draws_are_numpys_to_the_bit(bit_generator):
     draw(b[:])
     assert a.tobytes() == b.tobytes()
     assert _same_state(g.bit_generator.state, h.bit_generator.state)
+
+
+def test_every_kernel_is_stamped_with_the_maths_it_imports():
+    # A kernel that compiles a function of armlib.arm, algebra, analysis or chain (the modules
+    # armlib.compiled.jit makes callable from kernels) must be recompiled when that file
+    # changes: its cache stamp must name the file (the whole run steps a chain, for one).
+    package = Path(compiled.__file__).parent
+    maths = {"arm", "algebra", "analysis", "chain"}
+    checked = 0
+    for py in sorted(package.glob("*.py")):
+        imported = set()
+        for node in ast.walk(ast.parse(py.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == "armlib":
+                imported |= {a.name for a in node.names} & maths
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                parts = node.module.split(".")
+                if parts[0] == "armlib" and len(parts) == 2 and parts[1] in maths:
+                    imported.add(parts[1])
+        stamped = {f.stem for f in _cache.sources(py) if f.parent == package.parent}
+        assert imported <= stamped, (py.name, imported - stamped)
+        checked += bool(imported)
+    assert checked >= 5
+    assert package.parent / "chain.py" in _cache.sources(package / "whole_run.py")
