@@ -32,6 +32,7 @@ __all__ = [
     "analysis_enkf",
     "analysis_enkf_sr",
     "check_sampled_rank",
+    "innovation_floor",
     "innovation_singular",
 ]
 
@@ -61,23 +62,31 @@ def _anomalies(ensemble: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, ensemble - mean
 
 
+def innovation_floor(z_max, scale):
+    """The least innovation variance, scale (SD_FLOOR (1 + z_max))^2: an innovation standard
+    deviation below SD_FLOOR of the observation's magnitude 1 + z_max (``scale``: the factor C
+    carries, 1 or N - 1). Scalars or arrays (...,)."""
+    return scale * (SD_FLOOR * (1.0 + z_max)) ** 2
+
+
 def innovation_singular(lam_min, lam_max, z_max, scale):
     """Whether an innovation covariance C is singular, from its extreme eigenvalues.
 
-    Singular: lam_min below EIG_FLOOR of |lam_max|, or an innovation standard deviation below
-    SD_FLOOR of the observation's magnitude 1 + z_max (``scale`` is the factor C carries, 1 or
-    N - 1). Scalars or arrays (...,); armlib.compiled compiles this same function.
+    Singular: lam_min below EIG_FLOOR of |lam_max|, or below ``innovation_floor(z_max,
+    scale)``. Scalars or arrays (...,); armlib.compiled compiles this same function.
     """
-    floor = scale * (SD_FLOOR * (1.0 + z_max)) ** 2
-    return (lam_min <= EIG_FLOOR * abs(lam_max)) | (lam_min <= floor)
+    return (lam_min <= EIG_FLOOR * abs(lam_max)) | (lam_min <= innovation_floor(z_max, scale))
 
 
-def _check_innovation_cov(c: np.ndarray, lam: np.ndarray, z: np.ndarray, scale: float,
-                          method: str, step: int) -> None:
-    """Raise FilterError if any innovation covariance c (..., m, m) with eigenvalues lam
-    (..., m), ascending, is not finite or singular (``innovation_singular``). z: (..., m)."""
+def _check_innovation_cov(c: np.ndarray, z: np.ndarray, scale: float, method: str, step: int,
+                          lam: np.ndarray | None = None) -> None:
+    """Raise FilterError if any innovation covariance c (..., m, m) is not finite or singular
+    (``innovation_singular``). z: (..., m); lam: c's eigenvalues (..., m), ascending, if they
+    are at hand (enkf_sr's eigh), else ``np.linalg.eigvalsh``'s (eigenvalues only)."""
     if not np.all(np.isfinite(c)):
         raise FilterError(method, step, COV_NOT_FINITE)
+    if lam is None:
+        lam = np.linalg.eigvalsh(c)
     if np.any(innovation_singular(lam[..., 0], lam[..., -1], np.abs(z).max(axis=-1), scale)):
         raise FilterError(method, step, COV_SINGULAR)
 
@@ -131,7 +140,7 @@ def analysis_enkf(
     n_members = ensemble.shape[-2]
     _, _, _, sts, sta = _gathered(ensemble, H)
     c = sts / (n_members - 1) + R                         # H P H^T + R   (..., m, m)
-    _check_innovation_cov(c, _eigh(c)[0], z, 1.0, "enkf", step)
+    _check_innovation_cov(c, z, 1.0, "enkf", step)        # eigenvalues only
     gain = _first(algebra.enkf_gain(_last(sta, 2), _last(np.linalg.inv(c), 2), n_members), 2)
     d = z[..., None, :] + perturbations - ensemble @ H.T  # innovations   (..., N, m)
     return ensemble + d @ np.swapaxes(gain, -1, -2)
@@ -175,7 +184,7 @@ def analysis_enkf_sr(
         e = perturbations - perturbations.mean(axis=-2, keepdims=True)
         c = sts + np.swapaxes(e, -1, -2) @ e                       # eq. 28
     lam, u = _eigh(c)                                              # eq. 30
-    _check_innovation_cov(c, lam, z, n_members - 1.0, "enkf_sr", step)
+    _check_innovation_cov(c, z, n_members - 1.0, "enkf_sr", step, lam)
     xbar, sta_l = _last(mean[..., 0, :], 1), _last(sta, 2)
     d = algebra.innovation(_last(z, 1), H, xbar)
     new_mean = _first(algebra.analysed_mean(xbar, _last(np.linalg.inv(c), 2), d, sta_l), 1)

@@ -22,9 +22,9 @@ from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator
 
 __all__ = ["compiled"]
 
-for _fn in (arm.accelerations, arm.arm_derivative, arm.rk4_arm_scalar, analysis.innovation_singular,
-            algebra.innovation, algebra.analysed_mean, algebra.enkf_gain, algebra.sr_whitened,
-            algebra.shrink_weight, algebra.sr_weights):
+for _fn in (arm.accelerations, arm.arm_derivative, arm.rk4_arm_scalar, analysis.innovation_floor,
+            analysis.innovation_singular, algebra.innovation, algebra.analysed_mean,
+            algebra.enkf_gain, algebra.sr_whitened, algebra.shrink_weight, algebra.sr_weights):
     register_jitable(inline="always", error_model="numpy")(_fn)
 for _fn in chain.LINK_FORMS:
     register_jitable(error_model="numpy")(_fn)
