@@ -7,10 +7,13 @@ products of two primitives, ``matmul`` and ``matvec``, and elementwise operation
 - numpy (``armlib.filters``) calls them on arrays with a batch; each primitive is one
   ``np.einsum`` (array code in C, O(m^3) for an m x m product);
 - ``armlib.compiled`` compiles these very functions (numba's ``register_jitable``) for one
-  ensemble, and there the primitives are loops that sum in order (``armlib.compiled.jit``
-  overloads them).
+  ensemble (``armlib.compiled.jit`` overloads the primitives): ``matvec`` is a loop that sums
+  in order; ``matmul`` too where its inner size, m, is at most
+  ``armlib.compiled.linalg.JACOBI_MAX`` (8: the arm's m = 2 and the multi-DOF study's sizes,
+  where a loop costs no call), and BLAS's dgemm (np.dot) above it (an m x m product took
+  0.96 us as loops and 0.38 us by BLAS at m = 16, 14.5 us and 2.9 us at m = 40).
 
-The two paths agree to rounding, not to the bit: einsum may sum in another order.
+The two paths agree to rounding, not to the bit: einsum and BLAS may sum in another order.
 
 Notation (members in rows, A the (N, n) anomalies, S = A H^T (N, m)): the caller gathers the
 mean, S^T S (m, m), S^T A (m, n) and the innovation covariance C; these functions take it from

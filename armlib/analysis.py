@@ -33,6 +33,7 @@ __all__ = [
     "analysis_enkf_sr",
     "check_sampled_rank",
     "innovation_floor",
+    "innovation_shift",
     "innovation_singular",
 ]
 
@@ -76,6 +77,28 @@ def innovation_singular(lam_min, lam_max, z_max, scale):
     scale)``. Scalars or arrays (...,); armlib.compiled compiles this same function.
     """
     return (lam_min <= EIG_FLOOR * abs(lam_max)) | (lam_min <= innovation_floor(z_max, scale))
+
+
+def innovation_shift(c_norm, z_max, scale, m):
+    """The shift t of the singularity test's shortcut: if C - t I is positive definite (its
+    Cholesky factorization completes), ``innovation_singular`` is False for C's eigenvalues.
+
+    c_norm: ||C||_inf (the largest row sum of |C|, at least |lam_max|); z_max, scale as for
+    ``innovation_singular``; m: C's size. Scalars (armlib.compiled compiles it; its enkf
+    kernel for m > 8 skips the eigenvalues whenever the factorization completes).
+
+    t = 2 max(EIG_FLOOR c_norm, floor) + 4 e c_norm, e = 4 m (3 m + 1) u (u = 2^-53): a
+    generous bound of the relative backward error of a Cholesky factorization that completes
+    and of a symmetric eigensolver (both ~m^2 u at worst). A factorization of C - t I that
+    completes gives lam_min(C) >= t - e (c_norm + t) (up to u), so the computed lam_min >=
+    t - e (c_norm + t) - e c_norm > max(EIG_FLOOR |lam_max| (1 + e), floor): the test would
+    find C regular. Where the factorization fails the test decides from the eigenvalues as
+    before; so the decisions are exactly the eigenvalues'. A C with lam_min above about
+    (2 EIG_FLOOR + 5 e) c_norm (1.1e-11 c_norm at m = 40) always passes the shortcut.
+    """
+    e = 4.0 * m * (3.0 * m + 1.0) * 2.0 ** -53
+    return (2.0 * np.maximum(EIG_FLOOR * c_norm, innovation_floor(z_max, scale))
+            + 4.0 * e * c_norm)
 
 
 def _check_innovation_cov(c: np.ndarray, z: np.ndarray, scale: float, method: str, step: int,

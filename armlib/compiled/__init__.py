@@ -12,7 +12,8 @@ Importing it registers nothing anywhere. Modules:
   thresholds) made callable from kernels, and one-signature compilation;
 - ``arm``: the arm's RK4 (armlib.arm.rk4_arm_scalar) over the members of an ensemble;
 - ``threads``: the pool and how a step is split (results independent of the thread count);
-- ``linalg``: m x m symmetric eigen-decomposition and inverse without LAPACK;
+- ``linalg``: m x m symmetric eigen-decomposition and inverse, loops up to m = 8, LAPACK
+  and BLAS above;
 - ``analysis`` (and ``unrolled``, its n = 4, m = 2 member passes): both analyses' passes;
 - ``stepper``: the fused step and the drop-in compiled analyses;
 - ``whole_run``: the arm's whole assimilation, noise drawn inside, one call per batch member;

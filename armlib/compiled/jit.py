@@ -19,12 +19,14 @@ from numba.extending import overload, register_jitable
 
 from armlib import algebra, analysis, arm, chain
 from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator)
+from armlib.compiled.linalg import JACOBI_MAX, contiguous
 
 __all__ = ["compiled"]
 
 for _fn in (arm.accelerations, arm.arm_derivative, arm.rk4_arm_scalar, analysis.innovation_floor,
-            analysis.innovation_singular, algebra.innovation, algebra.analysed_mean,
-            algebra.enkf_gain, algebra.sr_whitened, algebra.shrink_weight, algebra.sr_weights):
+            analysis.innovation_singular, analysis.innovation_shift, algebra.innovation,
+            algebra.analysed_mean, algebra.enkf_gain, algebra.sr_whitened, algebra.shrink_weight,
+            algebra.sr_weights):
     register_jitable(inline="always", error_model="numpy")(_fn)
 for _fn in chain.LINK_FORMS:
     register_jitable(error_model="numpy")(_fn)
@@ -33,9 +35,13 @@ for _fn in chain.LINK_FORMS:
 @overload(algebra.matmul, inline="always")
 def _matmul(a, b):
     """armlib.algebra.matmul in a kernel, for one ensemble's 2-D arrays: loops summing in
-    order of q."""
+    order of q where the inner size (algebra's m) is at most JACOBI_MAX, BLAS's dgemm
+    (np.dot) above it (at m = 16 a product m x m by m x m took 0.96 us as loops, 0.38 us by
+    BLAS; at m = 40 14.5 us and 2.9 us; at m = 9 0.2 us both)."""
     def impl(a, b):
         rows, inner, cols = a.shape[0], b.shape[0], b.shape[1]
+        if inner > JACOBI_MAX:
+            return np.dot(contiguous(a), contiguous(b))
         out = np.empty((rows, cols))
         for r in range(rows):
             for j in range(cols):

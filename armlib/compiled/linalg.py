@@ -1,10 +1,22 @@
-"""The kernels' m x m symmetric linear algebra.
+"""The kernels' m x m symmetric linear algebra, and the BLAS operand they hand to np.dot.
 
-``sym_eig``: eigenvalues ascending and eigenvectors, closed form for m = 1, 2 (LAPACK's dlaev2,
-stably), cyclic Jacobi rotations up to ``JACOBI_MAX`` (no call overhead: at m = 4 a tenth of
-LAPACK's time), LAPACK's ``syevd`` (numpy.linalg.eigh in numba) above it (Jacobi is O(m^3) a
-sweep and needs several: at m = 40 it took 2.2 ms, LAPACK about 0.3 ms); ``sym_inv``: the
-inverse, closed form for m <= 2.
+Up to ``JACOBI_MAX`` (8: the arm's m = 2, the multi-DOF study's sizes) everything is loops and
+closed forms (no call overhead); above it LAPACK and BLAS, through numba's numpy.linalg and
+np.dot (times below in a kernel, N = 40 members, this machine):
+
+- ``sym_eig``: eigenvalues ascending and eigenvectors, closed form for m = 1, 2 (LAPACK's
+  dlaev2, stably), cyclic Jacobi rotations up to JACOBI_MAX (at m = 4 a tenth of LAPACK's
+  time), LAPACK's ``syevd`` (numpy.linalg.eigh) above it (Jacobi is O(m^3) a sweep and needs
+  several: at m = 40 it took 2.2 ms; eigh 85 us, 15 us at m = 16);
+- ``sym_inv``: the inverse from the eigen-decomposition, U Lambda^-1 U^T: closed form for
+  m <= 2, loops up to JACOBI_MAX, one dgemm above (enkf_sr, which has the decomposition);
+- ``lu_inverse``: LAPACK's LU inverse (numpy.linalg.inv, as the numpy path inverts C: 12 us at
+  m = 40, 2.1 us at m = 16): enkf's C^-1 above JACOBI_MAX, which needs no eigenvectors;
+- ``positive_definite``: whether LAPACK's Cholesky factorization completes (2.8 us at m = 40,
+  0.4 us at m = 16): enkf's singularity test's shortcut above JACOBI_MAX
+  (``armlib.analysis.innovation_shift``; the eigenvalues alone, eigvalsh, took 39 us and
+  7.2 us);
+- ``contiguous``: an array as np.dot takes it without a copy or a warning.
 """
 
 from __future__ import annotations
@@ -13,13 +25,30 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.extending import overload
 
 from armlib.compiled import _cache  # noqa: F401  (the maths-aware cache locator)
 
-__all__ = ["JACOBI_MAX", "sym_eig", "sym_inv"]
+__all__ = ["JACOBI_MAX", "contiguous", "lu_inverse", "positive_definite", "sym_eig", "sym_inv"]
 
-#: The largest m whose eigen-decomposition is done by Jacobi rotations (LAPACK above).
+#: The largest m of the kernels' loop forms: up to it the eigen-decomposition is done by
+#: Jacobi rotations and the m x m products and member passes are scalar loops; above it by
+#: LAPACK and BLAS.
 JACOBI_MAX = 8
+
+
+def contiguous(a: np.ndarray) -> np.ndarray:
+    """a as BLAS takes it in a kernel (numba's np.dot): itself if its type is C- or
+    F-contiguous; an 'A'-layout array itself if it is C-contiguous at run time, else a C
+    copy (a kernel's arguments and views are 'A': np.dot would copy them with a warning)."""
+    return np.ascontiguousarray(a)
+
+
+@overload(contiguous, inline="always")
+def _contiguous(a):
+    if a.layout in "CF":
+        return lambda a: a
+    return lambda a: np.ascontiguousarray(a)
 
 
 @njit(cache=True, error_model="numpy")
@@ -165,9 +194,12 @@ def sym_eig(c, lam, u):
 
 @njit(cache=True, error_model="numpy")
 def sym_inv(c, lam, u, out):
-    """out = c^-1 for a symmetric c with eigen-decomposition (lam, u): closed form for m <= 2."""
+    """out = c^-1 (m, m) for a symmetric c with eigen-decomposition (lam (m,), u (m, m)):
+    closed form for m <= 2, U Lambda^-1 U^T by loops up to JACOBI_MAX, by BLAS above."""
     m = c.shape[0]
-    if m == 1:
+    if m > JACOBI_MAX:
+        out[:, :] = np.dot(contiguous(u) / lam, contiguous(u).T)
+    elif m == 1:
         out[0, 0] = 1.0 / c[0, 0]
     elif m == 2:
         b = 0.5 * (c[0, 1] + c[1, 0])
@@ -183,3 +215,25 @@ def sym_inv(c, lam, u, out):
                 for t in range(m):
                     acc += u[r, t] * u[q, t] / lam[t]
                 out[r, q] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def positive_definite(c):
+    """Whether LAPACK's Cholesky factorization (potrf) of a symmetric c (m, m) completes."""
+    try:
+        np.linalg.cholesky(c)
+    except Exception:  # noqa: BLE001 (numba's LinAlgError: not positive definite)
+        return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def lu_inverse(c, out):
+    """out = c^-1 (m, m) by LAPACK's LU (getrf, getri: numpy.linalg.inv, as the numpy path
+    inverts C). False, out untouched, where the factorization meets an exactly zero pivot."""
+    try:
+        inv = np.linalg.inv(c)
+    except Exception:  # noqa: BLE001 (numba's LinAlgError: singular to machine precision)
+        return False
+    out[:, :] = inv
+    return True

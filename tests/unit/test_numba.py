@@ -5,6 +5,8 @@ import pytest
 from helpers import arm_problem
 
 from armlib import compiled, filters
+from armlib.analysis import innovation_shift, innovation_singular
+from armlib.compiled.linalg import positive_definite
 from armlib.filters import FilterError
 from armlib.scenario import ArmTransition
 
@@ -110,13 +112,78 @@ def test_analyses_match_numpy_with_every_variable_of_forty_observed():
                filters.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact))
 
 
+@pytest.mark.parametrize("batch", [(), (2,)])
+@pytest.mark.parametrize("m", [9, 16, 40])  # above JACOBI_MAX: BLAS products, LAPACK
+def test_analyses_match_numpy_beyond_the_loop_forms(m, batch):
+    # N = 2 m members: the sampled C = S^T S + E^T E well conditioned (with N = m its
+    # sqrt(1 - sigma^2) is ill-conditioned for any implementation: ~1e-9 apart)
+    x, H, R, z, v = _problem(m, m, batch, n_members=2 * m, seed=m)
+    _close(compiled.analysis_enkf(x, H, R, z, v), filters.analysis_enkf(x, H, R, z, v), 1e-12)
+    for exact in (False, True):
+        _close(compiled.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact),
+               filters.analysis_enkf_sr(x, H, R, z, v, exact_obs_cov=exact), 1e-12)
+
+
+def _conditioned(m, cond, seed=0):
+    """A symmetric positive definite (m, m) with eigenvalues from 1 down to 1 / cond."""
+    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((m, m)))
+    c = (q * np.geomspace(1.0, 1.0 / cond, m)) @ q.T
+    return 0.5 * (c + c.T)
+
+
+@pytest.mark.parametrize("m", [16, 40])
+def test_singularity_decisions_beyond_the_loop_forms_match_numpy(m):
+    # A collapsed ensemble (integers: its mean exact, S = 0): enkf's C is R itself. Around the
+    # rule's EIG_FLOOR (1e-13): at 1e10 the Cholesky shortcut decides (regular), at 1e12 it
+    # cannot and the eigenvalues do (regular), at 1e14 they find C singular.
+    rng = np.random.default_rng(m)
+    x = np.tile(rng.integers(-4, 5, m).astype(float), (20, 1))
+    H, z, v = np.eye(m), rng.standard_normal(m), np.zeros((20, m))
+    for cond, shortcut, singular in ((1e10, True, False), (1e12, False, False),
+                                     (1e14, False, True)):
+        R = _conditioned(m, cond, seed=m)
+        t = innovation_shift(np.abs(R).sum(axis=1).max(), np.abs(z).max(), 1.0, m)
+        assert positive_definite(R - t * np.eye(m)) == shortcut
+        for name, r, kwargs in (("analysis_enkf", R, {}),
+                                ("analysis_enkf_sr", R / 19, {"exact_obs_cov": True})):
+            if singular:
+                numpy_msg = _message(getattr(filters, name), x, H, r, z, v, step=3, **kwargs)
+                assert _message(getattr(compiled, name), x, H, r, z, v, step=3,
+                                **kwargs) == numpy_msg
+                assert numpy_msg.endswith("step 3: innovation covariance is singular")
+            else:  # S = 0: nothing to update, but no error
+                np.testing.assert_array_equal(getattr(compiled, name)(x, H, r, z, v, **kwargs), x)
+                np.testing.assert_array_equal(getattr(filters, name)(x, H, r, z, v, **kwargs), x)
+
+
+def test_singularity_shortcut_implies_the_rule():
+    # Whenever C - t I has a Cholesky factor (t = innovation_shift), the eigenvalue rule finds
+    # C regular: random C's from well conditioned to singular, around both of its thresholds.
+    rng = np.random.default_rng(7)
+    passed = failed = 0
+    for trial in range(300):
+        m = int(rng.choice([9, 16, 40]))
+        c = _conditioned(m, 10.0 ** rng.uniform(8, 16), seed=trial) * 10.0 ** rng.uniform(-20, 4)
+        z_max = 10.0 ** rng.uniform(-2, 3)
+        t = innovation_shift(np.abs(c).sum(axis=1).max(), z_max, 1.0, m)
+        try:
+            np.linalg.cholesky(c - t * np.eye(m))
+        except np.linalg.LinAlgError:
+            failed += 1
+            continue
+        lam = np.linalg.eigvalsh(c)
+        assert not innovation_singular(lam[0], lam[-1], z_max, 1.0)
+        passed += 1
+    assert passed > 30 and failed > 30  # both outcomes drawn
+
+
 def _message(fn, *args, **kwargs):
     with pytest.raises(FilterError) as info:
         fn(*args, **kwargs)
     return str(info.value)
 
 
-@pytest.mark.parametrize("m", [1, 2, 3])
+@pytest.mark.parametrize("m", [1, 2, 3, 16])
 def test_fault_messages_match_numpy(m):
     x, H, R, z, v = _problem(m, 4, (3,))
     bad = x.copy()
