@@ -473,10 +473,12 @@ class NumpyStep:
 
 def step_loop(method: Method, step: Step, problem: Problem, *, keep_ensembles: bool = False,
               post: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None
-              = None) -> Assimilation:
+              = None, draws: Sequence[Callable[[np.ndarray], object]] | None = None,
+              ) -> Assimilation:
     """The per-step path: ``step`` over the problem's T observations, noise from
     ``NoiseStream``; ``post(ensemble, spread) -> (ensemble, spread)`` after each analysis, if
-    given (``armlib.inflation.PostAnalysis``). Returns an Assimilation (mean, spread
+    given (``armlib.inflation.PostAnalysis``); draws: the stream's draw functions, one per
+    Generator (``NoiseStream``'s; None: numpy's own). Returns an Assimilation (mean, spread
     (..., T, n); the ensembles (..., T, N, n) if ``keep_ensembles``). Raises FilterError (from
     the step)."""
     ensemble, observations = problem.ensemble, problem.observations
@@ -484,7 +486,7 @@ def step_loop(method: Method, step: Step, problem: Problem, *, keep_ensembles: b
     n_members, n = ensemble.shape[-2:]
     steps = observations.shape[-2]
     noise = NoiseStream(problem.rngs, batch, n_members, problem.q_factor, problem.r_factor,
-                        steps)
+                        steps, draws=draws)
     mean = np.empty(batch + (steps, n))
     spread = np.empty(batch + (steps, n))
     kept = np.empty(batch + (steps, n_members, n)) if keep_ensembles else None

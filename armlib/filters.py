@@ -114,7 +114,8 @@ def assimilate(
     with a ``scenario.ArmTransition``, diagonal Q and R and distinct Generators), else the
     per-step loop; False always runs the per-step loop (one step call per step, ``step_loop``);
     True requires the whole run (a one-line ValueError where there is none). Both paths draw
-    the same noise in the same order and give the same numbers to the bit. A reference method
+    the same noise in the same order and give the same numbers to the bit ("numba" draws
+    numpy's normals in compiled code on both, ``backends.normals``). A reference method
     (one with a whole-run function of its own) is handed everything (one with ``many_states``,
     the particle filter, its transition evaluated by the backend's RK4: ``backends.transition``);
     it runs whole, so whole_run=False is a ValueError for it.
@@ -170,7 +171,9 @@ def assimilate(
                 "compiled kernel, diagonal Q and R and one Generator per batch member)")
     step = backends.step_factory(backend)(spec, transition, problem.H, problem.R,
                                           exact_obs_cov=exact_obs_cov)
-    return step_loop(spec, step, problem, keep_ensembles=keep_ensembles, post=post)
+    normals = backends.normals(backend)  # numpy's normals, drawn faster in numba
+    draws = None if normals is None else [normals(g) for g in problem.rngs]
+    return step_loop(spec, step, problem, keep_ensembles=keep_ensembles, post=post, draws=draws)
 
 
 def _check_post_analysis(spec: Method, inflation: float, rotate: bool) -> bool:

@@ -6,6 +6,7 @@ from helpers import arm_problem
 
 from armlib import compiled, filters
 from armlib.analysis import innovation_shift, innovation_singular
+from armlib.assimilation import NoiseStream
 from armlib.compiled.linalg import positive_definite
 from armlib.filters import FilterError
 from armlib.scenario import ArmTransition
@@ -273,6 +274,32 @@ def test_generic_transition_matches_numpy():
         ref = filters.assimilate(*args, np.random.default_rng(3), keep_ensembles=True)
         got = assimilate_numba(*args, np.random.default_rng(3), keep_ensembles=True)
         _close(got.ensembles, ref.ensembles)
+
+
+def test_per_step_path_draws_numpys_noise(monkeypatch):
+    # The per-step path of backend "numba" draws with compiled.normal_draws: the numpy path's
+    # normals to the bit (a linear model, whose transition is called from Python, over 100
+    # steps: two noise chunks), its Generators left in the same state.
+    from armlib import assimilation
+
+    seen = []
+    monkeypatch.setattr(assimilation, "NoiseStream", lambda *a, **k: seen.append(k["draws"])
+                        or NoiseStream(*a, **k))
+    m, steps = 3, 100
+    rng = np.random.default_rng(4)
+    F, H = np.eye(m) * 0.9, np.eye(m)
+    obs, ens = rng.standard_normal((2, steps, m)), rng.standard_normal((2, 20, m))
+    for backend in ("numpy", "numba"):
+        rngs = [np.random.default_rng(s) for s in (5, 6)]
+        out = filters.assimilate("enkf", lambda x, _k: x @ F.T, H, 0.01 * np.eye(m),
+                                 0.1 * np.eye(m), ens, obs, rngs, backend=backend,
+                                 whole_run=False, keep_ensembles=True)
+        states = [g.bit_generator.state for g in rngs]
+        if backend == "numpy":
+            ref, ref_states = out, states
+    assert seen[0] is None and len(seen[1]) == 2  # numpy's own draws, then compiled ones
+    _close(out.ensembles, ref.ensembles, 1e-12)
+    assert states == ref_states
 
 
 @pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # numpy's RK4 on inf
