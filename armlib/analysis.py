@@ -32,6 +32,8 @@ __all__ = [
     "analysis_enkf",
     "analysis_enkf_sr",
     "check_sampled_rank",
+    "innovation_floor",
+    "innovation_shift",
     "innovation_singular",
 ]
 
@@ -61,23 +63,53 @@ def _anomalies(ensemble: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return mean, ensemble - mean
 
 
+def innovation_floor(z_max, scale):
+    """The least innovation variance, scale (SD_FLOOR (1 + z_max))^2: an innovation standard
+    deviation below SD_FLOOR of the observation's magnitude 1 + z_max (``scale``: the factor C
+    carries, 1 or N - 1). Scalars or arrays (...,)."""
+    return scale * (SD_FLOOR * (1.0 + z_max)) ** 2
+
+
 def innovation_singular(lam_min, lam_max, z_max, scale):
     """Whether an innovation covariance C is singular, from its extreme eigenvalues.
 
-    Singular: lam_min below EIG_FLOOR of |lam_max|, or an innovation standard deviation below
-    SD_FLOOR of the observation's magnitude 1 + z_max (``scale`` is the factor C carries, 1 or
-    N - 1). Scalars or arrays (...,); armlib.compiled compiles this same function.
+    Singular: lam_min below EIG_FLOOR of |lam_max|, or below ``innovation_floor(z_max,
+    scale)``. Scalars or arrays (...,); armlib.compiled compiles this same function.
     """
-    floor = scale * (SD_FLOOR * (1.0 + z_max)) ** 2
-    return (lam_min <= EIG_FLOOR * abs(lam_max)) | (lam_min <= floor)
+    return (lam_min <= EIG_FLOOR * abs(lam_max)) | (lam_min <= innovation_floor(z_max, scale))
 
 
-def _check_innovation_cov(c: np.ndarray, lam: np.ndarray, z: np.ndarray, scale: float,
-                          method: str, step: int) -> None:
-    """Raise FilterError if any innovation covariance c (..., m, m) with eigenvalues lam
-    (..., m), ascending, is not finite or singular (``innovation_singular``). z: (..., m)."""
+def innovation_shift(c_norm, z_max, scale, m):
+    """The shift t of the singularity test's shortcut: if C - t I is positive definite (its
+    Cholesky factorization completes), ``innovation_singular`` is False for C's eigenvalues.
+
+    c_norm: ||C||_inf (the largest row sum of |C|, at least |lam_max|); z_max, scale as for
+    ``innovation_singular``; m: C's size. Scalars (armlib.compiled compiles it; its enkf
+    kernel for m > 8 skips the eigenvalues whenever the factorization completes).
+
+    t = 2 max(EIG_FLOOR c_norm, floor) + 4 e c_norm, e = 4 m (3 m + 1) u (u = 2^-53): a
+    generous bound of the relative backward error of a Cholesky factorization that completes
+    and of a symmetric eigensolver (both ~m^2 u at worst). A factorization of C - t I that
+    completes gives lam_min(C) >= t - e (c_norm + t) (up to u), so the computed lam_min >=
+    t - e (c_norm + t) - e c_norm > max(EIG_FLOOR |lam_max| (1 + e), floor): the test would
+    find C regular. Where the factorization fails the test decides from the eigenvalues as
+    before; so the decisions are exactly the eigenvalues'. A C with lam_min above about
+    (2 EIG_FLOOR + 5 e) c_norm (1.1e-11 c_norm at m = 40) always passes the shortcut.
+    """
+    e = 4.0 * m * (3.0 * m + 1.0) * 2.0 ** -53
+    return (2.0 * np.maximum(EIG_FLOOR * c_norm, innovation_floor(z_max, scale))
+            + 4.0 * e * c_norm)
+
+
+def _check_innovation_cov(c: np.ndarray, z: np.ndarray, scale: float, method: str, step: int,
+                          lam: np.ndarray | None = None) -> None:
+    """Raise FilterError if any innovation covariance c (..., m, m) is not finite or singular
+    (``innovation_singular``). z: (..., m); lam: c's eigenvalues (..., m), ascending, if they
+    are at hand (enkf_sr's eigh), else ``np.linalg.eigvalsh``'s (eigenvalues only)."""
     if not np.all(np.isfinite(c)):
         raise FilterError(method, step, COV_NOT_FINITE)
+    if lam is None:
+        lam = np.linalg.eigvalsh(c)
     if np.any(innovation_singular(lam[..., 0], lam[..., -1], np.abs(z).max(axis=-1), scale)):
         raise FilterError(method, step, COV_SINGULAR)
 
@@ -131,7 +163,7 @@ def analysis_enkf(
     n_members = ensemble.shape[-2]
     _, _, _, sts, sta = _gathered(ensemble, H)
     c = sts / (n_members - 1) + R                         # H P H^T + R   (..., m, m)
-    _check_innovation_cov(c, _eigh(c)[0], z, 1.0, "enkf", step)
+    _check_innovation_cov(c, z, 1.0, "enkf", step)        # eigenvalues only
     gain = _first(algebra.enkf_gain(_last(sta, 2), _last(np.linalg.inv(c), 2), n_members), 2)
     d = z[..., None, :] + perturbations - ensemble @ H.T  # innovations   (..., N, m)
     return ensemble + d @ np.swapaxes(gain, -1, -2)
@@ -175,7 +207,7 @@ def analysis_enkf_sr(
         e = perturbations - perturbations.mean(axis=-2, keepdims=True)
         c = sts + np.swapaxes(e, -1, -2) @ e                       # eq. 28
     lam, u = _eigh(c)                                              # eq. 30
-    _check_innovation_cov(c, lam, z, n_members - 1.0, "enkf_sr", step)
+    _check_innovation_cov(c, z, n_members - 1.0, "enkf_sr", step, lam)
     xbar, sta_l = _last(mean[..., 0, :], 1), _last(sta, 2)
     d = algebra.innovation(_last(z, 1), H, xbar)
     new_mean = _first(algebra.analysed_mean(xbar, _last(np.linalg.inv(c), 2), d, sta_l), 1)
