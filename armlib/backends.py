@@ -77,8 +77,9 @@ def whole_run(backend: str) -> Callable[..., tuple | None] | None:
     """The backend's whole-run function, or None for a backend without one ("numpy").
 
     ``(method, transition, H, R, q_factor, r_factor, ensemble (..., N, n), observations
-    (..., T, m), rngs, *, keep_ensembles, exact_obs_cov) -> (mean, spread, ensembles or None)``
-    shaped as an Assimilation's, or None where it does not apply to the problem.
+    (..., T, m), rngs, *, keep_ensembles, exact_obs_cov, required) -> (mean, spread, ensembles
+    or None)`` shaped as an Assimilation's, or None where it does not apply to the problem (or,
+    unless ``required``, where the per-step path is faster).
     """
     if check(backend) == "numpy":
         return None

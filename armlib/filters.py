@@ -109,17 +109,19 @@ def assimilate(
 
     backend: "numpy" (``armlib.analysis``'s analyses) or "numba" (armlib.compiled, the same
     algorithm compiled; a one-line ImportError if numba is not installed). whole_run, for the
-    ensemble filters: None (default) runs the backend's whole run (all T steps, noise
-    included, in one compiled call per batch member) where it has one for this problem ("numba"
-    with a ``scenario.ArmTransition`` or a ``chain.ChainTransition`` whose rk4 is the compiled
-    one, ``Scenario.transition_on("numba")``'s; diagonal Q and R; distinct Generators), else the
-    per-step loop; False always runs the per-step loop (one step call per step, ``step_loop``);
-    True requires the whole run (a one-line ValueError where there is none). Both paths draw
-    the same noise in the same order and give the same numbers to the bit ("numba" draws
-    numpy's normals in compiled code on both, ``backends.normals``). A reference method
-    (one with a whole-run function of its own) is handed everything (one with ``many_states``,
-    the particle filter, its transition evaluated by the backend's RK4: ``backends.transition``);
-    it runs whole, so whole_run=False is a ValueError for it.
+    ensemble filters: None (default) runs the backend's whole run (all T steps, noise included,
+    in one compiled call per batch member) where it has one for this problem ("numba" with a
+    ``scenario.ArmTransition`` or a ``chain.ChainTransition`` whose rk4 is the compiled one,
+    ``Scenario.transition_on("numba")``'s; diagonal Q and R; distinct Generators), else the
+    per-step loop (also where that is the faster: a chain's ensembles too few to split over the
+    threads, large enough for its compiled RK4 to split their members); False always runs the
+    per-step loop (one step call per step, ``step_loop``); True requires the whole run (a
+    one-line ValueError where there is none). Both paths draw the same noise in the same order
+    and give the same numbers to the bit ("numba" draws numpy's normals in compiled code on
+    both, ``backends.normals``). A reference method (one with a whole-run function of its own)
+    is handed everything (one with ``many_states``, the particle filter, its transition
+    evaluated by the backend's RK4: ``backends.transition``); it runs whole, so whole_run=False
+    is a ValueError for it.
 
     inflation (>= 1) and rotate, for the ensemble filters: after each analysis the anomalies
     are scaled by ``inflation`` and, for enkf_sr with ``rotate``, mixed by a random
@@ -161,7 +163,7 @@ def assimilate(
         out = None if whole is None else whole(
             spec, transition, problem.H, problem.R, problem.q_factor, problem.r_factor,
             problem.ensemble, problem.observations, problem.rngs,
-            keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov)
+            keep_ensembles=keep_ensembles, exact_obs_cov=exact_obs_cov, required=bool(whole_run))
         if out is not None:
             mean, spread, kept = out
             return Assimilation(method=spec.name, mean=mean, spread=spread, ensembles=kept)

@@ -49,8 +49,9 @@ The arm's ``free`` scenario from params/, the paper's 300 members and 1000 steps
            chain RK4 as its transition): median, p99, max.
 - chain:   the n-link chain's RK4 step of a whole ensemble (N = 300 members, equal links, driven)
            against n = 2 .. 16: ``armlib.compiled.chain.rk4_chain`` (the loop over the members in
-           the kernel) and ``armlib.chain.rk4_chain`` (numpy on the (N, 2n) batch), each one's
-           growth exponent in n (the least-squares slope of log cost on log n), and at n = 3
+           the kernel, split over the threads from 64 members on; and on one thread) and
+           ``armlib.chain.rk4_chain`` (numpy on the (N, 2n) batch), each one's growth exponent
+           in n (the least-squares slope of log cost on log n), and at n = 3
            and 7 a Python loop over the members calling pinocchio's ``aba`` (an RK4 of four
            calls a member, the chain built joint by joint as the tests build it), its ratio to
            the compiled step; alternating rounds. Optional: pinocchio (a test dependency)

@@ -1,7 +1,8 @@
 """The bench's ``chain`` section: the n-link chain's RK4 step of a whole ensemble against n,
-compiled (armlib.compiled.chain) and numpy (armlib.chain), and a Python loop over the members
-calling pinocchio's aba at n = 3 and 7 (what a user would otherwise write). Target: the
-compiled step at least 10 x the pinocchio loop at n = 7.
+compiled (armlib.compiled.chain, its members in threads; and on one thread) and numpy
+(armlib.chain), and a Python loop over the members calling pinocchio's aba at n = 3 and 7
+(what a user would otherwise write). Target: the compiled step (as a user calls it, threads
+included) at least 10 x the pinocchio loop at n = 7; the one-thread ratio is printed beside it.
 
 Then the whole filter step (enkf, N members, the multi-DOF study's free chain and noise at n
 links, ``dofgrid.dof_setup``) against n: the compiled whole run (``whole_run=True``), the
@@ -71,6 +72,17 @@ def _pinocchio():
     except ImportError as exc:
         return None, f"{type(exc).__name__}: {exc}"
     return pinocchio.__version__, None
+
+
+def _one_thread(fn):
+    """fn() with the compiled kernels' threads set to one (``threads.THREADS``), restored."""
+    from armlib.compiled import threads
+
+    kept, threads.THREADS = threads.THREADS, 1
+    try:
+        return fn()
+    finally:
+        threads.THREADS = kept
 
 
 def _steps(fn, k):
@@ -163,6 +175,8 @@ def section_chain(setup, cfg, out, *, alternating_us) -> None:
         want = fast.rk4_chain(x, chain, dt, tau)  # the kernel loaded before the timing, too
         fns = {"compiled": _steps(lambda c=chain, x=x, t=tau: fast.rk4_chain(x, c, dt, t),
                                   steps["compiled"]),
+               "one_thread": _steps(lambda c=chain, x=x, t=tau: _one_thread(
+                   lambda: fast.rk4_chain(x, c, dt, t)), steps["compiled"]),
                "numpy": _steps(lambda c=chain, x=x, t=tau: ch.rk4_chain(x, c, dt, t),
                                steps["numpy"])}
         diff = {"numpy": float(np.abs(ch.rk4_chain(x, chain, dt, tau) - want).max())}
@@ -176,21 +190,27 @@ def section_chain(setup, cfg, out, *, alternating_us) -> None:
         r = alternating_us(fns, 1, repeats)
         r["ratios"] = {f"{k}_over_compiled": r[k]["min_us"] / r["compiled"]["min_us"]
                        for k in fns if k != "compiled"}
+        if "pinocchio" in r:
+            r["ratios"]["pinocchio_over_one_thread"] = (r["pinocchio"]["min_us"]
+                                                        / r["one_thread"]["min_us"])
         r["max_abs_diff_vs_compiled"] = diff
         rows[n] = r
     log_n = np.log(np.array(list(rows), dtype=float))
     growth = {p: float(np.polyfit(log_n, np.log([r[p]["min_us"] for r in rows.values()]), 1)[0])
-              for p in ("compiled", "numpy")}
+              for p in ("compiled", "one_thread", "numpy")}
     out["chain"] = {"N": n_members, "dt": dt, "links": list(rows),
+                    "threads": fast.threads.THREADS, "parallel_members": fast.PARALLEL_MEMBERS,
                     "pinocchio_links": [n for n in rows if "pinocchio" in rows[n]],
                     "pinocchio": ({"version": pin_version} if pin_version is not None
                                   else {"skipped": pin_missing}),
                     "points": {str(n): r for n, r in rows.items()}, "growth_exponent": growth}
     print(f"\nn-link chain, one RK4 step of N = {n_members} members (equal links, B = 0.05 I, "
-          "gravity, driven): compiled = armlib.compiled.chain.rk4_chain, numpy = "
-          "armlib.chain.rk4_chain on the batch, pinocchio = a Python loop over the members, "
-          "four aba each; alternating rounds, us per step, best (median)")
-    names = ("compiled", "numpy", "pinocchio")
+          "gravity, driven): compiled = armlib.compiled.chain.rk4_chain (its members in "
+          f"{fast.threads.THREADS} threads from {fast.PARALLEL_MEMBERS} on), one_thread = the "
+          "same on one thread, numpy = armlib.chain.rk4_chain on the batch, pinocchio = a "
+          "Python loop over the members, four aba each; alternating rounds, us per step, best "
+          "(median)")
+    names = ("compiled", "one_thread", "numpy", "pinocchio")
     print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
           + "".join(f"{k + '/compiled':>20s}" for k in names[1:]))
     for n, r in rows.items():
@@ -219,8 +239,10 @@ def verdicts(out, check) -> None:
         r = out["chain"]["points"]["7"]
         if "pinocchio" in r:
             got = r["ratios"]["pinocchio_over_compiled"]
+            one = r["ratios"]["pinocchio_over_one_thread"]
             check(f"chain RK4 compiled >= {TARGET_CHAIN_PINOCCHIO:g}x a Python loop over "
                   f"pinocchio's aba (n = 7, N = {out['chain']['N']}, best round)",
                   got >= TARGET_CHAIN_PINOCCHIO,
                   f"{got:.1f}x ({r['pinocchio']['min_us']:.0f} us vs "
-                  f"{r['compiled']['min_us']:.0f} us per step)")
+                  f"{r['compiled']['min_us']:.0f} us per step, {out['chain']['threads']} "
+                  f"threads; on one thread {one:.1f}x, {r['one_thread']['min_us']:.0f} us)")

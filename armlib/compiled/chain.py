@@ -8,15 +8,17 @@ theta, omega, tau (n,), B (n, n); the Python wrappers take a ``Chain`` and make 
 ``rk4_chain`` steps the rows (members) of an ensemble (N, 2n), a loop over them in the kernel.
 
 Cost: the kernel makes its scratch once per call (``rk4_work``) and steps every row with the
-link-first functions' ``*_into`` forms, which make no arrays, so a member's RK4 step costs
-about 2 us at n = 2 and 4.5 us at n = 7 (measured, N = 300: 0.56 to 0.59 ms and 1.28 to
-1.34 ms a step, where arrays made on every call cost 2.2 and 3.4 ms): faster than numpy's
-batch at every n measured, 2 to 16 (2.7x at n = 2, 5.7x at n = 7, 6.7x at n = 16), and 11.7
-to 14.4x a Python loop over the members calling pinocchio's ``aba`` (16 to 18 ms a step at
-n = 7); bench/bench.py's chain section measures all three. What is left is the arithmetic
-(each stage's 2n sines and cosines and its Cholesky solve) and numba's reference counting of
-the arrays each call is passed (about a quarter of the step at n = 2, a tenth at n = 7). A
-one-state call from Python costs 7 to 15 us, mostly numba's dispatch.
+link-first functions' ``*_into`` forms, which make no arrays. Measured on the bench's machine (2
+cores, N = 300, bench/bench.py's chain section): one thread 508 us a step at n = 2 and 722 us at
+n = 7 (1.7 and 2.4 us a member), the members split over the 2 threads (``PARALLEL_MEMBERS``) 344
+and 491 us; faster than numpy's batch at every n measured but n = 2 on one thread, and a Python
+loop over the members calling pinocchio's ``aba`` took 5.7 ms at n = 7: 11.7 x with the threads,
+8.0 x on one. What is left is less the arithmetic than numba's reference counting of the arrays
+each call is passed: at n = 2 a forward dynamics costs 322 ns where its frames, CRBA, RNEA and
+Cholesky solve take 70 ns together; inlining the stage's functions
+(``register_jitable(inline='always')``) gained 1.2 x at n = 7 and doubled the kernels' compile
+time (68 to 148 s), so they stay calls. A one-state call from Python costs 7 to 15 us, mostly
+numba's dispatch.
 """
 
 from __future__ import annotations
@@ -26,7 +28,10 @@ from numba import njit
 
 from armlib import chain as maths
 from armlib.chain import Chain
-from armlib.compiled import jit  # noqa: F401  (registers armlib.chain's link-first functions)
+from armlib.compiled import (
+    jit,  # noqa: F401  (registers armlib.chain's link-first functions)
+    threads,
+)
 
 __all__ = ["chain_parameters", "coriolis_matrix", "energies", "forward_dynamics", "hand_jacobian",
            "inverse_dynamics", "mass_matrix", "rk4_chain"]
@@ -66,15 +71,20 @@ def _hand_jacobian(L, theta):
     return out
 
 
+#: From this many members on, ``rk4_chain`` steps them in ``threads`` (split by members, so
+#: the numbers do not depend on the count): a member's step costs 2-5 us (n = 2..16), so the
+#: hand-over pays from a few dozen members (the arm's 0.05 us step waits for PARALLEL_ROWS).
+PARALLEL_MEMBERS = 64
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_rows(m, L, Lg, I, B, gravity, x, tau, dt):  # noqa: E741
+def _rk4_rows(m, L, Lg, I, B, gravity, x, tau, dt, out, lo, hi):  # noqa: E741
+    """Rows lo..hi-1 of x (N, 2n) one RK4 step on, into out's rows (nogil: a thread each)."""
     n = x.shape[1] // 2
-    out = np.empty(x.shape)
     work = maths.rk4_work(np.zeros(n))  # the scratch, made once for all the rows
-    for r in range(x.shape[0]):
+    for r in range(lo, hi):
         maths.rk4_into(m, L, Lg, I, B, gravity, x[r, :n], x[r, n:], tau, dt, work, out[r, :n],
                        out[r, n:])
-    return out
 
 
 _PARAMETERS: dict[Chain, tuple[np.ndarray, ...]] = {}
@@ -92,8 +102,8 @@ def chain_parameters(chain: Chain) -> tuple[np.ndarray, ...]:
 def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = None) -> np.ndarray:
     """One RK4 step of the chain for real states x (..., 2n); tau (3, n) stage torques or None.
 
-    ``armlib.chain.rk4_chain`` compiled, member by member (the same numbers to rounding).
-    Returns a new (..., 2n) array.
+    ``armlib.chain.rk4_chain`` compiled, member by member (the same numbers to rounding), in
+    ``threads`` from PARALLEL_MEMBERS members on. Returns a new (..., 2n) array.
     """
     n = chain.n
     x = np.asarray(x)
@@ -102,7 +112,12 @@ def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = N
                          "takes complex ones (complex-step derivatives)")
     stages = maths.rk4_arguments(chain, x, tau)
     rows = np.ascontiguousarray(x.reshape(-1, 2 * n), dtype=float)
-    out = _rk4_rows(*chain_parameters(chain), float(chain.gravity), rows, stages, float(dt))
+    out = np.empty(rows.shape)
+    prm, gravity, dt = chain_parameters(chain), float(chain.gravity), float(dt)
+    n_rows = rows.shape[0]
+    parts = threads.split(n_rows) if n_rows >= PARALLEL_MEMBERS else [(0, n_rows)]
+    threads.in_threads(lambda lo, hi: _rk4_rows(*prm, gravity, rows, stages, dt, out, lo, hi),
+                       parts)
     return out.reshape(x.shape)
 
 

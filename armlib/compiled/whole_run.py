@@ -39,7 +39,7 @@ from armlib.chain import ChainTransition
 from armlib.compiled import analysis, threads
 from armlib.compiled.analysis import OK
 from armlib.compiled.arm import cached_parameters
-from armlib.compiled.chain import chain_parameters
+from armlib.compiled.chain import PARALLEL_MEMBERS, chain_parameters
 from armlib.compiled.chain import rk4_chain as compiled_rk4_chain
 from armlib.compiled.jit import compiled
 from armlib.compiled.stepper import (
@@ -199,16 +199,28 @@ def _model(transition, n: int) -> tuple | None:
     return taus, prm, links, gravity, float(transition.dt)
 
 
+def _rows_in_threads(model: tuple, n_batch: int, n_members: int) -> bool:
+    """Whether the per-step path is the faster for this chain problem: a batch too small to
+    split over the threads (the whole run splits it by members), ensembles large enough that
+    the compiled ``rk4_chain`` splits their rows (0.7 x the whole run's time on 2 cores)."""
+    return (model[2][0].size > 0 and threads.THREADS > 1 and n_batch < threads.THREADS
+            and n_members >= PARALLEL_MEMBERS)
+
+
 def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
                      q_factor: np.ndarray, r_factor: np.ndarray, ensemble: np.ndarray,
                      observations: np.ndarray, rngs: Sequence[np.random.Generator], *,
-                     keep_ensembles: bool = False, exact_obs_cov: bool = False):
+                     keep_ensembles: bool = False, exact_obs_cov: bool = False,
+                     required: bool = False):
     """``filters.assimilate``'s run in one compiled call per member, or None if it does not apply.
 
     method: a registry entry; transition: applies if an arm.ArmTransition (n = 4) or a
     chain.ChainTransition with the compiled RK4 (n = 2 x its links);
     H (m, n), R (m, m); q_factor (n, q), r_factor (m, r): assimilation.noise_factor of Q and R;
     ensemble (..., N, n), observations (..., T, m); rngs: one Generator per batch member.
+    required: False (``whole_run=None``) also declines a chain whose per-step path is faster
+    (``_rows_in_threads``: the same numbers, its RK4 in threads); True (``whole_run=True``)
+    runs it whenever it applies.
     Returns (mean, spread, ensembles or None) shaped as an ``assimilation.Assimilation``'s. Raises
     FilterError at the first faulty step (the lowest cause code among the members there).
     """
@@ -216,6 +228,8 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
     if (method.kernel not in KERNELS or model is None or not exact_product(q_factor)
             or not exact_product(r_factor) or not _distinct(rngs)):
         return None
+    if not required and _rows_in_threads(model, len(rngs), ensemble.shape[-2]):
+        return None  # the per-step path, its chain RK4 split over the threads by members
     taus, prm, links, gravity, dt = model
     spec = compiled_method(method)
     *batch, n_members, n = ensemble.shape
@@ -247,8 +261,9 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
             out.append((status, int(fault[0])))
         return out
 
-    big = n_batch * n_members >= threads.PARALLEL_ROWS
-    parts = threads.split(n_batch) if big else [(0, n_batch)]
+    # a chain's member step costs ~40 x the arm's: its batch is split from far fewer rows
+    threshold = PARALLEL_MEMBERS if links[0].size else threads.PARALLEL_ROWS
+    parts = threads.split(n_batch) if n_batch * n_members >= threshold else [(0, n_batch)]
     results = [r for rs in threads.in_threads(part, parts) for r in rs]
     faults = [(step, status) for status, step in results if status != OK]
     if faults:

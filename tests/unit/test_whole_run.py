@@ -175,3 +175,36 @@ def test_a_chain_s_whole_run_declines_the_numpy_rk4(setup):
     got = filters.assimilate(*args, rngs()[0], backend="numba")  # the per-step path
     step = filters.assimilate(*args, rngs()[0], backend="numba", whole_run=False)
     np.testing.assert_array_equal(got.mean, step.mean)
+
+
+def test_a_chain_s_rk4_in_threads_is_the_one_thread_numbers(monkeypatch):
+    from armlib.compiled import chain as fast
+
+    c = chain.Chain(m=[1.0, 0.8, 0.5], L=[0.3, 0.25, 0.2], Lg=[0.15, 0.12, 0.1],
+                    I=[0.0075, 0.004, 0.002], B=0.05 * np.eye(3), gravity=9.81)
+    x = np.random.default_rng(3).normal(size=(5, 41, 6))  # 205 members: split from 64 on
+    tau = np.random.default_rng(4).normal(size=(3, 3))
+    outs = []
+    for n_threads in (1, 2, 3):
+        monkeypatch.setattr(compiled.threads, "THREADS", n_threads)
+        outs.append(fast.rk4_chain(x, c, 0.01, tau))
+    for out in outs[1:]:
+        np.testing.assert_array_equal(out, outs[0])
+    np.testing.assert_allclose(outs[0], chain.rk4_chain(x, c, 0.01, tau), rtol=1e-13,
+                               atol=1e-13)
+
+
+def test_one_large_chain_ensemble_runs_the_per_step_path_unless_told(setup, monkeypatch):
+    # same numbers either way; by default the faster path: one ensemble of 64 or more members
+    # on two threads or more is the per-step loop (its RK4 split by members)
+    monkeypatch.setattr(compiled.threads, "THREADS", 2)
+    transition, n_, obs, ens, rngs = _chain_problem(setup, 3, 64, [1], 0.1, False)
+    qf, rf = filters.noise_factor(n_.Q), filters.noise_factor(n_.R)
+    method = filters.METHODS["enkf"]
+    args = (method, transition, n_.H, n_.R, qf, rf, ens[0], obs[0])
+    assert whole_run.assimilate_whole(*args, rngs()) is None
+    assert whole_run.assimilate_whole(*args, rngs(), required=True) is not None
+    assert whole_run.assimilate_whole(method, transition, n_.H, n_.R, qf, rf, ens[0, :63],
+                                      obs[0], rngs()) is not None
+    monkeypatch.setattr(compiled.threads, "THREADS", 1)
+    assert whole_run.assimilate_whole(*args, rngs()) is not None
