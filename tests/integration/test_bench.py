@@ -56,14 +56,24 @@ def test_bench_quick_runs_and_writes_every_section(tmp_path):
             assert 0 < row[path]["min_us"] <= row[path]["median_us"] < math.inf
         assert all(0 < v < math.inf for v in row["ratios"].values())
         assert row["max_abs_diff_vs_compiled"]["numpy"] < 1e-12  # the same step
-    assert set(chain["growth_exponent"]) == {"compiled", "numpy"}
+    assert set(chain["growth_exponent"]) == {"compiled", "one_thread", "numpy"}
     assert all(math.isfinite(g) for g in chain["growth_exponent"].values())
+    assert chain["threads"] >= 1 and chain["parallel_members"] > 0
+    steps = chain["filter_step"]  # the enkf filter step against n: whole run, per step, numpy
+    assert set(steps["points"]) == {str(n) for n in chain["links"]}
+    for n, row in steps["points"].items():
+        paths = {"whole", "per_step", "numpy"} | ({"two_link"} if n == "2" else set())
+        assert paths <= set(row), n
+        assert all(0 < row[p]["min_us"] <= row[p]["median_us"] < math.inf for p in paths)
+        assert set(row["ratios"]) == {f"{p}_over_whole" for p in paths - {"whole"}}
+    assert set(steps["growth_exponent"]) == {"whole", "per_step", "numpy"}
     if importlib.util.find_spec("pinocchio"):  # a test dependency: its loop runs at n = 3 and 7
         assert chain["pinocchio_links"] == [3, 7] and "version" in chain["pinocchio"]
         for n in ("3", "7"):
             row = chain["points"][n]
             assert 0 < row["pinocchio"]["min_us"] < math.inf
             assert 0 < row["ratios"]["pinocchio_over_compiled"] < math.inf
+            assert 0 < row["ratios"]["pinocchio_over_one_thread"] < math.inf
             assert row["max_abs_diff_vs_compiled"]["pinocchio"] < 1e-10
         assert any(t["target"].startswith("chain RK4 compiled") for t in data["targets"])
     assert "PASS" in proc.stdout or "FAIL" in proc.stdout
