@@ -89,6 +89,19 @@ def anomaly_row(x, i, xbar, H, ai, s):
         s[r] = acc
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def cov_from_sts(sts, R, n_members, sr, c):
+    """C (m, m) into c from S^T S (m, m) and R: enkf's S^T S / (N - 1) + R (H P H^T + R,
+    eq. 13), or enkf_sr's exact form S^T S + (N - 1) R."""
+    m = sts.shape[0]
+    for r in range(m):
+        for q in range(m):
+            if sr:
+                c[r, q] = sts[r, q] + (n_members - 1) * R[r, q]
+            else:
+                c[r, q] = sts[r, q] / (n_members - 1) + R[r, q]
+
+
 @njit(cache=True, error_model="numpy")
 def gather(x, v, H, R, sr, exact, xbar, sta, sts, c):
     """First pass over one ensemble x (N, n): the mean, S^T A (m, n), S^T S (m, m) and C.
@@ -111,21 +124,11 @@ def gather(x, v, H, R, sr, exact, xbar, sta, sts, c):
                 sts[r, q] += s_r * s[q]
             for j in range(n):
                 sta[r, j] += s_r * ai[j]
-    if not sr:
-        for r in range(m):
-            for q in range(m):
-                c[r, q] = sts[r, q] / (n_members - 1) + R[r, q]
-    elif exact:
-        for r in range(m):
-            for q in range(m):
-                c[r, q] = sts[r, q] + (n_members - 1) * R[r, q]
+    if not sr or exact:
+        cov_from_sts(sts, R, n_members, sr, c)
     else:
-        vbar = np.zeros(m)
-        for i in range(n_members):
-            for r in range(m):
-                vbar[r] += v[i, r]
-        for r in range(m):
-            vbar[r] /= n_members
+        vbar = np.empty(m)
+        column_mean(v, vbar)
         fill(c, 0.0)
         e = np.empty(m)
         for i in range(n_members):
@@ -199,14 +202,8 @@ def gather_products(x, v, H, R, sr, exact, xbar, c):
     sts = np.dot(s.T, s)
     mirror_lower(sts)
     sta = np.dot(s.T, a)
-    if not sr:
-        for r in range(m):
-            for q in range(m):
-                c[r, q] = sts[r, q] / (n_members - 1) + R[r, q]
-    elif exact:
-        for r in range(m):
-            for q in range(m):
-                c[r, q] = sts[r, q] + (n_members - 1) * R[r, q]
+    if not sr or exact:
+        cov_from_sts(sts, R, n_members, sr, c)
     else:
         vbar = np.empty(m)
         column_mean(v, vbar)
