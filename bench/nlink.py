@@ -74,6 +74,21 @@ def _pinocchio():
     return pinocchio.__version__, None
 
 
+def _print_rows(rows: dict, names: tuple[str, ...], digits: int) -> None:
+    """A table of rows {n: alternating_us figures of names, with "ratios" k_over_<names[0]>}:
+    each column's best (median) us, then each one's ratio to the first column."""
+    base = names[0]
+    print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
+          + "".join(f"{k + '/' + base:>22s}" for k in names[1:]))
+    for n, r in rows.items():
+        cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:8.1f})" if k in r else "-"
+                 for k in names]
+        ratios = [f"{r['ratios'][f'{k}_over_{base}']:.{digits}f}x" if k in r else "-"
+                  for k in names[1:]]
+        print(f"{n:3d}" + "".join(f"{c:>22s}" for c in cells)
+              + "".join(f"{c:>22s}" for c in ratios))
+
+
 def _one_thread(fn):
     """fn() with the compiled kernels' threads set to one (``threads.THREADS``), restored."""
     from armlib.compiled import threads
@@ -138,16 +153,7 @@ def filter_steps(setup, cfg, alternating_us) -> dict:
           "measured): whole = the compiled whole run, per_step = whole_run=False, numpy = the "
           "numpy path; two_link = the paper's arm's own whole run (closed forms); alternating "
           "rounds, us per step, best (median)")
-    names = ("whole", "per_step", "numpy", "two_link")
-    print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
-          + "".join(f"{k + '/whole':>16s}" for k in names[1:]))
-    for n, r in rows.items():
-        cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:8.1f})" if k in r else "-"
-                 for k in names]
-        ratios = [f"{r['ratios'][f'{k}_over_whole']:.2f}x" if k in r else "-"
-                  for k in names[1:]]
-        print(f"{n:3d}" + "".join(f"{c:>22s}" for c in cells)
-              + "".join(f"{c:>16s}" for c in ratios))
+    _print_rows(rows, ("whole", "per_step", "numpy", "two_link"), digits=2)
     print(f"growth in n (n = {min(rows)}..{max(rows)}): "
           + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
     return {"N": n_members, "method": "enkf", "points": {str(n): r for n, r in rows.items()},
@@ -210,16 +216,7 @@ def section_chain(setup, cfg, out, *, alternating_us) -> None:
           "same on one thread, numpy = armlib.chain.rk4_chain on the batch, pinocchio = a "
           "Python loop over the members, four aba each; alternating rounds, us per step, best "
           "(median)")
-    names = ("compiled", "one_thread", "numpy", "pinocchio")
-    print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
-          + "".join(f"{k + '/compiled':>20s}" for k in names[1:]))
-    for n, r in rows.items():
-        cells = [f"{r[k]['min_us']:10.1f} ({r[k]['median_us']:8.1f})" if k in r else "-"
-                 for k in names]
-        ratios = [f"{r['ratios'][f'{k}_over_compiled']:.1f}x" if k in r else "-"
-                  for k in names[1:]]
-        print(f"{n:3d}" + "".join(f"{c:>22s}" for c in cells)
-              + "".join(f"{c:>20s}" for c in ratios))
+    _print_rows(rows, ("compiled", "one_thread", "numpy", "pinocchio"), digits=1)
     print(f"growth in n (least-squares slope of log cost on log n, n = {min(rows)}..{max(rows)}): "
           + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
     if pin_version is None:
