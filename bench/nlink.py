@@ -74,9 +74,17 @@ def _pinocchio():
     return pinocchio.__version__, None
 
 
-def _print_rows(rows: dict, names: tuple[str, ...], digits: int) -> None:
+def _growth(rows: dict, paths: tuple[str, ...]) -> dict[str, float]:
+    """Each path's growth in n: the least-squares slope of log(best us) on log n over rows."""
+    log_n = np.log(np.array(list(rows), dtype=float))
+    return {p: float(np.polyfit(log_n, np.log([r[p]["min_us"] for r in rows.values()]), 1)[0])
+            for p in paths}
+
+
+def _print_rows(rows: dict, names: tuple[str, ...], digits: int, growth: dict) -> None:
     """A table of rows {n: alternating_us figures of names, with "ratios" k_over_<names[0]>}:
-    each column's best (median) us, then each one's ratio to the first column."""
+    each column's best (median) us, then each one's ratio to the first column; then the
+    growth exponents (``_growth``)."""
     base = names[0]
     print(f"{'n':>3s}" + "".join(f"{k:>22s}" for k in names)
           + "".join(f"{k + '/' + base:>22s}" for k in names[1:]))
@@ -87,6 +95,8 @@ def _print_rows(rows: dict, names: tuple[str, ...], digits: int) -> None:
                   for k in names[1:]]
         print(f"{n:3d}" + "".join(f"{c:>22s}" for c in cells)
               + "".join(f"{c:>22s}" for c in ratios))
+    print(f"growth in n (least-squares slope of log cost on log n, n = {min(rows)}..{max(rows)}): "
+          + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
 
 
 def _one_thread(fn):
@@ -146,16 +156,12 @@ def filter_steps(setup, cfg, alternating_us) -> dict:
         r["ratios"] = {f"{k}_over_whole": r[k]["min_us"] / r["whole"]["min_us"]
                        for k in fns if k != "whole"}
         rows[n] = r
-    log_n = np.log(np.array(list(rows), dtype=float))
-    growth = {p: float(np.polyfit(log_n, np.log([r[p]["min_us"] for r in rows.values()]), 1)[0])
-              for p in ("whole", "per_step", "numpy")}
+    growth = _growth(rows, ("whole", "per_step", "numpy"))
     print(f"\nthe enkf filter step of the study's free chain (N = {n_members}, n angles "
           "measured): whole = the compiled whole run, per_step = whole_run=False, numpy = the "
           "numpy path; two_link = the paper's arm's own whole run (closed forms); alternating "
           "rounds, us per step, best (median)")
-    _print_rows(rows, ("whole", "per_step", "numpy", "two_link"), digits=2)
-    print(f"growth in n (n = {min(rows)}..{max(rows)}): "
-          + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
+    _print_rows(rows, ("whole", "per_step", "numpy", "two_link"), digits=2, growth=growth)
     return {"N": n_members, "method": "enkf", "points": {str(n): r for n, r in rows.items()},
             "growth_exponent": growth}
 
@@ -201,9 +207,7 @@ def section_chain(setup, cfg, out, *, alternating_us) -> None:
                                                         / r["one_thread"]["min_us"])
         r["max_abs_diff_vs_compiled"] = diff
         rows[n] = r
-    log_n = np.log(np.array(list(rows), dtype=float))
-    growth = {p: float(np.polyfit(log_n, np.log([r[p]["min_us"] for r in rows.values()]), 1)[0])
-              for p in ("compiled", "one_thread", "numpy")}
+    growth = _growth(rows, ("compiled", "one_thread", "numpy"))
     out["chain"] = {"N": n_members, "dt": dt, "links": list(rows),
                     "threads": fast.threads.THREADS, "parallel_members": fast.PARALLEL_MEMBERS,
                     "pinocchio_links": [n for n in rows if "pinocchio" in rows[n]],
@@ -216,9 +220,7 @@ def section_chain(setup, cfg, out, *, alternating_us) -> None:
           "same on one thread, numpy = armlib.chain.rk4_chain on the batch, pinocchio = a "
           "Python loop over the members, four aba each; alternating rounds, us per step, best "
           "(median)")
-    _print_rows(rows, ("compiled", "one_thread", "numpy", "pinocchio"), digits=1)
-    print(f"growth in n (least-squares slope of log cost on log n, n = {min(rows)}..{max(rows)}): "
-          + ", ".join(f"{p} {g:.2f}" for p, g in growth.items()))
+    _print_rows(rows, ("compiled", "one_thread", "numpy", "pinocchio"), digits=1, growth=growth)
     if pin_version is None:
         print(f"pinocchio: skipped, not importable ({pin_missing})")
     else:
