@@ -95,7 +95,6 @@ def rk4_arm(x: np.ndarray, arm: Arm, dt: float, tau: np.ndarray | None = None) -
     out = np.empty(rows.shape)
     kernel, prm, dt = compiled(rk4_rows, RK4_SIG), cached_parameters(arm), float(dt)
     n_rows = rows.shape[0]
-    parts = threads.split(n_rows) if n_rows >= threads.PARALLEL_ROWS else [(0, n_rows)]
     threads.in_threads(lambda lo, hi: kernel(rows, out, out, lo, hi, dt, tau, prm, False),
-                       parts)
+                       threads.parts(n_rows, n_rows))
     return out.reshape(x.shape)

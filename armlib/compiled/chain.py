@@ -115,9 +115,8 @@ def rk4_chain(x: np.ndarray, chain: Chain, dt: float, tau: np.ndarray | None = N
     out = np.empty(rows.shape)
     prm, gravity, dt = chain_parameters(chain), float(chain.gravity), float(dt)
     n_rows = rows.shape[0]
-    parts = threads.split(n_rows) if n_rows >= PARALLEL_MEMBERS else [(0, n_rows)]
     threads.in_threads(lambda lo, hi: _rk4_rows(*prm, gravity, rows, stages, dt, out, lo, hi),
-                       parts)
+                       threads.parts(n_rows, n_rows, PARALLEL_MEMBERS))
     return out.reshape(x.shape)
 
 

@@ -12,7 +12,7 @@ from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-__all__ = ["PARALLEL_ROWS", "THREADS", "in_threads", "split"]
+__all__ = ["PARALLEL_ROWS", "THREADS", "in_threads", "parts", "split"]
 
 #: Threads for large steps (env ARMLIB_THREADS, default: the CPUs this process may use).
 THREADS = int(os.environ.get("ARMLIB_THREADS") or len(os.sched_getaffinity(0)))
@@ -27,6 +27,12 @@ def split(n_items: int) -> list[tuple[int, int]]:
     """[lo, hi) parts of range(n_items), one per thread that is worth using."""
     parts = max(1, min(THREADS, n_items))  # THREADS < 1 (a bad ARMLIB_THREADS): one part
     return [(p * n_items // parts, (p + 1) * n_items // parts) for p in range(parts)]
+
+
+def parts(n_items: int, rows: int, threshold: int = PARALLEL_ROWS) -> list[tuple[int, int]]:
+    """``split(n_items)`` if the work has at least ``threshold`` rows, else one part: a step's
+    items (ensembles, or one ensemble's members) over the threads only where it pays."""
+    return split(n_items) if rows >= threshold else [(0, n_items)]
 
 
 def in_threads(fn: Callable[[int, int], Any], parts: list[tuple[int, int]]) -> list[Any]:

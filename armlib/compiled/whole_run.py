@@ -20,13 +20,15 @@ of the sums, when every row of the factor has at most one non-zero (a diagonal Q
 Generators shared between members, ``assimilate_whole`` declines (returns None) and
 ``assimilate`` runs its per-step loop (or, with ``whole_run=True``, says so).
 
-Threads: a batch of at least ``threads.PARALLEL_ROWS`` rows is split by whole members (each
+Threads: a batch of at least ``threads.PARALLEL_ROWS`` rows (a chain's: ``PARALLEL_MEMBERS``,
+its member step costing ~40 x the arm's) is split by whole members (each
 member's Generator is used by one thread only), so the results do not depend on the count.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, typeof, types
@@ -180,14 +182,39 @@ def _redraw(rngs, states, fault_step: int, steps: int, shapes) -> None:
                 g.standard_normal((k, *shape))
 
 
-def _model(transition, n: int) -> tuple | None:
-    """run_member's model arguments (taus, prm, (m, L, Lg, I, B), gravity, dt) for ``transition`` on
-    states (..., n), or None if the whole run does not apply to it: an ``arm.ArmTransition``
-    (n = 4), or a ``chain.ChainTransition`` whose RK4 is the compiled one (the per-step path
-    calls that very RK4, so the two give the same bits; a numpy RK4 is the per-step path's)."""
+class _Model(NamedTuple):
+    """run_member's model arguments: stage torques taus (T or 1, 3, joints), the arm's prm
+    (7,), a chain's links (m, L, Lg, I (joints,), B (joints, joints); empty for the arm), its
+    gravity, and dt."""
+
+    taus: np.ndarray
+    prm: np.ndarray
+    links: tuple[np.ndarray, ...]
+    gravity: float
+    dt: float
+
+    @property
+    def is_chain(self) -> bool:
+        return self.links[0].size > 0
+
+    @property
+    def parallel_rows(self) -> int:
+        """From how many rows on a batch is split over the threads: a chain's member step
+        costs ~40 x the arm's."""
+        return PARALLEL_MEMBERS if self.is_chain else threads.PARALLEL_ROWS
+
+
+_NO_LINKS = (*(np.zeros(0) for _ in range(4)), np.zeros((0, 0)))
+
+
+def _model(transition, n: int) -> _Model | None:
+    """run_member's model for ``transition`` on states (..., n), or None if the whole run does
+    not apply to it: an ``arm.ArmTransition`` (n = 4), or a ``chain.ChainTransition`` whose
+    RK4 is the compiled one (the per-step path calls that very RK4, so the two give the same
+    bits; a numpy RK4 is the per-step path's)."""
     if isinstance(transition, ArmTransition) and n == 4:
         joints, prm = 2, cached_parameters(transition.arm)
-        links, gravity = (*(np.zeros(0) for _ in range(4)), np.zeros((0, 0))), 0.0
+        links, gravity = _NO_LINKS, 0.0
     elif (isinstance(transition, ChainTransition) and transition.rk4 is compiled_rk4_chain
           and n == 2 * transition.chain.n):
         joints, prm = transition.chain.n, np.zeros(7)
@@ -196,14 +223,14 @@ def _model(transition, n: int) -> tuple | None:
         return None
     taus = np.zeros((1, 3, joints)) if transition.tau_stages is None else owned(
         transition.tau_stages)
-    return taus, prm, links, gravity, float(transition.dt)
+    return _Model(taus, prm, links, gravity, float(transition.dt))
 
 
-def _rows_in_threads(model: tuple, n_batch: int, n_members: int) -> bool:
+def _rows_in_threads(model: _Model, n_batch: int, n_members: int) -> bool:
     """Whether the per-step path is the faster for this chain problem: a batch too small to
     split over the threads (the whole run splits it by members), ensembles large enough that
     the compiled ``rk4_chain`` splits their rows (0.7 x the whole run's time on 2 cores)."""
-    return (model[2][0].size > 0 and threads.THREADS > 1 and n_batch < threads.THREADS
+    return (model.is_chain and threads.THREADS > 1 and n_batch < threads.THREADS
             and n_members >= PARALLEL_MEMBERS)
 
 
@@ -230,7 +257,6 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
         return None
     if not required and _rows_in_threads(model, len(rngs), ensemble.shape[-2]):
         return None  # the per-step path, its chain RK4 split over the threads by members
-    taus, prm, links, gravity, dt = model
     spec = compiled_method(method)
     *batch, n_members, n = ensemble.shape
     batch, steps, m = tuple(batch), observations.shape[-2], H.shape[0]
@@ -255,15 +281,14 @@ def assimilate_whole(method: Method, transition, H: np.ndarray, R: np.ndarray,
         out = []
         for b in range(lo, hi):
             status = kernel(rngs[b], x[b], z[b], q_column, q_scale, r_column, r_scale, H, R,
-                            taus, prm, *links, gravity, dt, sr, exact, mean[b], spread[b],
+                            model.taus, model.prm, *model.links, model.gravity, model.dt, sr,
+                            exact, mean[b], spread[b],
                             no_kept if kept is None else kept[b],
                             kept is not None, draw_w, draw_v, w, v, fault)
             out.append((status, int(fault[0])))
         return out
 
-    # a chain's member step costs ~40 x the arm's: its batch is split from far fewer rows
-    threshold = PARALLEL_MEMBERS if links[0].size else threads.PARALLEL_ROWS
-    parts = threads.split(n_batch) if n_batch * n_members >= threshold else [(0, n_batch)]
+    parts = threads.parts(n_batch, n_batch * n_members, model.parallel_rows)
     results = [r for rs in threads.in_threads(part, parts) for r in rs]
     faults = [(step, status) for status, step in results if status != OK]
     if faults:
